@@ -1,0 +1,107 @@
+"""Plant: a Python handle on one free-piston engine-generator (no Gymnasium here).
+
+    plant = Plant()                      # the shipped paper calibration, current drive, six-step
+    plant.reset(x0_mm=0.0)
+    plant.step(34.0, 1e-3)               # 34 A set point for 1 ms
+    plant.position_mm, plant.pressures_bar
+
+Commands are in SI: ampere (current drive), duty in [-1, 1] (voltage drive), newton (force).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lg_env.config import PlantConfig, load_plant_config
+from lg_env.plant import layout as L
+from lg_env.plant.integrator import advance, mechanical_energy, pressures, reset_state
+
+
+def substeps_for(duration_s: float, P: np.ndarray) -> int:
+    """Number of integrator substeps in duration_s (must be a whole multiple of the substep)."""
+    h = float(P[L.P_H])
+    n = int(round(duration_s / h))
+    if n < 1 or abs(n * h - duration_s) > 1e-9 * max(duration_s, h):
+        raise ValueError(
+            f"duration {duration_s * 1e3:g} ms must be a positive whole multiple of the "
+            f"integrator substep ({h * 1e6:g} us); change the control period or 'substep'")
+    return n
+
+
+def pack(config: PlantConfig, drive: str = "current", commutation: str = "six_step") -> np.ndarray:
+    """Packed parameter array with the drive mode and commutation set."""
+    if drive not in L.DRIVE_NAMES:
+        raise ValueError(f"drive must be one of {sorted(L.DRIVE_NAMES)}, got {drive!r}")
+    if commutation not in L.COMM_NAMES:
+        raise ValueError(f"commutation must be one of {sorted(L.COMM_NAMES)}, got {commutation!r}")
+    P = config.pack()
+    P[L.P_MODE] = L.DRIVE_NAMES[drive]
+    P[L.P_COMM] = L.COMM_NAMES[commutation]
+    return P
+
+
+@dataclass
+class Plant:
+    """One plant: parameters ``P`` and state ``S`` (layout in :mod:`lg_env.plant.layout`)."""
+
+    config: PlantConfig
+    drive: str = "current"
+    commutation: str = "six_step"
+
+    def __init__(self, config: PlantConfig | None = None, drive: str = "current",
+                 commutation: str = "six_step") -> None:
+        self.config = config if config is not None else load_plant_config()
+        self.drive = drive
+        self.commutation = commutation
+        self.P = pack(self.config, drive, commutation)
+        self.S = np.zeros(L.N_STATE)
+        self.reset(0.0)
+
+    def reset(self, x0_mm: float = 0.0) -> None:
+        reset_state(self.S, self.P, x0_mm * 1e-3)
+
+    def step(self, command: float, duration_s: float) -> None:
+        advance(self.S, self.P, float(command), substeps_for(duration_s, self.P))
+
+    # --- readings, engineers' units ----------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        return float(self.S[L.S_T])
+
+    @property
+    def position_mm(self) -> float:
+        return float(self.S[L.S_X] * 1e3)
+
+    @property
+    def velocity_m_s(self) -> float:
+        return float(self.S[L.S_V])
+
+    @property
+    def current_a(self) -> float:
+        return float(self.S[L.S_I])
+
+    @property
+    def pressures_bar(self) -> tuple[float, float]:
+        p1, p2 = pressures(self.S, self.P)
+        return p1 * 1e-5, p2 * 1e-5
+
+    @property
+    def energy_j(self) -> float:
+        """Mechanical energy: kinetic + gas springs + cogging (arbitrary offset), J."""
+        return float(mechanical_energy(self.S, self.P))
+
+    @property
+    def head_strike(self) -> bool:
+        return bool(self.S[L.S_HEAD] > 0.5)
+
+    @property
+    def tripped(self) -> bool:
+        return bool(self.S[L.S_TRIPPED] > 0.5)
+
+    @property
+    def turning_points_mm(self) -> tuple[float, float, int]:
+        """(previous, last, count) of the turning points; NaN where there is none yet."""
+        return (float(self.S[L.S_TP_PREV] * 1e3), float(self.S[L.S_TP_LAST] * 1e3),
+                int(self.S[L.S_TP_COUNT]))
