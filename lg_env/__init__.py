@@ -1,3 +1,37 @@
-"""FreePistonStart: starting a free-piston linear engine-generator, as a Gymnasium benchmark."""
+"""FreePistonStart: starting a free-piston linear engine-generator, as a Gymnasium benchmark.
+
+``import lg_env`` registers the environments (Gymnasium 1.x has no plugin discovery), so both
+``gym.make("FreePistonStart-v0")`` after the import and ``gym.make("lg_env:FreePistonStart-v0")``
+work.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
 
 __version__ = "0.1.0"
+
+_ENTRY = "lg_env.envs.freepiston_start:FreePistonStartEnv"
+
+# id -> default kwargs. Each variant is the nominal task with one thing changed.
+ENV_IDS: dict[str, dict] = {
+    "FreePistonStart-v0": {},
+    "FreePistonStartRandomized-v0": {"randomize": "default"},
+    "FreePistonStartSquareWave-v0": {"commutation": "square_wave"},
+    "FreePistonStart60V-v0": {"plant": {"bus_voltage": 60.0}},
+}
+
+
+def _register() -> None:
+    from lg_env.envs.freepiston_start import DEFAULT_RANDOMIZATION
+
+    for env_id, kwargs in ENV_IDS.items():
+        if env_id in registry:
+            continue
+        kw = dict(kwargs)
+        if kw.get("randomize") == "default":
+            kw["randomize"] = dict(DEFAULT_RANDOMIZATION)
+        register(id=env_id, entry_point=_ENTRY, kwargs=kw)
+
+
+_register()

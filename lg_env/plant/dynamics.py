@@ -21,7 +21,7 @@ from lg_env.plant import layout as L
 from lg_env.plant.cogging import cogging_force
 from lg_env.plant.commutation import equivalent_circuit, force_constant
 from lg_env.plant.drive import terminal_voltage
-from lg_env.plant.gas_spring import pressure_and_leak, volume
+from lg_env.plant.gas_spring import pressure, pressure_and_leak, volume
 
 
 @njit(cache=True, inline="always")
@@ -59,7 +59,9 @@ def motor(x: float, v: float, i: float, command: float, tripped: bool, P):
 def external_force(x: float, v: float, m1: float, m2: float, i: float, command: float,
                    tripped: bool, P) -> float:
     """All forces but friction, N (what stiction must hold)."""
-    p1, p2, _, _ = gas_state(x, m1, m2, x > P[L.P_XPORT], x < -P[L.P_XPORT], P)
+    xp, pa = P[L.P_XPORT], P[L.P_PA]
+    p1 = pressure(m1, volume(x, 1.0, P), P) if x > xp else pa
+    p2 = pressure(m2, volume(x, -1.0, P), P) if x < -xp else pa
     f_mot, _, _ = motor(x, v, i, command, tripped, P)
     return P[L.P_AREA] * (p2 - p1) + cogging_force(x, P) + f_mot
 

@@ -104,9 +104,10 @@ def _first_event(S, P, command, h, x1, v1, m1, m2, i1, allow_unstick):
             best, kind = 0.0, EV_STALL      # started from rest, forces fell back below friction
     elif allow_unstick:
         tr = S[L.S_TRIPPED] > 0.5
-        g0 = abs(external_force(x0, 0.0, S[L.S_M1], S[L.S_M2], S[L.S_I], command, tr, P)) - P[L.P_FS]
         g1 = abs(external_force(x0, 0.0, m1, m2, i1, command, tr, P)) - P[L.P_FS]
-        if g1 > 0.0:
+        if g1 > 0.0:     # only now is the force at the step start needed, to locate the break
+            g0 = abs(external_force(x0, 0.0, S[L.S_M1], S[L.S_M2], S[L.S_I], command, tr,
+                                    P)) - P[L.P_FS]
             s = g0 / (g0 - g1) if g0 < 0.0 else 0.0
             if s < best:
                 best, kind = s, EV_UNSTICK
@@ -155,11 +156,13 @@ def pressures(S, P):
 
 
 @njit(cache=True, inline="always")
-def _track_peaks(S, P):
+def _track_pressure_peaks(S, P):
+    """Pressure peaks need checking only at turning points and interval ends: between them a
+    closed cylinder's pressure is monotonic in x (blow-by is slow against a stroke)."""
     p1, p2 = pressures(S, P)
     S[L.S_PEAK_P1] = max(S[L.S_PEAK_P1], p1)
     S[L.S_PEAK_P2] = max(S[L.S_PEAK_P2], p2)
-    S[L.S_PEAK_I] = max(S[L.S_PEAK_I], abs(S[L.S_I]))
+    return p1, p2
 
 
 @njit(cache=True, inline="always")
@@ -197,6 +200,7 @@ def _apply_event(S, P, command, kind):
         S[L.S_HEAD] = 1.0
         S[L.S_STUCK] = 1.0
     elif kind == EV_REVERSAL:
+        _track_pressure_peaks(S, P)
         S[L.S_TP_PREV] = S[L.S_TP_LAST]
         S[L.S_TP_LAST] = x
         S[L.S_TP_COUNT] += 1.0
@@ -233,7 +237,7 @@ def substep(S, P, command: float, h: float) -> None:
             _apply_event(S, P, command, kind)
             remaining -= hs
         _sync_open_cylinders(S, P)
-        _track_peaks(S, P)
+        S[L.S_PEAK_I] = max(S[L.S_PEAK_I], abs(S[L.S_I]))
         if remaining <= 1e-15:
             break
 
@@ -244,10 +248,11 @@ def advance(S, P, command: float, n_substeps: int) -> None:
     S[L.S_PEAK_I] = abs(S[L.S_I])
     S[L.S_PEAK_P1] = 0.0
     S[L.S_PEAK_P2] = 0.0
-    _track_peaks(S, P)
+    _track_pressure_peaks(S, P)
     h = P[L.P_H]
     for _ in range(n_substeps):
         substep(S, P, command, h)
+    S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
 
 
 @njit(cache=True, parallel=False)
@@ -268,7 +273,8 @@ def reset_state(S, P, x0: float) -> None:
     S[L.S_TP_LAST] = np.nan
     S[L.S_TP_PREV] = np.nan
     _settle(S, P, 0.0)
-    _track_peaks(S, P)
+    S[L.S_PEAK_I] = 0.0
+    S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
 
 
 @njit(cache=True)

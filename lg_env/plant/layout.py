@@ -69,7 +69,9 @@ S_TP_COUNT = 15    # number of turning points so far
 S_PEAK_I = 16      # peak |i| during the last advance() call, A
 S_PEAK_P1 = 17     # peak cylinder-1 pressure during the last advance() call, Pa
 S_PEAK_P2 = 18     # peak cylinder-2 pressure during the last advance() call, Pa
-N_STATE = 19
+S_P1 = 19          # cylinder-1 pressure at the end of the last advance() call, Pa
+S_P2 = 20          # cylinder-2 pressure at the end of the last advance() call, Pa
+N_STATE = 21
 
 
 def pack_parameters(si: Mapping[str, float]) -> np.ndarray:

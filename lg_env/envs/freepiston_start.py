@@ -1,0 +1,320 @@
+"""FreePistonStart-v0: start a free-piston linear engine-generator by mechanical resonance."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from lg_env.config import PlantConfig, load_plant_config
+from lg_env.envs import task as K
+from lg_env.plant import layout as L
+from lg_env.plant.integrator import mechanical_energy, reset_state
+from lg_env.plant.model import pack, substeps_for
+
+# Domain randomisation of the randomised variant: parameter -> (low, high), engineers' units.
+# Drawn uniformly at every reset; ranges are our estimate of build-to-build and wear spread.
+DEFAULT_RANDOMIZATION: dict[str, tuple[float, float]] = {
+    "translator_mass": (4.5, 5.5),        # +-10 %
+    "coulomb_friction": (100.0, 200.0),   # the paper's 200 N down to a run-in 100 N
+    "leak_area": (1.5, 2.7),              # ring wear, +-30 %
+    "bus_voltage": (130.0, 170.0),        # battery state of charge
+    "cogging_peak": (250.0, 350.0),       # FEA vs build
+}
+
+_OPTIONS = {
+    "drive": ("current", "voltage", "force"),
+    "commutation": ("six_step", "square_wave"),
+    "action_type": ("continuous", "discrete"),
+    "observation": ("full", "encoder"),
+}
+
+
+class FreePistonStartEnv(gym.Env):
+    """Start a free-piston linear engine-generator by mechanical resonance.
+
+    ## Description
+    One translator (two pistons, shaft and magnets, mass M) moves between two opposed cylinders;
+    x = 0 is mid-stroke, the nominal TDCs are at +-34.5 mm. With no crankshaft it cannot be
+    cranked; the linear motor (24.2 N/A x 34 A = 823 N) is far weaker than the ~5 kN
+    compression force, so the agent must pump energy in by resonance, using the cylinders as air
+    springs, until both cylinders reach compression, without over-compressing or striking a head
+    (Zulkifli, Karsiti & Aziz, IEEE VPPC 2008). The plant: polytropic gas springs (k = 1.38)
+    with exhaust-port timing and orifice blow-by, cogging, Coulomb friction with stiction, and a
+    current-regulated, rectangularly commutated three-phase motor on a DC bus (lg_env.plant).
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``: the phase-current set point as a fraction of the 34 A limit;
+    the sign is the force direction, the drive commutates by encoder position. Values outside
+    [-1, 1] are clipped; NaN or inf raise ValueError. Options: ``action_type="discrete"``
+    (``Discrete(3)``: -I_max, 0, +I_max); ``drive="voltage"`` (the action is the bridge duty,
+    the drive trips at 34 A); ``drive="force"`` (ideal force source, action x 823 N, as the
+    paper's Fig. 13 simulation); ``commutation="square_wave"`` (180-degree instead of six-step).
+
+    ## Observation Space
+    ``Box(float32, (6,))``: [x / 34.5 mm, v / (5 m/s), i / 34 A, p1 / 20 bar, p2 / 20 bar,
+    last turning point / 34.5 mm (0 before the first)] with absolute cylinder pressures; this is
+    Markov for the task. ``observation="encoder"``: [x / 34.5 mm] only, as on the real rig.
+
+    ## Rewards
+    -1 per simulated second (-0.001 per 1 ms step), +1 on success, -1 on failure; so an
+    unshaped return is ``bonus - time to the end (s)`` and compares across variants and control
+    periods. ``shaping=w`` adds w (gamma_s Phi(s') - Phi(s)) with Phi = -|E - E*| / E_scale,
+    E the mechanical energy and E* its value at rest in the TDC window: potential-based, so the
+    optimal policy is unchanged. ``info["reward_task"]`` is always the unshaped part.
+
+    ## Starting State
+    At rest, with ambient gas in both cylinders, at a cogging rest position (-10, 0 or +10 mm)
+    plus a uniform offset of +-0.5 mm, all drawn from the seeded ``np_random``.
+
+    ## Episode End
+    Terminated on success (two consecutive turning points inside the TDC window 34.0-35.5 mm,
+    one on each side), on over-compression (a turning point past 35.5 mm), on a head strike
+    (|x| = 38.5 mm) or on an overcurrent trip (voltage drive). Truncated at 2 s simulated.
+    ``info["failure"]`` names the failure, ``info["is_success"]`` the success.
+
+    ## Arguments
+    ``gym.make("FreePistonStart-v0", plant={...}, drive=..., commutation=..., action_type=...,
+    observation=..., control_period_ms=1.0, time_limit_s=2.0, tdc_window_mm=(34.0, 35.5),
+    time_penalty=1.0, success_bonus=1.0, failure_penalty=1.0, shaping=0.0, shaping_gamma=1.0,
+    randomize=None, render_mode=None)``; ``plant`` overrides parameters of
+    configs/plant/paper.yaml in its units; ``randomize`` maps parameter names to (low, high).
+
+    ## Version History
+    * v0: initial release (FreePistonStart 0.1.0).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(self, plant: Mapping[str, float] | PlantConfig | None = None,
+                 drive: str = "current", commutation: str = "six_step",
+                 action_type: str = "continuous", observation: str = "full",
+                 control_period_ms: float = 1.0, time_limit_s: float = 2.0,
+                 tdc_window_mm: tuple[float, float] = (34.0, 35.5), time_penalty: float = 1.0,
+                 success_bonus: float = 1.0, failure_penalty: float = 1.0,
+                 shaping: float = 0.0, shaping_gamma: float = 1.0,
+                 randomize: Mapping[str, tuple[float, float]] | None = None,
+                 render_mode: str | None = None, plant_file: str | None = None,
+                 **unknown: Any) -> None:
+        if unknown:
+            raise ValueError(
+                f"unknown FreePistonStart argument(s) {sorted(unknown)}; valid: plant, drive, "
+                "commutation, action_type, observation, control_period_ms, time_limit_s, "
+                "tdc_window_mm, time_penalty, success_bonus, failure_penalty, shaping, "
+                "shaping_gamma, randomize, render_mode, plant_file")
+        for name, value in (("drive", drive), ("commutation", commutation),
+                            ("action_type", action_type), ("observation", observation)):
+            if value not in _OPTIONS[name]:
+                raise ValueError(f"{name} must be one of {_OPTIONS[name]}, got {value!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                             f"got {render_mode!r}")
+        _check_range("control_period_ms", control_period_ms, 0.05, 20.0)
+        _check_range("time_limit_s", time_limit_s, 0.01, 60.0)
+        for name, value in (("time_penalty", time_penalty), ("success_bonus", success_bonus),
+                            ("failure_penalty", failure_penalty), ("shaping", shaping)):
+            _check_range(name, value, 0.0, 1e6)
+        _check_range("shaping_gamma", shaping_gamma, 0.0, 1.0)
+        lo, hi = _check_window(tdc_window_mm)
+
+        if isinstance(plant, PlantConfig):
+            self.base_config = plant
+        else:
+            self.base_config = load_plant_config(plant_file, plant)
+        x_head = self.base_config.values["tdc_amplitude"] + self.base_config.values["head_gap"]
+        if not hi < x_head:
+            raise ValueError(f"tdc_window_mm upper limit {hi} must be below the head strike "
+                             f"position {x_head:g} mm (tdc_amplitude + head_gap)")
+        self.randomize = _check_randomize(randomize, self.base_config)
+        self.drive, self.commutation = drive, commutation
+        self.action_type, self.observation = action_type, observation
+        self.control_period_s = control_period_ms * 1e-3
+        self.n_substeps = substeps_for(self.control_period_s, self.base_config.pack())
+        self._window = (lo, hi)
+        self._reward = (time_limit_s, time_penalty, success_bonus, failure_penalty, shaping,
+                        shaping_gamma)
+        self.render_mode = render_mode
+        self._renderer = None
+
+        obs_mode = K.OBS_FULL if observation == "full" else K.OBS_ENCODER
+        x_max = x_head / self.base_config.values["tdc_amplitude"] * 1.01
+        if obs_mode == K.OBS_FULL:
+            high = np.array([x_max, 10.0, 10.0, 10.0, 10.0, x_max], dtype=np.float32)
+            low = np.array([-x_max, -10.0, -10.0, 0.0, 0.0, -x_max], dtype=np.float32)
+        else:
+            high, low = np.array([x_max], np.float32), np.array([-x_max], np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        if action_type == "continuous":
+            self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Discrete(3)
+        self._obs = np.zeros(K.OBS_SIZES[obs_mode], dtype=np.float32)
+        self.S = np.zeros(L.N_STATE)
+        self._configure(self.base_config)
+        reset_state(self.S, self.P, 0.0)
+
+    # --- configuration ---------------------------------------------------------------------------
+    def _configure(self, config: PlantConfig) -> None:
+        """Pack plant and task arrays for a (possibly randomised) plant."""
+        self.config = config
+        self.P = pack(config, self.drive, self.commutation)
+        self._i_limit = float(self.P[L.P_IMAX]) * (1.0 + 1e-9)
+        if self.drive == "current":
+            cmd_scale = self.P[L.P_IMAX]
+        elif self.drive == "voltage":
+            cmd_scale = 1.0
+        else:
+            cmd_scale = self.P[L.P_KF] * self.P[L.P_IMAX]
+        e_rest, e_target = reference_energies(self.P, self._window)
+        time_limit, penalty, bonus, fail, shaping, gamma = self._reward
+        obs_mode = K.OBS_FULL if self.observation == "full" else K.OBS_ENCODER
+        self.T = K.pack_task(window_mm=self._window, time_limit_s=time_limit,
+                             time_penalty=penalty, success_bonus=bonus, failure_penalty=fail,
+                             shaping=shaping, shaping_gamma=gamma, e_target=e_target,
+                             e_scale=e_target - e_rest, cmd_scale=cmd_scale, obs_mode=obs_mode)
+
+    # --- Gymnasium API ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if self.randomize:
+            draws = {n: float(self.np_random.uniform(lo, hi)) for n, (lo, hi) in self.randomize.items()}
+            self._configure(self.base_config.replace(**draws))
+        x0 = start_position(self.np_random, self.P)
+        if options and "x0_mm" in options:
+            x0 = _check_range("options['x0_mm']", options["x0_mm"], -20.0, 20.0) * 1e-3
+        reset_state(self.S, self.P, x0)
+        K.observe(self.S, self.P, self.T, self._obs)
+        self._failure = None
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), self._info(K.RUNNING, 0.0, 0.0)
+
+    def step(self, action):
+        a = self._action_value(action)
+        outcome, r_task, r_shaping = K.task_step(self.S, self.P, self.T, a, self.n_substeps,
+                                                 self._obs)
+        terminated = outcome != K.RUNNING and outcome != K.TRUNCATED
+        truncated = outcome == K.TRUNCATED
+        if self.render_mode == "human":
+            self.render()
+        return (self._obs.copy(), r_task + r_shaping, terminated, truncated,
+                self._info(outcome, r_task, r_shaping))
+
+    def _action_value(self, action) -> float:
+        """Action -> clipped command fraction in [-1, 1]; NaN/inf and bad shapes raise."""
+        if self.action_type == "discrete":
+            try:
+                k = int(action)
+            except (TypeError, ValueError):
+                raise ValueError(f"discrete action must be 0, 1 or 2, got {action!r}") from None
+            if k not in (0, 1, 2) or (isinstance(action, float) and action != k):
+                raise ValueError(f"discrete action must be 0, 1 or 2, got {action!r}")
+            return float(k - 1)
+        if type(action) is np.ndarray and action.shape == (1,):
+            a = float(action[0])
+        else:
+            arr = np.asarray(action, dtype=np.float64)
+            if arr.size != 1:
+                raise ValueError(f"action must have shape (1,), got shape {arr.shape}")
+            a = float(arr.reshape(-1)[0])
+        if not math.isfinite(a):
+            raise ValueError(f"action must be finite, got {a}")
+        return min(max(a, -1.0), 1.0)
+
+    def _info(self, outcome: int, r_task: float, r_shaping: float) -> dict[str, Any]:
+        s = self.S.tolist()   # one conversion to Python floats: much cheaper than indexing
+        peak_i = s[L.S_PEAK_I]
+        return {
+            "is_success": outcome == K.SUCCESS,
+            "failure": K.FAILURE_NAMES.get(outcome),
+            "sim_time_s": s[L.S_T],
+            "position_mm": s[L.S_X] * 1e3,
+            "velocity_m_s": s[L.S_V],
+            "current_a": s[L.S_I],
+            "peak_current_a": peak_i,
+            "pressure_bar": (s[L.S_P1] * 1e-5, s[L.S_P2] * 1e-5),
+            "peak_pressure_bar": max(s[L.S_PEAK_P1], s[L.S_PEAK_P2]) * 1e-5,
+            # 0.0 until the first turning point (see "turning_points"); NaN would break equality.
+            "last_turning_point_mm": s[L.S_TP_LAST] * 1e3 if s[L.S_TP_COUNT] > 0 else 0.0,
+            "turning_points": int(s[L.S_TP_COUNT]),
+            "bus_energy_j": s[L.S_EBUS],
+            "cost": float(peak_i > self._i_limit) + float(outcome == K.OVER_COMPRESSION),
+            "reward_task": r_task,
+            "reward_shaping": r_shaping,
+        }
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' "
+                            "or 'human' to gym.make")
+            return None
+        if self._renderer is None:
+            from lg_env.envs.rendering import Renderer
+            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(self)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+# --- helpers shared with the batched environment -------------------------------------------------
+def start_position(rng: np.random.Generator, P: np.ndarray) -> float:
+    """A cogging rest position near mid-stroke (-1, 0, +1 periods) plus +-0.5 mm, m."""
+    k = int(rng.integers(-1, 2))
+    return k * float(P[L.P_COG_PERIOD]) + float(rng.uniform(-0.5e-3, 0.5e-3))
+
+
+def reference_energies(P: np.ndarray, window_mm: tuple[float, float]) -> tuple[float, float]:
+    """(E at rest mid-stroke, E at rest at the TDC-window centre with ambient gas trapped), J."""
+    S = np.zeros(L.N_STATE)
+    reset_state(S, P, 0.0)
+    e_rest = mechanical_energy(S, P)
+    x = 0.5 * (window_mm[0] + window_mm[1]) * 1e-3
+    S[L.S_X] = x
+    S[L.S_M1] = P[L.P_RHO_A] * P[L.P_AREA] * (P[L.P_XTDC] + P[L.P_CLEAR] - P[L.P_XPORT])
+    return e_rest, mechanical_energy(S, P)
+
+
+def _check_range(name: str, value: Any, low: float, high: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in [{low}, {high}], got {value!r}") from None
+    if not math.isfinite(v) or not low <= v <= high:
+        raise ValueError(f"{name} = {value!r} is outside its valid range [{low}, {high}]")
+    return v
+
+
+def _check_window(window: Any) -> tuple[float, float]:
+    try:
+        lo, hi = (float(w) for w in window)
+    except (TypeError, ValueError):
+        raise ValueError(f"tdc_window_mm must be (low, high) in mm, got {window!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 10.0 <= lo < hi <= 60.0):
+        raise ValueError(f"tdc_window_mm = {window!r} must satisfy 10 <= low < high <= 60 mm")
+    return lo, hi
+
+
+def _check_randomize(randomize, config: PlantConfig) -> dict[str, tuple[float, float]]:
+    if not randomize:
+        return {}
+    ranges = config.ranges()
+    out = {}
+    for name, bounds in dict(randomize).items():
+        if name not in ranges:
+            raise ValueError(f"randomize: unknown plant parameter '{name}'; known: {sorted(ranges)}")
+        try:
+            lo, hi = (float(b) for b in bounds)
+        except (TypeError, ValueError):
+            raise ValueError(f"randomize['{name}'] must be (low, high), got {bounds!r}") from None
+        vlo, vhi = ranges[name]
+        if not (vlo <= lo <= hi <= vhi):
+            raise ValueError(f"randomize['{name}'] = ({lo}, {hi}) must lie within the parameter's "
+                             f"valid range [{vlo}, {vhi}] {config.parameters[name].unit}")
+        out[name] = (lo, hi)
+    return out

@@ -1,0 +1,125 @@
+"""The starting task, compiled: what one control step means for observation, reward and ending.
+
+Shared by the single environment and the batched one (one row of S, P and T per environment), so
+that both give identical numbers. ``T`` holds the task settings (layout T_* below, packed by
+:func:`pack_task`).
+
+Task (FreePistonStart-v0):
+  success          a turning point inside the TDC window (|x| in [low, high]) whose previous
+                   turning point was inside it too, on the other side: both cylinders compressed
+  over_compression a turning point past the window (|x| > high)
+  head_strike      the translator reached a cylinder head
+  overcurrent_trip voltage drive only: the phase current reached the limit and the bridge tripped
+  truncation       simulated time reached the limit
+
+Reward per step:  -time_penalty * dt  (+ success_bonus | - failure_penalty at the end)
+                  + shaping * (gamma_s * Phi(s') - Phi(s)),  Phi = -|E - E*| / E_scale, 0 at the end
+with E the mechanical energy (kinetic + gas springs + cogging) and E* its value at rest at the
+window centre with ambient gas trapped at port closing (a potential-based shaping term, so the
+optimal policy is unchanged; Ng, Harada & Russell 1999).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from lg_env.plant import layout as L
+from lg_env.plant.integrator import advance, mechanical_energy
+
+# --- task settings array ------------------------------------------------------------------------
+(T_WIN_LO, T_WIN_HI, T_TIME_LIMIT, T_TIME_PENALTY, T_SUCCESS_BONUS, T_FAILURE_PENALTY, T_SHAPING,
+ T_SHAPING_GAMMA, T_E_TARGET, T_E_SCALE, T_CMD_SCALE, T_OBS_MODE, T_V_SCALE, T_P_SCALE) = range(14)
+N_TASK = 14
+
+OBS_FULL = 0       # [x, v, i, p1, p2, last turning point] (Markov)
+OBS_ENCODER = 1    # [x] only, as on the rig (a partially observed task)
+OBS_SIZES = {OBS_FULL: 6, OBS_ENCODER: 1}
+
+# Outcome codes of a step.
+RUNNING, SUCCESS, OVER_COMPRESSION, HEAD_STRIKE, OVERCURRENT_TRIP, TRUNCATED = range(6)
+FAILURE_NAMES = {OVER_COMPRESSION: "over_compression", HEAD_STRIKE: "head_strike",
+                 OVERCURRENT_TRIP: "overcurrent_trip"}
+
+
+def pack_task(*, window_mm: tuple[float, float], time_limit_s: float, time_penalty: float,
+              success_bonus: float, failure_penalty: float, shaping: float, shaping_gamma: float,
+              e_target: float, e_scale: float, cmd_scale: float, obs_mode: int,
+              v_scale: float = 5.0, p_scale_bar: float = 20.0) -> np.ndarray:
+    T = np.zeros(N_TASK)
+    T[T_WIN_LO], T[T_WIN_HI] = window_mm[0] * 1e-3, window_mm[1] * 1e-3
+    T[T_TIME_LIMIT], T[T_TIME_PENALTY] = time_limit_s, time_penalty
+    T[T_SUCCESS_BONUS], T[T_FAILURE_PENALTY] = success_bonus, failure_penalty
+    T[T_SHAPING], T[T_SHAPING_GAMMA] = shaping, shaping_gamma
+    T[T_E_TARGET], T[T_E_SCALE], T[T_CMD_SCALE] = e_target, e_scale, cmd_scale
+    T[T_OBS_MODE], T[T_V_SCALE], T[T_P_SCALE] = obs_mode, v_scale, p_scale_bar * 1e5
+    return T
+
+
+@njit(cache=True)
+def potential(S, P, T) -> float:
+    """Shaping potential Phi(s) = -|E - E*| / E_scale."""
+    return -abs(mechanical_energy(S, P) - T[T_E_TARGET]) / T[T_E_SCALE]
+
+
+@njit(cache=True)
+def observe(S, P, T, obs) -> None:
+    """Write the normalised float32 observation of state S into obs."""
+    xs = P[L.P_XTDC]
+    obs[0] = S[L.S_X] / xs
+    if int(T[T_OBS_MODE]) == OBS_ENCODER:
+        return
+    obs[1] = S[L.S_V] / T[T_V_SCALE]
+    obs[2] = S[L.S_I] / P[L.P_IMAX]
+    obs[3] = S[L.S_P1] / T[T_P_SCALE]
+    obs[4] = S[L.S_P2] / T[T_P_SCALE]
+    tp = S[L.S_TP_LAST]
+    obs[5] = 0.0 if math.isnan(tp) else tp / xs
+
+
+@njit(cache=True)
+def classify(S, T, tp_count_before: float) -> int:
+    """Outcome after a step, from the plant's flags and its turning points."""
+    if S[L.S_HEAD] > 0.5:
+        return HEAD_STRIKE
+    if S[L.S_TRIPPED] > 0.5:
+        return OVERCURRENT_TRIP
+    if S[L.S_TP_COUNT] > tp_count_before:
+        last, prev = S[L.S_TP_LAST], S[L.S_TP_PREV]
+        if abs(last) > T[T_WIN_HI]:
+            return OVER_COMPRESSION
+        # Several turning points in one step are impossible at the 1-25 ms half-periods of this
+        # plant for control periods up to a few ms; the last two are the ones that count.
+        if (T[T_WIN_LO] <= abs(last) and T[T_WIN_LO] <= abs(prev) <= T[T_WIN_HI]
+                and last * prev < 0.0):
+            return SUCCESS
+    if S[L.S_T] >= T[T_TIME_LIMIT] - 1e-12:
+        return TRUNCATED
+    return RUNNING
+
+
+@njit(cache=True)
+def task_step(S, P, T, action: float, n_substeps: int, obs):
+    """Apply a clipped action in [-1, 1] for one control period.
+
+    Returns (outcome, task reward, shaping reward). Writes the new observation into obs.
+    """
+    phi0 = potential(S, P, T) if T[T_SHAPING] != 0.0 else 0.0
+    t0 = S[L.S_T]
+    tp0 = S[L.S_TP_COUNT]
+    advance(S, P, action * T[T_CMD_SCALE], n_substeps)
+    outcome = classify(S, T, tp0)
+    r = -T[T_TIME_PENALTY] * (S[L.S_T] - t0)
+    if outcome == SUCCESS:
+        r += T[T_SUCCESS_BONUS]
+    elif outcome != RUNNING and outcome != TRUNCATED:
+        r -= T[T_FAILURE_PENALTY]
+    shaped = 0.0
+    if T[T_SHAPING] != 0.0:
+        terminal = outcome != RUNNING and outcome != TRUNCATED
+        phi1 = 0.0 if terminal else potential(S, P, T)
+        shaped = T[T_SHAPING] * (T[T_SHAPING_GAMMA] * phi1 - phi0)
+    observe(S, P, T, obs)
+    return outcome, r, shaped
