@@ -25,6 +25,10 @@ DEFAULT_RANDOMIZATION: dict[str, tuple[float, float]] = {
     "cogging_peak": (250.0, 350.0),       # FEA vs build
 }
 
+_task_step = K.task_step
+_FAILURE_NAMES = K.FAILURE_NAMES
+_TERMINAL = (K.SUCCESS, K.OVER_COMPRESSION, K.HEAD_STRIKE, K.OVERCURRENT_TRIP)
+
 _OPTIONS = {
     "drive": ("current", "voltage", "force"),
     "commutation": ("six_step", "square_wave"),
@@ -193,15 +197,20 @@ class FreePistonStartEnv(gym.Env):
         return self._obs.copy(), self._info(K.RUNNING, 0.0, 0.0)
 
     def step(self, action):
-        a = self._action_value(action)
-        outcome, r_task, r_shaping = K.task_step(self.S, self.P, self.T, a, self.n_substeps,
-                                                 self._obs)
-        terminated = outcome != K.RUNNING and outcome != K.TRUNCATED
-        truncated = outcome == K.TRUNCATED
+        # Fast path for the common case (a float32 array of shape (1,)); the rest is validated.
+        if self.action_type == "continuous" and type(action) is np.ndarray and action.size == 1:
+            a = float(action.flat[0])
+            if a != a or a in (math.inf, -math.inf):
+                raise ValueError(f"action must be finite, got {a}")
+            a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+        else:
+            a = self._action_value(action)
+        outcome, r_task, r_shaping = _task_step(self.S, self.P, self.T, a, self.n_substeps,
+                                                self._obs)
         if self.render_mode == "human":
             self.render()
-        return (self._obs.copy(), r_task + r_shaping, terminated, truncated,
-                self._info(outcome, r_task, r_shaping))
+        return (self._obs.copy(), r_task + r_shaping, outcome in _TERMINAL,
+                outcome == K.TRUNCATED, self._info(outcome, r_task, r_shaping))
 
     def _action_value(self, action) -> float:
         """Action -> clipped command fraction in [-1, 1]; NaN/inf and bad shapes raise."""
@@ -210,16 +219,16 @@ class FreePistonStartEnv(gym.Env):
                 k = int(action)
             except (TypeError, ValueError):
                 raise ValueError(f"discrete action must be 0, 1 or 2, got {action!r}") from None
-            if k not in (0, 1, 2) or (isinstance(action, float) and action != k):
+            if k not in (0, 1, 2) or float(np.asarray(action, dtype=np.float64)) != k:
                 raise ValueError(f"discrete action must be 0, 1 or 2, got {action!r}")
             return float(k - 1)
-        if type(action) is np.ndarray and action.shape == (1,):
-            a = float(action[0])
-        else:
+        try:
             arr = np.asarray(action, dtype=np.float64)
-            if arr.size != 1:
-                raise ValueError(f"action must have shape (1,), got shape {arr.shape}")
-            a = float(arr.reshape(-1)[0])
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be a number or an array of shape (1,), got {action!r}") from None
+        if arr.size != 1:
+            raise ValueError(f"action must have shape (1,), got shape {arr.shape}")
+        a = float(arr.reshape(-1)[0])
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {a}")
         return min(max(a, -1.0), 1.0)
@@ -229,7 +238,7 @@ class FreePistonStartEnv(gym.Env):
         peak_i = s[L.S_PEAK_I]
         return {
             "is_success": outcome == K.SUCCESS,
-            "failure": K.FAILURE_NAMES.get(outcome),
+            "failure": _FAILURE_NAMES.get(outcome),
             "sim_time_s": s[L.S_T],
             "position_mm": s[L.S_X] * 1e3,
             "velocity_m_s": s[L.S_V],

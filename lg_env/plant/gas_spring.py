@@ -49,14 +49,15 @@ def pressure_and_leak(m: float, vol: float, P):
     if cda == 0.0 or p == pa:
         return p, 0.0
     g = P[L.P_GAMMA]
-    # log(p_down / p_up) = -|k lr|: the pressure ratio is below 1 in either direction.
+    # r = p_down / p_up < 1 in either direction; log r = -|k lr|.
     lpr = -abs(P[L.P_K] * lr)
     if lpr <= P[L.P_LOG_PR_CRIT]:
         psi = P[L.P_PSI_CHOKED]
     else:
-        a = math.exp(2.0 / g * lpr)
-        b = a * math.exp((g - 1.0) / g * lpr)
-        psi = math.sqrt(max(2.0 * g / (g - 1.0) * (a - b), 0.0))
+        # r^(2/g) - r^((g+1)/g) = q^2 - r q with q = r^(1/g): one exp instead of two.
+        r = pa / p if p > pa else p / pa
+        q = math.exp(lpr / g)
+        psi = math.sqrt(max(2.0 * g / (g - 1.0) * (q * q - r * q), 0.0))
     if p > pa:
         return p, -cda * math.sqrt(p * rho) * psi
     return p, cda * math.sqrt(pa * rho_a) * psi
