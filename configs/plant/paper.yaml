@@ -42,10 +42,10 @@ parameters:
     estimate: true
   # --- mass -----------------------------------------------------------------------------------
   translator_mass:
-    value: 5.0
+    value: 4.523
     unit: kg
     range: [1.0, 20.0]
-    source: "estimate, fitted to sec. V (about 25 Hz at full amplitude); similar machines 4.8-7 kg"
+    source: "estimate, fitted to sec. V by python -m lg_env.calibrate (mean cyclic frequency at full amplitude 25 Hz over the Fig. 13 forces); similar machines 4.8-7 kg"
     estimate: true
   # --- gas springs and blow-by ----------------------------------------------------------------
   polytropic_index:
@@ -79,10 +79,10 @@ parameters:
     source: "literature: specific gas constant of dry air"
     estimate: false
   leak_area:
-    value: 2.1
+    value: 2.165
     unit: mm^2
     range: [0.0, 50.0]
-    source: "estimate, fitted to Fig. 9 (leakage lowers peak pressure 28 % at 440 cycles/min)"
+    source: "estimate, fitted to Fig. 9 by python -m lg_env.calibrate (peak pressure 28 % below the leak-free ideal, cranked over the full stroke at 440 cycles/min)"
     estimate: true
   discharge_coefficient:
     value: 0.8
@@ -92,10 +92,10 @@ parameters:
     estimate: true
   # --- friction and cogging -------------------------------------------------------------------
   coulomb_friction:
-    value: 150.0
+    value: 159.4
     unit: N
     range: [0.0, 1000.0]
-    source: "paper sec. IV-A: 200 N measured, 'adjusted in later stages'; fitted to Fig. 13 together with leak_area"
+    source: "paper sec. IV-A: 200 N measured, 'adjusted in later stages'; fitted to Fig. 13 by python -m lg_env.calibrate (280 N reaches 34.5 mm at 0.75 s, the middle of its 1.0-s plot) after leak_area (Fig. 9) and mass (sec. V)"
     estimate: true
   static_friction_ratio:
     value: 1.0
