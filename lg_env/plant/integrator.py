@@ -9,7 +9,8 @@ follows. Events:
   port        a piston covers (traps ambient gas at exactly V(x_port)) or uncovers its port
   reversal    v reaches 0: a turning point; stick if |F_ext| <= F_s, else slide the other way
   unstick     while stuck, |F_ext| exceeds F_s: slide in its direction
-  head        |x| reaches the cylinder head: head strike (the translator stops there)
+  head        |x| reaches the cylinder head: head strike (the simulation stops there, at
+              the instant of the strike: what follows a crash is not modelled)
   trip        voltage drive only: |i| reaches I_max, the bridge turns off
   sector      commutation sector boundary (a kink in k(x); resolved for accuracy)
 
@@ -221,6 +222,8 @@ def substep(S, P, command: float, h: float) -> None:
     remaining = h
     allow_unstick = True
     for _ in range(16):
+        if S[L.S_HEAD] > 0.5:
+            break
         y = _rk4(S, P, command, remaining)
         s, kind = _first_event(S, P, command, remaining, y[0], y[1], y[2], y[3], y[4],
                                allow_unstick)
@@ -251,6 +254,8 @@ def advance(S, P, command: float, n_substeps: int) -> None:
     _track_pressure_peaks(S, P)
     h = P[L.P_H]
     for _ in range(n_substeps):
+        if S[L.S_HEAD] > 0.5:      # a head strike ends the simulation: the state stays there
+            break
         substep(S, P, command, h)
     S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
 
