@@ -31,7 +31,8 @@ def _register() -> None:
         kw = dict(kwargs)
         if kw.get("randomize") == "default":
             kw["randomize"] = dict(DEFAULT_RANDOMIZATION)
-        register(id=env_id, entry_point=_ENTRY, kwargs=kw)
+        register(id=env_id, entry_point=_ENTRY, kwargs=kw,
+                 vector_entry_point="lg_env.envs.vector:FreePistonStartVectorEnv")
 
 
 _register()

@@ -1,0 +1,333 @@
+"""FreePistonStart, natively batched: N plants stepped in one compiled call.
+
+    envs = gym.make_vec("FreePistonStart-v0", num_envs=256)      # uses this class
+    obs, info = envs.reset(seed=0)                               # sub-env i seeded with 0 + i
+    obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
+
+Each sub-environment is row i of the packed arrays ``S`` (N x N_STATE), ``P`` (N x N_PARAMS) and
+``T`` (N x N_TASK), stepped by the single environment's compiled ``task_step``; so sub-env i
+follows exactly the trajectory of ``gym.make(id)`` reset with the same seed and fed the same
+actions (tests/test_vector.py checks this against ``SyncVectorEnv``). Resets (rare: once per
+episode) run the single environment's own ``reset`` on a template instance with sub-env i's
+random generator, so the start-state distribution and the domain randomisation cannot drift.
+
+Autoreset follows Gymnasium 1.x (``metadata["autoreset_mode"]``): ``NEXT_STEP`` (Gymnasium's
+default; the step after an episode end resets that sub-env and returns its first observation with
+reward 0), ``SAME_STEP`` (reset at once; the last observation and info are in
+``info["final_obs"]`` / ``info["final_info"]``; used by the stable-baselines3 adapter, which needs
+them in the same step) or ``DISABLED`` (``reset(options={"reset_mask": mask})``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numba import njit
+
+from lg_env.envs import task as K
+from lg_env.envs.freepiston_start import FreePistonStartEnv
+from lg_env.plant import layout as L
+
+# Info columns written by the compiled write_info, in this order (all float64).
+(I_TIME, I_X, I_V, I_I, I_PEAK_I, I_P1, I_P2, I_PEAK_P, I_TP_LAST, I_TP_COUNT, I_EBUS,
+ I_COST) = range(12)
+N_INFO = 12
+# outcome code -> info["failure"] (None when the step did not fail)
+_FAILURES = np.array([K.FAILURE_NAMES.get(code) for code in range(K.TRUNCATED + 1)], dtype=object)
+_TERMINAL = np.array([code in (K.SUCCESS, *K.FAILURE_NAMES) for code in range(K.TRUNCATED + 1)])
+# Attributes that differ between sub-environments (get_attr returns the row's value).
+_PER_ENV = ("S", "P", "T", "config", "np_random", "np_random_seed")
+
+
+@njit(cache=False)
+def step_rows(S, P, T, actions, active, n_substeps, obs, outcome, r_task, r_shaping):
+    """task_step for every active row: the single environment's step, N times, in one call."""
+    for e in range(S.shape[0]):
+        if active[e]:
+            outcome[e], r_task[e], r_shaping[e] = task_step(S[e], P[e], T[e], actions[e],
+                                                            n_substeps, obs[e])
+
+
+task_step = K.task_step   # a module global, so that numba compiles it into step_rows
+
+
+@njit(cache=False)
+def write_info(S, P, outcome, M):
+    """The single environment's numeric info values, one row per sub-env (columns I_*)."""
+    for e in range(S.shape[0]):
+        s = S[e]
+        M[e, I_TIME] = s[L.S_T]
+        M[e, I_X] = s[L.S_X] * 1e3
+        M[e, I_V] = s[L.S_V]
+        M[e, I_I] = s[L.S_I]
+        M[e, I_PEAK_I] = s[L.S_PEAK_I]
+        M[e, I_P1] = s[L.S_P1] * 1e-5
+        M[e, I_P2] = s[L.S_P2] * 1e-5
+        M[e, I_PEAK_P] = max(s[L.S_PEAK_P1], s[L.S_PEAK_P2]) * 1e-5
+        M[e, I_TP_LAST] = s[L.S_TP_LAST] * 1e3 if s[L.S_TP_COUNT] > 0 else 0.0
+        M[e, I_TP_COUNT] = s[L.S_TP_COUNT]
+        M[e, I_EBUS] = s[L.S_EBUS]
+        i_limit = P[e, L.P_IMAX] * (1.0 + 1e-9)
+        M[e, I_COST] = ((1.0 if s[L.S_PEAK_I] > i_limit else 0.0)
+                        + (1.0 if outcome[e] == K.OVER_COMPRESSION else 0.0))
+
+
+class FreePistonStartVectorEnv(VectorEnv):
+    """``num_envs`` FreePistonStart environments stepped together (see the module docstring).
+
+    Takes every keyword argument of :class:`FreePistonStartEnv` (validated by it, with the same
+    errors) plus ``autoreset_mode``. Info values are arrays over the sub-envs with ``"_key"``
+    masks (Gymnasium's vector convention); ``info["pressure_bar"]`` is an (N, 2) float array
+    where the single env gives a (p1, p2) tuple. Masks are shared and read-only.
+    """
+
+    def __init__(self, num_envs: int = 1, *,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 max_episode_steps: int | None = None, **env_kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
+                             f"got {autoreset_mode!r}") from None
+        if max_episode_steps is not None:
+            raise ValueError("max_episode_steps is not used by FreePistonStart: episodes are "
+                             "truncated by the task itself; pass time_limit_s (seconds) instead")
+        self.render_mode = env_kwargs.pop("render_mode", None)
+        if self.render_mode == "human":
+            raise ValueError("render_mode='human' is not supported by the batched environment; "
+                             "use render_mode='rgb_array' or gym.make(...) for a window")
+        # The template validates the arguments and provides spaces, settings and reset().
+        self._template = FreePistonStartEnv(render_mode=self.render_mode, **env_kwargs)
+        tpl, n = self._template, int(num_envs)
+        self.num_envs = n
+        self.metadata = {**FreePistonStartEnv.metadata, "render_modes": ["rgb_array"],
+                         "autoreset_mode": self.autoreset_mode}
+        self.single_observation_space = tpl.observation_space
+        self.single_action_space = tpl.action_space
+        self.observation_space = batch_space(tpl.observation_space, n)
+        self.action_space = batch_space(tpl.action_space, n)
+        self._discrete = tpl.action_type == "discrete"
+        self.n_substeps = tpl.n_substeps
+
+        self.S = np.zeros((n, L.N_STATE))
+        self.P = np.tile(tpl.P, (n, 1))
+        self.T = np.tile(tpl.T, (n, 1))
+        self.S[:] = tpl.S
+        self.configs = [tpl.config] * n
+        self._obs = np.zeros((n, tpl.observation_space.shape[0]), dtype=np.float32)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeds: list[int | None] = [None] * n
+        self._outcome = np.zeros(n, dtype=np.int64)
+        self._r_task = np.zeros(n)
+        self._r_shaping = np.zeros(n)
+        self._all = np.ones(n, dtype=bool)
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._user_attrs: list[dict[str, Any]] = [{} for _ in range(n)]
+
+    # --- Gymnasium VectorEnv API -----------------------------------------------------------------
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None):
+        """Reset all sub-envs (or those in ``options["reset_mask"]``).
+
+        ``seed``: None (keep each sub-env's generator, or draw one on first use), an int (sub-env
+        i gets seed + i, as SyncVectorEnv) or a list of N ints/None. ``options["x0_mm"]``: a
+        start position for all, or a sequence of N (None = drawn), as the single env's option.
+        """
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be None, an int or a list of num_envs={n} seeds, "
+                                 f"got a list of length {len(seeds)}")
+        options = dict(options or {})
+        mask = self._reset_mask(options.pop("reset_mask", None))
+        x0 = options.pop("x0_mm", None)
+        if x0 is not None and np.ndim(x0) == 0:
+            x0 = [x0] * n
+        if x0 is not None and len(x0) != n:
+            raise ValueError(f"options['x0_mm'] must be a number or a sequence of num_envs={n} "
+                             f"values, got length {len(x0)}")
+        for i in np.flatnonzero(mask):
+            row_options = dict(options)
+            if x0 is not None and x0[i] is not None:
+                row_options["x0_mm"] = x0[i]
+            self._reset_row(int(i), seeds[i], row_options or None)
+        self._autoreset[mask] = False
+        self._outcome[mask] = K.RUNNING
+        self._r_task[mask] = 0.0
+        self._r_shaping[mask] = 0.0
+        return self._obs.copy(), self._infos(mask)
+
+    def step(self, actions):
+        commands = self._commands(actions)
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+            raise RuntimeError(f"sub-envs {np.flatnonzero(self._autoreset).tolist()} ended; with "
+                               "autoreset_mode=DISABLED reset them with "
+                               "reset(options={'reset_mask': mask}) before stepping")
+        resetting = self._autoreset if mode == AutoresetMode.NEXT_STEP else None
+        active = ~resetting if resetting is not None else self._all
+        step_rows(self.S, self.P, self.T, commands, active, self.n_substeps, self._obs,
+                  self._outcome, self._r_task, self._r_shaping)
+        if resetting is not None and resetting.any():
+            for i in np.flatnonzero(resetting):
+                self._reset_row(int(i), None, None)
+            self._outcome[resetting] = K.RUNNING
+            self._r_task[resetting] = 0.0
+            self._r_shaping[resetting] = 0.0
+        terminated = _TERMINAL[self._outcome]
+        truncated = self._outcome == K.TRUNCATED
+        rewards = self._r_task + self._r_shaping
+        infos = self._infos(self._all)
+        ended = terminated | truncated
+        if mode == AutoresetMode.SAME_STEP and ended.any():
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(ended):
+                final_obs[i] = self._obs[i].copy()
+                self._reset_row(int(i), None, None)
+            self._outcome[ended] = K.RUNNING
+            self._r_task[ended] = 0.0
+            self._r_shaping[ended] = 0.0
+            final_info = {k: v for k, v in infos.items() if not k.startswith("_")}
+            mask = ended.copy()
+            mask.flags.writeable = False
+            final_info.update({"_" + k: mask for k in list(final_info)})
+            infos = self._infos(self._all)
+            infos.update(final_obs=final_obs, _final_obs=mask, final_info=final_info,
+                         _final_info=mask)
+        self._autoreset = ended
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            return None
+        from lg_env.envs.rendering import draw_frame
+        window = self._template._window
+        return tuple(draw_frame(self.S[i], self.P[i], window) for i in range(self.num_envs))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._template.close()
+
+    # --- attributes per sub-env (used by the stable-baselines3 adapter) --------------------------
+    @property
+    def np_random(self) -> tuple[np.random.Generator | None, ...]:
+        """Each sub-env's generator (None before its first reset), as SyncVectorEnv."""
+        return tuple(self._rngs)
+
+    @property
+    def np_random_seed(self) -> tuple[int | None, ...]:
+        return tuple(self._seeds)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """Per-sub-env values of an attribute (row values for S, P, T, config, np_random)."""
+        rows = range(self.num_envs)
+        if name in _PER_ENV:
+            if name in ("S", "P", "T"):
+                return tuple(getattr(self, name)[i] for i in rows)
+            source = {"config": self.configs, "np_random": self._rngs,
+                      "np_random_seed": self._seeds}[name]
+            return tuple(source)
+        if all(name in self._user_attrs[i] for i in rows):
+            return tuple(self._user_attrs[i][name] for i in rows)
+        if hasattr(self._template, name):
+            return (getattr(self._template, name),) * self.num_envs
+        raise AttributeError(f"FreePistonStart has no attribute {name!r}")
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Set a user attribute per sub-env (a list of N values, or one for all).
+
+        The environment's own settings cannot be changed in place (they are packed into the
+        compiled arrays at construction): make a new environment with the keyword instead.
+        """
+        if name in _PER_ENV or hasattr(self._template, name) or hasattr(self, name):
+            raise AttributeError(f"cannot set FreePistonStart attribute {name!r} on a running "
+                                 "batched env; create the environment with that keyword instead")
+        if not isinstance(values, (list, tuple)):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"set_attr needs one value or num_envs={self.num_envs} values")
+        for attrs, value in zip(self._user_attrs, values):
+            attrs[name] = value
+
+    # --- internals ---------------------------------------------------------------------------------
+    def _reset_row(self, i: int, seed: int | None, options: dict | None) -> None:
+        """Run the single env's reset with sub-env i's generator; copy the result into row i."""
+        tpl, previous = self._template, self._rngs[i]
+        if seed is None:
+            tpl.np_random = previous   # None: drawn from OS entropy on first use, as gym.Env
+        obs, _ = tpl.reset(seed=seed, options=options)
+        self._rngs[i] = tpl.np_random
+        if seed is not None or previous is None:
+            self._seeds[i] = tpl.np_random_seed
+        self.S[i], self.P[i], self.T[i] = tpl.S, tpl.P, tpl.T
+        self.configs[i] = tpl.config
+        self._obs[i] = obs
+
+    def _reset_mask(self, mask: Any) -> np.ndarray:
+        if mask is None:
+            return self._all
+        if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_
+                and mask.shape == (self.num_envs,)):
+            raise ValueError(f"options['reset_mask'] must be a bool numpy array of shape "
+                             f"({self.num_envs},), got {mask!r}")
+        if not mask.any():
+            raise ValueError("options['reset_mask'] must select at least one sub-env")
+        return mask
+
+    def _commands(self, actions: Any) -> np.ndarray:
+        """Batched actions -> clipped command fractions in [-1, 1] (float64, one per sub-env)."""
+        n = self.num_envs
+        try:
+            arr = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be a numeric array of shape {self.action_space.shape}, "
+                             f"got {actions!r}") from None
+        if arr.shape != (n,) and arr.shape != (n, 1):
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {arr.shape}")
+        arr = arr.reshape(n)
+        bad = ~np.isfinite(arr)
+        if self._discrete:
+            bad |= ~np.isin(arr, (0.0, 1.0, 2.0))
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise ValueError(f"discrete action of sub-env {i} must be 0, 1 or 2, got {arr[i]}")
+            return arr - 1.0
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"action of sub-env {i} must be finite, got {arr[i]}")
+        return np.clip(arr, -1.0, 1.0)
+
+    def _infos(self, mask: np.ndarray) -> dict[str, Any]:
+        """The single env's info keys as arrays, each with a '_key' mask (read-only, shared)."""
+        M = np.empty((self.num_envs, N_INFO))
+        write_info(self.S, self.P, self._outcome, M)
+        mask = mask.copy()
+        mask.flags.writeable = False
+        info = {
+            "is_success": self._outcome == K.SUCCESS,
+            "failure": _FAILURES[self._outcome],
+            "sim_time_s": M[:, I_TIME],
+            "position_mm": M[:, I_X],
+            "velocity_m_s": M[:, I_V],
+            "current_a": M[:, I_I],
+            "peak_current_a": M[:, I_PEAK_I],
+            "pressure_bar": M[:, I_P1:I_P2 + 1],
+            "peak_pressure_bar": M[:, I_PEAK_P],
+            "last_turning_point_mm": M[:, I_TP_LAST],
+            "turning_points": M[:, I_TP_COUNT].astype(np.int64),
+            "bus_energy_j": M[:, I_EBUS],
+            "cost": M[:, I_COST],
+            "reward_task": self._r_task.copy(),
+            "reward_shaping": self._r_shaping.copy(),
+        }
+        info.update({"_" + k: mask for k in list(info)})
+        return info
