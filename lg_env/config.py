@@ -195,3 +195,13 @@ def load_plant_config(path: str | Path | None = None,
         raise ValueError(f"{path}: not valid YAML ({exc})") from None
     base = _parse_table(raw, str(path))
     return _build(base, dict(overrides or {}), str(path))
+
+
+def markdown_table(config: PlantConfig) -> str:
+    """The parameter table as markdown (README's table is made by ``python -m lg_env.config``)."""
+    rows = ["| parameter | value | unit | valid range | estimate | source |",
+            "|---|---|---|---|---|---|"]
+    for p in config.parameters.values():
+        rows.append(f"| {p.name} | {p.value:g} | {p.unit} | {p.low:g} - {p.high:g} | "
+                    f"{'yes' if p.estimate else 'no'} | {p.source} |")
+    return "\n".join(rows)
