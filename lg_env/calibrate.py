@@ -141,8 +141,19 @@ class ResonanceRun:
         return float(freq[j - 1] + w * (freq[j] - freq[j - 1]))
 
     @property
+    def reach_amplitude_mm(self) -> float:
+        """|x| of the first turning point at full amplitude (nan if none)."""
+        j = self._first_full()
+        return float(abs(self.tp_x_mm[j])) if j is not None else math.nan
+
+    @property
     def max_amplitude_mm(self) -> float:
         return float(np.max(np.abs(self.x_mm))) if self.x_mm.size else 0.0
+
+    @property
+    def final_amplitude_mm(self) -> float:
+        """|x| of the last turning point (the amplitude at the end of the run)."""
+        return float(abs(self.tp_x_mm[-1])) if self.tp_x_mm.size else 0.0
 
 
 def constant_force_run(cfg: PlantConfig, force_n: float, duration_s: float = 1.5,
