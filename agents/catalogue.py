@@ -1,0 +1,80 @@
+"""The named starters that ``evaluate.py`` compares, and how each is built.
+
+Hand-designed starters get the nominal plant configuration and the drive's settings (commutation,
+control period) of the scenario: what the engineer who commissions the drive knows. The learned
+starter gets nothing but its policy file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from agents.bang_bang import BangBangStarter
+from agents.base import Starter
+from agents.energy_shaping import EnergyShapingStarter
+from agents.ppo import DEFAULT_POLICY, PPOStarter
+from lg_env.config import PlantConfig
+
+
+@dataclass(frozen=True)
+class DriveSettings:
+    """What the engineer configures on the drive (and so may tell the starter)."""
+
+    commutation: str = "six_step"
+    control_period_s: float = 1e-3
+    window_mm: tuple[float, float] = (34.0, 35.5)
+
+
+Factory = Callable[[PlantConfig, DriveSettings], Starter]
+
+
+def _bang_bang(stop_rule: str, force_n: float | None = None) -> Factory:
+    """A bang-bang starter at force_n newtons, or at the full current limit if None."""
+    def make(config: PlantConfig, drive: DriveSettings) -> Starter:
+        current = None if force_n is not None else config.si["current_limit"]
+        return BangBangStarter(config, force_n=force_n, current_a=current,
+                               stop_rule=stop_rule, window_mm=drive.window_mm)
+    return make
+
+
+def _energy_shaping(config: PlantConfig, drive: DriveSettings) -> Starter:
+    return EnergyShapingStarter(config, commutation=drive.commutation,
+                                control_period_s=drive.control_period_s,
+                                window_mm=drive.window_mm)
+
+
+# name -> (one-line description, factory). Forces are converted with the force constant
+# (F / 24.2 N/A), so "280 N" is 11.6 A of set point.
+HAND_DESIGNED: dict[str, tuple[str, Factory]] = {
+    "bang_bang_280n": ("paper Fig. 13: 280 N along the motion, every stroke", _bang_bang("none", 280.0)),
+    "bang_bang_300n": ("paper Fig. 13: 300 N along the motion, every stroke", _bang_bang("none", 300.0)),
+    "bang_bang_350n": ("paper Fig. 13: 350 N along the motion, every stroke", _bang_bang("none", 350.0)),
+    "bang_bang_400n": ("paper Fig. 13: 400 N along the motion, every stroke", _bang_bang("none", 400.0)),
+    "bang_bang_400n_halve": ("400 N, halved once a turning point reached the window",
+                             _bang_bang("halve", 400.0)),
+    "bang_bang_34a_halve": ("full 34 A, halved once a turning point reached the window",
+                            _bang_bang("halve")),
+    "bang_bang_34a_coast": ("full 34 A, 0 A once a turning point reached the window",
+                            _bang_bang("coast")),
+    "energy_shaping": ("energy balance per stroke: pump, then meter onto the window", _energy_shaping),
+}
+LEARNED = {"ppo": ("the shipped PPO policy, agents/policies/ppo_default.zip", DEFAULT_POLICY)}
+ALL_NAMES: tuple[str, ...] = (*HAND_DESIGNED, *LEARNED)
+
+
+def make_starter(name: str, config: PlantConfig, drive: DriveSettings) -> Starter:
+    """Build a named starter; ValueError lists the valid names for an unknown one."""
+    if name in HAND_DESIGNED:
+        starter = HAND_DESIGNED[name][1](config, drive)
+        starter.name = name
+        return starter
+    if name in LEARNED:
+        return PPOStarter(LEARNED[name][1], name=name)
+    raise ValueError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
+
+
+def make_model_starter(path: str | Path) -> Starter:
+    """A PPO policy from a user's file (``--model``)."""
+    return PPOStarter(path, name=f"model:{Path(path).stem}")

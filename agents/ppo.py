@@ -1,0 +1,95 @@
+"""A learned starter: a stable-baselines3 PPO policy behind the common starter interface.
+
+    starter = PPOStarter("agents/policies/ppo_default.zip")
+
+loads the policy zip written by ``train.py`` and, if a file ``<stem>_vecnormalize.pkl`` lies
+next to it, the VecNormalize statistics it was trained with (observations are normalised with
+them, frozen). It acts deterministically (the mean of the Gaussian policy, clipped to [-1, 1]).
+A policy trained on the discrete action space (-I_max, 0, +I_max) is mapped onto the same
+fractions of the continuous one. A missing, corrupt or mismatched file raises
+:class:`PolicyLoadError` saying which file and what to do.
+
+Uses: the observation only (whatever the policy was trained on). Never the info dict.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_POLICY = Path(__file__).resolve().parent / "policies" / "ppo_default.zip"
+
+
+class PolicyLoadError(ValueError):
+    """A policy file that cannot be used (missing, corrupt, or for another task)."""
+
+
+def vecnormalize_path(policy_path: Path) -> Path:
+    """Where train.py puts the VecNormalize statistics of a policy: ``<stem>_vecnormalize.pkl``."""
+    return policy_path.with_name(policy_path.stem + "_vecnormalize.pkl")
+
+
+class PPOStarter:
+    """A trained PPO policy acting deterministically."""
+
+    def __init__(self, path: str | Path = DEFAULT_POLICY, name: str | None = None,
+                 observation_size: int = 6) -> None:
+        self.path = Path(path)
+        self.name = name or f"ppo:{self.path.stem}"
+        if not self.path.is_file():
+            raise PolicyLoadError(f"PPO policy file not found: {self.path} (train one with "
+                                  "`python train.py` and pass its .zip)")
+        try:
+            from stable_baselines3 import PPO
+        except ImportError:
+            raise PolicyLoadError("loading a PPO policy needs stable-baselines3: "
+                                  "pip install -e .[train]") from None
+        try:
+            self.model = PPO.load(self.path, device="cpu")
+        except Exception as err:  # sb3 raises many kinds (zipfile, pickle, KeyError, ...)
+            raise PolicyLoadError(f"cannot load PPO policy {self.path}: not a stable-baselines3 "
+                                  f"PPO zip ({type(err).__name__}: {err})") from None
+        obs_space, act_space = self.model.observation_space, self.model.action_space
+        if obs_space.shape != (observation_size,):
+            raise PolicyLoadError(
+                f"PPO policy {self.path} expects observations of shape {obs_space.shape}, the "
+                f"environment gives ({observation_size},): was it trained on another observation?")
+        self.discrete = hasattr(act_space, "n")
+        if self.discrete and act_space.n != 3:
+            raise PolicyLoadError(f"PPO policy {self.path} has {act_space.n} discrete actions; "
+                                  "FreePistonStart's discrete space has 3")
+        if not self.discrete and act_space.shape != (1,):
+            raise PolicyLoadError(f"PPO policy {self.path} has actions of shape "
+                                  f"{act_space.shape}; FreePistonStart's are (1,)")
+        self.normalizer = self._load_normalizer(vecnormalize_path(self.path))
+
+    @staticmethod
+    def _load_normalizer(path: Path):
+        if not path.is_file():
+            return None
+        try:
+            with path.open("rb") as f:
+                vn = pickle.load(f)
+        except Exception as err:
+            raise PolicyLoadError(f"cannot read VecNormalize statistics {path} "
+                                  f"({type(err).__name__}: {err}); delete it if the policy was "
+                                  "trained without normalisation") from None
+        if not hasattr(vn, "normalize_obs"):
+            raise PolicyLoadError(f"{path} does not hold stable-baselines3 VecNormalize statistics")
+        vn.training = False          # frozen statistics at evaluation
+        return vn
+
+    def reset(self) -> None:
+        """The policy is memoryless (an MLP on the Markov observation): nothing to reset."""
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        o = np.asarray(obs, dtype=np.float32)
+        if self.normalizer is not None:
+            o = self.normalizer.normalize_obs(o).astype(np.float32)
+        action, _ = self.model.predict(o, deterministic=True)
+        if self.discrete:
+            return np.array([float(int(action) - 1)], dtype=np.float32)
+        return np.clip(np.asarray(action, dtype=np.float32).reshape(1), -1.0, 1.0)

@@ -1,0 +1,146 @@
+"""An engineer's energy balance of one stroke: where will the translator turn?
+
+The energy-shaping starter's internal model, written from the plant's data sheet (its
+``PlantConfig``), independent of the simulator's code. Leak-free gas springs, mean force constant,
+Coulomb friction, cogging. Between the present position x0 and a position x ahead (same stroke,
+no turning point in between), the kinetic energy left is
+
+    K(x) = 1/2 M v0^2 + u k_m |x - x0| - F_c |x - x0| - [U_cog(x) - U_cog(x0)]
+           - [U_1(x) - U_1(x0)] - [U_2(x) - U_2(x0)]
+
+with u the (constant) motor current pushing along the motion, k_m the force constant averaged
+over a commutation sector, and U_j the energy stored in cylinder j's gas spring (paper eq. 1,
+p V^k = const, with ambient pressure on the piston's back):
+
+    U_j = p V / (k - 1) + p_a V,   p = p_a (m / (rho_a V))^k,   so dU_j/dx = -(force of gas j).
+
+The trapped mass m is read from the measured pressure (m = rho_a (p / p_a)^(1/k) V); a cylinder
+whose port is still open will trap ambient gas at its port, and a cylinder whose port opens
+during the travel stops doing work there (its remaining energy is lost in blow-down). The next
+turning point is where K reaches zero. K is linear in u, so the current that puts the turning
+point at a chosen x* is u = -K_0(x*) / (k_m |x* - x0|), K_0 being K at u = 0.
+
+What this model leaves out (blow-by during the rest of the stroke, force ripple, the current
+loop's lag, parameter spread) the starter corrects by feedback: it re-plans every control period.
+"""
+
+from __future__ import annotations
+
+import math
+
+from lg_env.config import PlantConfig
+
+# Mean of cos(u) over a 60-degree commutation sector, u in [-30, 30] deg: sin(30 deg) / (pi / 6).
+_SECTOR_MEAN = 0.5 / (math.pi / 6.0)
+# Square-wave (180-degree) commutation gives 1.5 / sqrt(3) of six-step's force per ampere.
+_COMMUTATION_GAIN = {"six_step": 1.0, "square_wave": 1.5 / math.sqrt(3.0)}
+
+
+class StrokeModel:
+    """Energy balance of the translator between two turning points (SI units throughout)."""
+
+    def __init__(self, config: PlantConfig, commutation: str = "six_step") -> None:
+        if commutation not in _COMMUTATION_GAIN:
+            raise ValueError(f"commutation must be one of {sorted(_COMMUTATION_GAIN)}, "
+                             f"got {commutation!r}")
+        si = config.si
+        self.mass = si["translator_mass"]
+        self.area = math.pi / 4.0 * si["bore"] ** 2
+        self.x_tdc = si["tdc_amplitude"]
+        self.clearance = si["clearance_length"]
+        self.x_head = si["tdc_amplitude"] + si["head_gap"]
+        # Cylinder 1 (+x side) is closed for x > x_port, cylinder 2 for x < -x_port.
+        self.x_port = si["exhaust_port_from_bdc"] - si["tdc_amplitude"]
+        self.k = si["polytropic_index"]
+        self.p_a = si["ambient_pressure"]
+        self.rho_a = si["ambient_pressure"] / (si["gas_constant"] * si["ambient_temperature"])
+        self.friction = si["coulomb_friction"]
+        self.cog_peak = si["cogging_peak"]
+        self.cog_period = si["cogging_period"]
+        self.force_constant = si["force_constant"] * _SECTOR_MEAN * _COMMUTATION_GAIN[commutation]
+
+    # --- the pieces of the energy ----------------------------------------------------------
+    def volume(self, x: float, side: int) -> float:
+        """Gas volume of cylinder 1 (side=+1) or 2 (side=-1) at position x, m^3."""
+        return self.area * (self.x_tdc + self.clearance - side * x)
+
+    def is_closed(self, x: float, side: int) -> bool:
+        return side * x > self.x_port
+
+    def trapped_mass(self, x: float, side: int, pressure_pa: float) -> float:
+        """Gas mass in a cylinder, kg: from its pressure if closed, else what it will trap."""
+        if self.is_closed(x, side):
+            return self.rho_a * (pressure_pa / self.p_a) ** (1.0 / self.k) * self.volume(x, side)
+        return self.rho_a * self.volume(side * self.x_port, side)
+
+    def gas_energy(self, m: float, x: float, side: int) -> float:
+        """U = p V / (k - 1) + p_a V of a closed cylinder holding m at position x, J."""
+        vol = self.volume(x, side)
+        p = self.p_a * (m / (self.rho_a * vol)) ** self.k
+        return p * vol / (self.k - 1.0) + self.p_a * vol
+
+    def cogging_energy(self, x: float) -> float:
+        lam = self.cog_period
+        return -self.cog_peak * lam / (2.0 * math.pi) * math.cos(2.0 * math.pi * x / lam)
+
+    def _gas_work_stored(self, m: float, x0: float, x: float, side: int, closed_now: bool) -> float:
+        """Energy taken up by one cylinder's gas between x0 and x (same stroke), J."""
+        xp = side * self.x_port          # the cylinder is closed beyond xp (in side's direction)
+        start, end = x0, x
+        if not closed_now:
+            if side * x <= self.x_port:  # stays open over the whole travel
+                return 0.0
+            start = xp                   # closes on ambient gas at its port on the way
+        elif side * x <= self.x_port:    # opens on the way: works only up to its port
+            end = xp
+        return self.gas_energy(m, end, side) - self.gas_energy(m, start, side)
+
+    # --- the balance -------------------------------------------------------------------------
+    def kinetic_energy_left(self, x0: float, v0: float, m1: float, m2: float, x: float,
+                            current_a: float = 0.0) -> float:
+        """K(x) for a stroke from (x0, v0) to x with current_a along the motion, J."""
+        travel = abs(x - x0)
+        k = 0.5 * self.mass * v0 * v0 + (current_a * self.force_constant - self.friction) * travel
+        k -= self.cogging_energy(x) - self.cogging_energy(x0)
+        k -= self._gas_work_stored(m1, x0, x, +1, self.is_closed(x0, +1))
+        k -= self._gas_work_stored(m2, x0, x, -1, self.is_closed(x0, -1))
+        return k
+
+    def current_to_turn_at(self, x0: float, v0: float, m1: float, m2: float,
+                           x_target: float) -> float:
+        """Constant current along the motion that makes K(x_target) = 0, A (unclipped)."""
+        travel = abs(x_target - x0)
+        k0 = self.kinetic_energy_left(x0, v0, m1, m2, x_target, 0.0)
+        return -k0 / (self.force_constant * max(travel, 1e-6))
+
+    def turning_point(self, x0: float, v0: float, m1: float, m2: float, direction: int,
+                      current_a: float = 0.0, resolution_m: float = 1e-5) -> float:
+        """Position where K reaches zero moving in ``direction`` (or the head if it never does), m."""
+        lo, hi = x0, direction * self.x_head
+        if self.kinetic_energy_left(x0, v0, m1, m2, hi, current_a) > 0.0:
+            return hi
+        # K may dip and recover in a cogging well at low energy: march, then bisect.
+        step = direction * 1e-3
+        x = x0
+        while direction * (x + step - hi) < 0.0:
+            if self.kinetic_energy_left(x0, v0, m1, m2, x + step, current_a) <= 0.0:
+                hi = x + step
+                break
+            x += step
+        lo = x
+        while abs(hi - lo) > resolution_m:
+            mid = 0.5 * (lo + hi)
+            if self.kinetic_energy_left(x0, v0, m1, m2, mid, current_a) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
+    def acceleration(self, x: float, v: float, m1: float, m2: float, current_a: float) -> float:
+        """Present acceleration (gas + cogging + motor at k_m + sliding friction), m/s^2."""
+        p1 = self.p_a * (m1 / (self.rho_a * self.volume(x, +1))) ** self.k if self.is_closed(x, +1) else self.p_a
+        p2 = self.p_a * (m2 / (self.rho_a * self.volume(x, -1))) ** self.k if self.is_closed(x, -1) else self.p_a
+        f = self.area * (p2 - p1) + current_a * self.force_constant
+        f -= self.cog_peak * math.sin(2.0 * math.pi * x / self.cog_period)
+        f -= math.copysign(self.friction, v) if v != 0.0 else 0.0
+        return f / self.mass
