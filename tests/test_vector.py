@@ -220,3 +220,93 @@ def test_render_and_per_env_attributes():
     assert vec.get_attr("stage") == (1, 2)
     with pytest.raises(AttributeError, match="create the environment"):
         vec.set_attr("drive", "force")
+
+
+# --- the stable-baselines3 adapter --------------------------------------------------------------
+def _dummy_vec_env(env_id: str, n: int, **kwargs):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+    return DummyVecEnv([lambda: gym.make(env_id, **kwargs) for _ in range(n)])
+
+
+@pytest.mark.parametrize("variant", ["randomized", "discrete"])
+def test_sb3_adapter_matches_dummy_vec_env(variant):
+    from lg_env.envs.sb3_vec import make_sb3_vec_env
+    env_id, kwargs = VARIANTS[variant]
+    ours = make_sb3_vec_env(env_id, N_ENVS, seed=3, monitor=False, **kwargs)
+    ref = _dummy_vec_env(env_id, N_ENVS, **kwargs)
+    ref.seed(3)
+    o1, o2 = ours.reset(), ref.reset()
+    np.testing.assert_array_equal(o1, o2)
+    assert ours.reset_infos == ref.reset_infos
+    rng = np.random.default_rng(0)
+    velocity = np.zeros(N_ENVS)
+    ends = time_limits = 0
+    for t in range(N_STEPS):
+        actions = policy(rng, velocity, variant == "discrete")
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = ours.step(actions), ref.step(actions)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1.dtype == r2.dtype == np.float32 and d1.dtype == d2.dtype == bool
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for a, b in zip(i1, i2):
+            assert set(a) == set(b)
+            for key in b:
+                if key == "terminal_observation":
+                    np.testing.assert_array_equal(a[key], b[key])
+                else:
+                    assert a[key] == b[key], (t, key)
+        assert ours.reset_infos == ref.reset_infos
+        velocity = np.array([info["velocity_m_s"] for info in i2])
+        ends += int(d2.sum())
+        time_limits += sum(info["TimeLimit.truncated"] for info in i2)
+    assert ends > time_limits > 0, "the run should cross both terminations and truncations"
+
+
+def test_sb3_adapter_attributes_and_seeding():
+    from lg_env.envs.sb3_vec import make_sb3_vec_env
+    env = make_sb3_vec_env("FreePistonStartRandomized-v0", 3, seed=5, monitor=False)
+    assert env.seed(5) == [5, 6, 7]
+    env.reset()
+    assert env.get_attr("np_random_seed") == [5, 6, 7]
+    assert env.get_attr("drive", indices=[0, 2]) == ["current", "current"]
+    masses = [c.values["translator_mass"] for c in env.get_attr("config")]
+    assert len(set(masses)) == 3
+    env.set_attr("stage", 2, indices=1)
+    assert env.get_attr("stage", indices=1) == [2]
+    assert env.env_method("get_wrapper_attr", "action_type") == ["continuous"] * 3
+    assert env.env_is_wrapped(gym.Wrapper) == [False] * 3
+    with pytest.raises(AttributeError):
+        env.env_method("step", 0)
+    env.set_options({"x0_mm": 3.0})
+    obs = env.reset()
+    np.testing.assert_allclose(obs[:, 0] * 34.5, 3.0, rtol=1e-6)
+    with pytest.raises(ValueError, match="not a FreePistonStart"):
+        make_sb3_vec_env("CartPole-v1", 2)
+
+
+def test_ppo_on_the_adapter_equals_ppo_on_dummy_vec_env():
+    """PPO + VecNormalize, a few thousand steps: same seed -> the very same learned weights."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from lg_env.envs.sb3_vec import make_sb3_vec_env
+
+    def train(venv):
+        venv = VecNormalize(venv, gamma=0.99)
+        model = PPO("MlpPolicy", venv, n_steps=128, batch_size=128, n_epochs=2, seed=1,
+                    policy_kwargs={"net_arch": [16, 16]}, device="cpu")
+        model.learn(2048)
+        return model, venv
+
+    torch.set_num_threads(1)
+    kwargs = {"time_limit_s": 0.1}
+    m1, v1 = train(make_sb3_vec_env("FreePistonStart-v0", 4, seed=1, **kwargs))
+    from stable_baselines3.common.vec_env import VecMonitor
+    m2, v2 = train(VecMonitor(_dummy_vec_env("FreePistonStart-v0", 4, **kwargs)))
+    assert m1.num_timesteps == m2.num_timesteps == 2048
+    for (name, a), b in zip(m1.policy.state_dict().items(), m2.policy.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
+    np.testing.assert_array_equal(v1.obs_rms.mean, v2.obs_rms.mean)
+    assert len(m1.ep_info_buffer) == len(m2.ep_info_buffer) > 0
+    assert [e["r"] for e in m1.ep_info_buffer] == [e["r"] for e in m2.ep_info_buffer]

@@ -227,23 +227,26 @@ class FreePistonStartVectorEnv(VectorEnv):
     def np_random_seed(self) -> tuple[int | None, ...]:
         return tuple(self._seeds)
 
-    def get_attr(self, name: str) -> tuple[Any, ...]:
+    def get_attr(self, name: str, indices: Sequence[int] | None = None) -> tuple[Any, ...]:
         """Per-sub-env values of an attribute (row values for S, P, T, config, np_random)."""
-        rows = range(self.num_envs)
+        rows = range(self.num_envs) if indices is None else list(indices)
+        if name in ("S", "P", "T"):
+            return tuple(getattr(self, name)[i] for i in rows)
         if name in _PER_ENV:
-            if name in ("S", "P", "T"):
-                return tuple(getattr(self, name)[i] for i in rows)
             source = {"config": self.configs, "np_random": self._rngs,
                       "np_random_seed": self._seeds}[name]
-            return tuple(source)
-        if all(name in self._user_attrs[i] for i in rows):
+            return tuple(source[i] for i in rows)
+        if any(name in attrs for attrs in self._user_attrs):
+            missing = [i for i in rows if name not in self._user_attrs[i]]
+            if missing:
+                raise AttributeError(f"attribute {name!r} was not set on sub-envs {missing}")
             return tuple(self._user_attrs[i][name] for i in rows)
         if hasattr(self._template, name):
-            return (getattr(self._template, name),) * self.num_envs
+            return (getattr(self._template, name),) * len(rows)
         raise AttributeError(f"FreePistonStart has no attribute {name!r}")
 
-    def set_attr(self, name: str, values: Any) -> None:
-        """Set a user attribute per sub-env (a list of N values, or one for all).
+    def set_attr(self, name: str, values: Any, indices: Sequence[int] | None = None) -> None:
+        """Set a user attribute per sub-env (one value for all, or a list, one per index).
 
         The environment's own settings cannot be changed in place (they are packed into the
         compiled arrays at construction): make a new environment with the keyword instead.
@@ -251,12 +254,13 @@ class FreePistonStartVectorEnv(VectorEnv):
         if name in _PER_ENV or hasattr(self._template, name) or hasattr(self, name):
             raise AttributeError(f"cannot set FreePistonStart attribute {name!r} on a running "
                                  "batched env; create the environment with that keyword instead")
+        rows = range(self.num_envs) if indices is None else list(indices)
         if not isinstance(values, (list, tuple)):
-            values = [values] * self.num_envs
-        if len(values) != self.num_envs:
-            raise ValueError(f"set_attr needs one value or num_envs={self.num_envs} values")
-        for attrs, value in zip(self._user_attrs, values):
-            attrs[name] = value
+            values = [values] * len(rows)
+        if len(values) != len(rows):
+            raise ValueError(f"set_attr needs one value or one per sub-env ({len(rows)})")
+        for i, value in zip(rows, values):
+            self._user_attrs[i][name] = value
 
     # --- internals ---------------------------------------------------------------------------------
     def _reset_row(self, i: int, seed: int | None, options: dict | None) -> None:
