@@ -1,0 +1,151 @@
+"""The RK4 + event integrator: energy conservation, mirror symmetry, convergence, batch identity."""
+
+import numpy as np
+import pytest
+
+from lg_env.config import load_plant_config
+from lg_env.plant import layout as L
+from lg_env.plant.integrator import advance, advance_batch, mechanical_energy, reset_state
+from lg_env.plant.model import Plant, pack
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_plant_config()
+
+
+def _lossless(cfg):
+    return cfg.replace(coulomb_friction=0.0, viscous_friction=0.0, leak_area=0.0)
+
+
+@pytest.mark.parametrize("x0_mm", [4.0, -3.0, 9.5])
+def test_energy_conserved_without_losses(cfg, x0_mm):
+    """No friction, no leak, no motor force, ports closed (|x| < 10.5 mm): E stays constant.
+
+    Tolerance: 1e-5 of the peak kinetic energy. RK4's energy error over the run scales as
+    (h omega)^4 with h omega ~ 0.05 here, i.e. ~1e-6 of the oscillation energy.
+    """
+    plant = Plant(_lossless(cfg), drive="force")
+    plant.reset(x0_mm)
+    e0 = plant.energy_j
+    ke_max, x_max, drift = 0.0, 0.0, 0.0
+    for _ in range(500):
+        plant.step(0.0, 1e-3)
+        ke_max = max(ke_max, 0.5 * plant.config.si["translator_mass"] * plant.velocity_m_s ** 2)
+        x_max = max(x_max, abs(plant.position_mm))
+        drift = max(drift, abs(plant.energy_j - e0))
+    assert x_max < 10.5                          # both cylinders closed throughout
+    assert plant.turning_points_mm[2] >= 10      # it really oscillates
+    assert ke_max > 0.01                         # J
+    assert drift < 1e-5 * ke_max
+
+
+def test_energy_test_detects_a_loss(cfg):
+    """The same check fails as soon as any loss is on (the invariant is not vacuous)."""
+    plant = Plant(_lossless(cfg).replace(coulomb_friction=1.0), drive="force")
+    plant.reset(4.0)
+    e0 = plant.energy_j
+    plant.step(0.0, 0.5)
+    assert e0 - plant.energy_j > 1e-3
+
+
+def _run_bang_bang(plant, amplitude, first, n_steps, dt=1e-3):
+    """Command amplitude * d with d = sgn(v), flipped when stopped after moving; d0 = first."""
+    d, moved = first, False
+    xs = []
+    for _ in range(n_steps):
+        v = plant.velocity_m_s
+        if v != 0.0:
+            d, moved = float(np.sign(v)), True
+        elif moved:
+            d = -d
+        plant.step(amplitude * d, dt)
+        xs.append((plant.position_mm, plant.velocity_m_s, *plant.pressures_bar))
+    return np.array(xs)
+
+
+@pytest.mark.parametrize("drive, amplitude, commutation", [
+    ("force", 350.0, "six_step"), ("current", 34.0, "six_step"), ("current", 20.0, "square_wave")])
+def test_mirror_symmetry(cfg, drive, amplitude, commutation):
+    """Mirrored start and commands give the mirrored trajectory (cylinders 1 and 2 swap)."""
+    a, b = (Plant(cfg, drive=drive, commutation=commutation) for _ in range(2))
+    a.reset(0.3)
+    b.reset(-0.3)
+    ra = _run_bang_bang(a, amplitude, +1.0, 400)
+    rb = _run_bang_bang(b, amplitude, -1.0, 400)
+    assert np.max(np.abs(ra[:, 0])) > 30.0       # the run reaches compression on both sides
+    assert np.max(np.abs(ra[:, 0] + rb[:, 0])) < 1e-9          # mm
+    assert np.max(np.abs(ra[:, 1] + rb[:, 1])) < 1e-9          # m/s
+    assert np.max(np.abs(ra[:, 2] - rb[:, 3])) < 1e-9          # bar: p1 <-> p2
+    assert np.max(np.abs(ra[:, 3] - rb[:, 2])) < 1e-9
+
+
+def _record(cfg, substep_us, duration_s=0.6):
+    """34 A bang-bang at 1 ms control steps; returns the commands and the trajectory."""
+    plant = Plant(cfg.replace(substep=substep_us), drive="current")
+    plant.reset(0.0)
+    d, moved, cmds, traj = 1.0, False, [], []
+    for _ in range(int(round(duration_s / 1e-3))):
+        v = plant.velocity_m_s
+        if v != 0.0:
+            d, moved = float(np.sign(v)), True
+        elif moved:
+            d = -d
+        cmds.append(34.0 * d)
+        plant.step(cmds[-1], 1e-3)
+        traj.append((plant.position_mm, *plant.pressures_bar))
+    return np.array(cmds), np.array(traj)
+
+
+def _replay(cfg, substep_us, cmds):
+    plant = Plant(cfg.replace(substep=substep_us), drive="current")
+    plant.reset(0.0)
+    traj = []
+    for c in cmds:
+        plant.step(c, 1e-3)
+        traj.append((plant.position_mm, *plant.pressures_bar))
+    assert not plant.head_strike
+    return np.array(traj)
+
+
+def test_convergence_in_the_substep(cfg):
+    """Halving the substep changes the trajectory by less than a stated tolerance.
+
+    The 200-us command sequence (34 A bang-bang, 0.6 s, to over-compression) is replayed
+    open-loop at 100 us and at a 25-us reference. Tolerances: 0.01 mm (under 1 % of the 1.5-mm
+    TDC window that decides success) and 0.05 bar (0.5 % of a ~10-bar compression peak).
+    """
+    cmds, t200 = _record(cfg, 200.0)
+    assert np.max(np.abs(t200[:, 0])) > 34.5
+    ref = _replay(cfg, 25.0, cmds)
+    t100 = _replay(cfg, 100.0, cmds)
+    err = {}
+    for name, t in (("200", t200), ("100", t100)):
+        err[name] = (np.max(np.abs(t[:, 0] - ref[:, 0])), np.max(np.abs(t[:, 1:] - ref[:, 1:])))
+        assert err[name][0] < 0.01, f"{name} us: position error {err[name][0]:.2e} mm"
+        assert err[name][1] < 0.05, f"{name} us: pressure error {err[name][1]:.2e} bar"
+    assert err["100"][0] < err["200"][0]           # and it converges
+    assert err["100"][1] < err["200"][1]
+
+
+def test_batch_equals_single(cfg):
+    """advance_batch runs the very same code as advance: identical numbers."""
+    P = np.stack([pack(cfg, "current"), pack(cfg.replace(translator_mass=5.0), "current")])
+    S = np.zeros((2, L.N_STATE))
+    for e in range(2):
+        reset_state(S[e], P[e], 0.0)
+    singles = S.copy()
+    cmds = np.array([34.0, -20.0])
+    for _ in range(50):
+        advance_batch(S, P, cmds, 5)
+        for e in range(2):
+            advance(singles[e], P[e], cmds[e], 5)
+    assert np.array_equal(S, singles, equal_nan=True)
+
+
+def test_deterministic(cfg):
+    a, b = Plant(cfg), Plant(cfg)
+    ra = _run_bang_bang(a, 34.0, 1.0, 200)
+    rb = _run_bang_bang(b, 34.0, 1.0, 200)
+    assert np.array_equal(ra, rb)
+    assert mechanical_energy(a.S, a.P) == mechanical_energy(b.S, b.P)
