@@ -4,7 +4,10 @@
 
 loads the policy zip written by ``train.py`` and, if a file ``<stem>_vecnormalize.pkl`` lies
 next to it, the VecNormalize statistics it was trained with (observations are normalised with
-them, frozen). It acts deterministically (the mean of the Gaussian policy, clipped to [-1, 1]).
+them, frozen). It acts deterministically (the mean of the Gaussian policy, clipped to [-1, 1]). For speed
+(stable-baselines3's ``predict`` costs ~0.6 ms per call, more than the plant) the actor MLP is
+copied into numpy when it is a plain Linear / Tanh / ReLU stack; the copy is checked against
+``predict`` on random observations at load, and ``predict`` is used if they differ.
 A policy trained on the discrete action space (-I_max, 0, +I_max) is mapped onto the same
 fractions of the continuous one. A missing, corrupt or mismatched file raises
 :class:`PolicyLoadError` saying which file and what to do.
@@ -65,6 +68,9 @@ class PPOStarter:
             raise PolicyLoadError(f"PPO policy {self.path} has actions of shape "
                                   f"{act_space.shape}; FreePistonStart's are (1,)")
         self.normalizer = self._load_normalizer(vecnormalize_path(self.path))
+        self.layers = _numpy_actor(self.model)
+        if self.layers is not None and not self._numpy_matches_predict():
+            self.layers = None
 
     @staticmethod
     def _load_normalizer(path: Path):
@@ -82,6 +88,18 @@ class PPOStarter:
         vn.training = False          # frozen statistics at evaluation
         return vn
 
+    def _numpy_matches_predict(self, n: int = 64) -> bool:
+        rng = np.random.default_rng(0)
+        for o in rng.uniform(-1.5, 1.5, (n, self.model.observation_space.shape[0])):
+            o = o.astype(np.float32)
+            mine = _forward(self.layers, o)
+            mine = np.argmax(mine) if self.discrete else np.clip(mine, -1.0, 1.0)
+            ref, _ = self.model.predict(o, deterministic=True)
+            if not np.allclose(np.asarray(ref, np.float64).reshape(-1),
+                               np.asarray(mine, np.float64).reshape(-1), atol=1e-4):
+                return False
+        return True
+
     def reset(self) -> None:
         """The policy is memoryless (an MLP on the Markov observation): nothing to reset."""
 
@@ -89,7 +107,44 @@ class PPOStarter:
         o = np.asarray(obs, dtype=np.float32)
         if self.normalizer is not None:
             o = self.normalizer.normalize_obs(o).astype(np.float32)
-        action, _ = self.model.predict(o, deterministic=True)
+        if self.layers is not None:
+            action = _forward(self.layers, o)
+            action = np.argmax(action) if self.discrete else action
+        else:
+            action, _ = self.model.predict(o, deterministic=True)
         if self.discrete:
             return np.array([float(int(action) - 1)], dtype=np.float32)
         return np.clip(np.asarray(action, dtype=np.float32).reshape(1), -1.0, 1.0)
+
+
+def _numpy_actor(model) -> list[tuple[np.ndarray, np.ndarray, str]] | None:
+    """(weight, bias, activation) of the deterministic actor, or None if not a plain MLP."""
+    import torch.nn as nn
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    policy = model.policy
+    if getattr(policy, "squash_output", False) or not isinstance(
+            policy.pi_features_extractor, FlattenExtractor):
+        return None
+    layers: list[tuple[np.ndarray, np.ndarray, str]] = []
+    for module in [*policy.mlp_extractor.policy_net, policy.action_net]:
+        if isinstance(module, nn.Linear):
+            layers.append((module.weight.detach().numpy().astype(np.float32),
+                           module.bias.detach().numpy().astype(np.float32), "linear"))
+        elif isinstance(module, (nn.Tanh, nn.ReLU)) and layers:
+            w, b, _ = layers[-1]
+            layers[-1] = (w, b, "tanh" if isinstance(module, nn.Tanh) else "relu")
+        else:
+            return None
+    return layers
+
+
+def _forward(layers, o: np.ndarray) -> np.ndarray:
+    h = o.reshape(-1)
+    for w, b, act in layers:
+        h = w @ h + b
+        if act == "tanh":
+            h = np.tanh(h)
+        elif act == "relu":
+            h = np.maximum(h, 0.0)
+    return h

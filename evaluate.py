@@ -1,0 +1,360 @@
+"""Compare starters on a fixed scenario suite: ``python evaluate.py``.
+
+Runs every starter (the paper's bang-bang variants, the energy-shaping starter, the shipped PPO
+policy, any ``--model PATH``) over the scenarios below, N episodes each, and prints one markdown
+table: success rate, time to start (median and interquartile range), turning points to start,
+bus energy to start, peak and RMS phase current, peak compression pressure, failures by reason.
+
+    python evaluate.py                                   # everything, default episodes and seed
+    python evaluate.py --agents energy_shaping bang_bang_350n --scenarios nominal --episodes 5
+    python evaluate.py --model runs/ppo_seed0/best_model.zip --json out/eval.json --plots out/
+
+Seeds: episode k of scenario s resets with seed SeedSequence([--seed, index of s, k]), the same
+for every agent, so agents are compared on the same plants and start positions (paired), and the
+same --seed gives the same table. ``--json`` writes the same numbers plus the per-episode rows,
+the configuration, the seeds and the package versions. Plots (``--plots``, default out/): the
+nominal-plant episode 0 of every agent as in the paper's Fig. 13 (displacement, with current and
+both cylinder pressures under it), and the distribution of the time to start.
+
+Definitions (per agent and scenario): time to start, strokes (turning points) and bus energy
+are over the successful episodes; peak current and peak pressure are the maxima over all
+episodes; RMS current is the median over episodes of each episode's RMS equivalent phase current.
+Bad arguments, an unknown agent or a missing / corrupt policy: one line on stderr, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import platform
+import sys
+import time
+from dataclasses import asdict, dataclass
+from importlib import metadata
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import lg_env  # noqa: F401  (registers the FreePistonStart environments)
+from agents.catalogue import ALL_NAMES, HAND_DESIGNED, LEARNED, DriveSettings, make_model_starter, make_starter
+from agents.ppo import PolicyLoadError
+from lg_env.envs import task as K
+from lg_env.envs.freepiston_start import DEFAULT_RANDOMIZATION
+from lg_env.plant import layout as L
+
+# name -> (Gymnasium id, what it tests). The order fixes each scenario's seed index.
+SCENARIOS: dict[str, tuple[str, str]] = {
+    "nominal": ("FreePistonStart-v0", "the paper's plant, 150 V bus, six-step commutation"),
+    "randomized": ("FreePistonStartRandomized-v0", "plant drawn per episode (mass, friction, "
+                   "blow-by, bus, cogging); starters keep the nominal data"),
+    "square_wave": ("FreePistonStartSquareWave-v0", "180-degree instead of six-step commutation"),
+    "bus_60v": ("FreePistonStart60V-v0", "the 60 V battery bus of the UTP rig"),
+}
+DEFAULT_EPISODES = 40
+FAILURES = ("over_compression", "head_strike", "overcurrent_trip", "timeout")
+
+
+class UsageError(Exception):
+    """Reported as one line on stderr, exit code 2."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse prints usage + message; we want one line
+        raise UsageError(message)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = OneLineParser(description=__doc__.split("\n\n")[0],
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agents", nargs="+", metavar="NAME",
+                   help=f"subset of starters (default: all); known: {', '.join(ALL_NAMES)}")
+    p.add_argument("--scenarios", nargs="+", metavar="NAME",
+                   help=f"subset of scenarios (default: all); known: {', '.join(SCENARIOS)}")
+    p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
+                   help=f"episodes per agent and scenario (default {DEFAULT_EPISODES})")
+    p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    p.add_argument("--model", action="append", default=[], metavar="PATH",
+                   help="also evaluate this PPO policy zip (repeatable)")
+    p.add_argument("--json", type=Path, metavar="FILE", help="write the results as JSON")
+    p.add_argument("--plots", type=Path, default=Path("out"), metavar="DIR",
+                   help="directory for the PNG plots (default out/)")
+    p.add_argument("--no-plots", action="store_true", help="skip the plots")
+    args = p.parse_args(argv)
+    if not 1 <= args.episodes <= 100_000:
+        raise UsageError(f"--episodes must be in [1, 100000], got {args.episodes}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    for name in args.scenarios or []:
+        if name not in SCENARIOS:
+            raise UsageError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
+    for name in args.agents or []:
+        if name not in ALL_NAMES:
+            raise UsageError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
+    return args
+
+
+def episode_seeds(base_seed: int, scenario: str, n: int) -> list[int]:
+    """Seed of episode k of a scenario: independent of the agent and of the other scenarios."""
+    index = list(SCENARIOS).index(scenario)
+    return [int(np.random.SeedSequence([base_seed, index, k]).generate_state(1)[0])
+            for k in range(n)]
+
+
+# --- one episode ---------------------------------------------------------------------------------
+@dataclass
+class Episode:
+    seed: int
+    outcome: str                 # "success" or a failure reason
+    time_s: float                # simulated time at the end
+    strokes: int                 # turning points so far
+    bus_energy_j: float
+    peak_current_a: float
+    rms_current_a: float
+    peak_pressure_bar: float
+
+
+def run_episode(env: gym.Env, agent, seed: int, trace: list | None = None) -> Episode:
+    obs, info = env.reset(seed=seed)
+    agent.reset()
+    peak_i = peak_p = 0.0
+    while True:
+        obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+        peak_i = max(peak_i, info["peak_current_a"])
+        peak_p = max(peak_p, info["peak_pressure_bar"])
+        if trace is not None:
+            trace.append((info["sim_time_s"], info["position_mm"], info["current_a"],
+                          *info["pressure_bar"]))
+        if terminated or truncated:
+            break
+    t = info["sim_time_s"]
+    # The plant integrates i^2 dt exactly (state slot S_I2); RMS over the episode.
+    rms = math.sqrt(float(env.unwrapped.S[L.S_I2]) / t) if t > 0 else 0.0
+    outcome = "success" if info["is_success"] else (info["failure"] or "timeout")
+    return Episode(seed, outcome, t, info["turning_points"], info["bus_energy_j"], peak_i, rms,
+                   peak_p)
+
+
+def summarise(agent: str, scenario: str, episodes: list[Episode]) -> dict:
+    ok = [e for e in episodes if e.outcome == "success"]
+    times = np.array([e.time_s for e in ok])
+
+    def median(values):
+        return float(np.median(values)) if len(values) else None
+
+    return {
+        "agent": agent, "scenario": scenario, "env_id": SCENARIOS[scenario][0],
+        "episodes": len(episodes), "successes": len(ok), "success_rate": len(ok) / len(episodes),
+        "time_to_start_s_median": median(times),
+        "time_to_start_s_iqr": ([float(np.percentile(times, 25)), float(np.percentile(times, 75))]
+                                if len(ok) else None),
+        "strokes_to_start_median": median([e.strokes for e in ok]),
+        "bus_energy_j_median": median([e.bus_energy_j for e in ok]),
+        "peak_current_a": max(e.peak_current_a for e in episodes),
+        "rms_current_a_median": median([e.rms_current_a for e in episodes]),
+        "peak_pressure_bar": max(e.peak_pressure_bar for e in episodes),
+        "failures": {f: sum(e.outcome == f for e in episodes) for f in FAILURES},
+        "per_episode": [asdict(e) for e in episodes],
+    }
+
+
+# --- output --------------------------------------------------------------------------------------
+def fmt(value, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def markdown_table(rows: list[dict]) -> str:
+    head = ("| agent | scenario | success | t start median [IQR] (s) | strokes | E bus (J) "
+            "| peak I (A) | RMS I (A) | peak p (bar) | failures |")
+    lines = [head, "|" + "---|" * head.count(" | ") + "---|"]
+    for r in rows:
+        iqr = r["time_to_start_s_iqr"]
+        t = ("-" if iqr is None else
+             f"{r['time_to_start_s_median']:.3f} [{iqr[0]:.3f}, {iqr[1]:.3f}]")
+        fails = ", ".join(f"{k} {v}" for k, v in r["failures"].items() if v) or "-"
+        lines.append(
+            f"| {r['agent']} | {r['scenario']} | {r['successes']}/{r['episodes']} | {t} "
+            f"| {fmt(r['strokes_to_start_median'], '.0f')} | {fmt(r['bus_energy_j_median'], '.0f')} "
+            f"| {r['peak_current_a']:.1f} | {fmt(r['rms_current_a_median'], '.1f')} "
+            f"| {r['peak_pressure_bar']:.1f} | {fails} |")
+    return "\n".join(lines)
+
+
+def package_versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for pkg in ("freepistonstart", "numpy", "numba", "gymnasium", "stable-baselines3", "torch",
+                "matplotlib"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def plot_traces(traces: dict[str, np.ndarray], window_mm, out_dir: Path) -> list[Path]:
+    """Fig. 13 analogue: per agent, displacement over time, current and pressures under it."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(traces)
+    fig, axes = plt.subplots(3, n, figsize=(3.2 * n + 1, 6.5), sharex="col", squeeze=False,
+                             gridspec_kw={"height_ratios": [2, 1, 1]})
+    for j, (agent, tr) in enumerate(traces.items()):
+        t, x, i, p1, p2 = tr.T
+        ax = axes[0, j]
+        ax.plot(t, x, lw=0.8)
+        for s in (1, -1):
+            ax.axhspan(s * window_mm[0], s * window_mm[1], color="tab:green", alpha=0.3, lw=0)
+        ax.set_title(agent, fontsize=9)
+        axes[1, j].plot(t, i, lw=0.8, color="tab:orange")
+        axes[2, j].plot(t, p1, lw=0.8, label="p1 (+x)")
+        axes[2, j].plot(t, p2, lw=0.8, label="p2 (-x)")
+        axes[2, j].set_xlabel("time (s)")
+    axes[0, 0].set_ylabel("displacement (mm)")
+    axes[1, 0].set_ylabel("current (A)")
+    axes[2, 0].set_ylabel("pressure (bar)")
+    axes[2, 0].legend(fontsize=7)
+    fig.suptitle("Nominal plant, episode 0 (green: TDC windows)", fontsize=10)
+    fig.tight_layout()
+    path = out_dir / "nominal_traces.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+def plot_time_to_start(rows: list[dict], out_dir: Path) -> Path:
+    """Box plot of the time to start per agent (successful episodes), one panel per scenario."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import ScalarFormatter
+
+    agents = list(dict.fromkeys(r["agent"] for r in rows))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(3.4 * len(scenarios) + 1.5,
+                                                         0.4 * len(agents) + 1.6),
+                             sharex=True, sharey=True, squeeze=False)
+    for j, sc in enumerate(scenarios):
+        ax = axes[0, j]
+        for k, agent in enumerate(agents):
+            r = next((r for r in rows if r["agent"] == agent and r["scenario"] == sc), None)
+            if r is None:
+                continue
+            t = [e["time_s"] for e in r["per_episode"] if e["outcome"] == "success"]
+            if t:
+                ax.boxplot([t], positions=[k], orientation="horizontal", widths=0.6)
+            ax.text(1.02, k, f"{r['successes']}/{r['episodes']}", va="center", fontsize=7,
+                    transform=ax.get_yaxis_transform())
+        ax.set_xscale("log")
+        ax.set_xlim(0.03, 3.0)
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.set_xlabel("time to start (s)")
+        ax.set_title(sc, fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0, 0].set_yticks(range(len(agents)), agents, fontsize=8)
+    axes[0, 0].invert_yaxis()
+    fig.suptitle("Time to start, successful episodes (right of each panel: successes / episodes)",
+                 fontsize=10)
+    fig.tight_layout()
+    path = out_dir / "time_to_start.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --- main ----------------------------------------------------------------------------------------
+def build_agent_list(args) -> tuple[list[str], list[str]]:
+    """Names to evaluate and notes to print. A missing default PPO policy is skipped unless it
+    was asked for by name."""
+    names = list(args.agents or ALL_NAMES)
+    notes = []
+    if "ppo" in names and not LEARNED["ppo"][1].is_file():
+        if args.agents:
+            raise UsageError(f"agent 'ppo': the default policy {LEARNED['ppo'][1]} is missing "
+                             "(train one with `python train.py`, or pass --model PATH)")
+        names.remove("ppo")
+        notes.append(f"note: skipping agent 'ppo': the default policy {LEARNED['ppo'][1]} is "
+                     "missing (not shipped yet; train one with `python train.py`)")
+    return names, notes
+
+
+def main(argv: list[str] | None = None) -> int:
+    wall0 = time.perf_counter()
+    try:
+        args = parse_args(argv)
+        agent_names, notes = build_agent_list(args)
+        models = [make_model_starter(path) for path in args.model]   # fail early if unusable
+    except (UsageError, PolicyLoadError, ValueError) as err:
+        print(f"evaluate.py: error: {err}", file=sys.stderr)
+        return 2
+    for note in notes:
+        print(note, file=sys.stderr)
+    if models or "ppo" in agent_names:
+        import torch
+        torch.set_num_threads(1)   # a 64x64 MLP per step: threads only add overhead
+
+    scenarios = list(args.scenarios or SCENARIOS)
+    seeds = {sc: episode_seeds(args.seed, sc, args.episodes) for sc in scenarios}
+    rows, traces, policies, window = [], {}, {}, (34.0, 35.5)
+    try:
+        for sc in scenarios:
+            env = gym.make(SCENARIOS[sc][0])
+            u = env.unwrapped
+            window = (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3)
+            drive = DriveSettings(u.commutation, u.control_period_s, window)
+            # Hand-designed starters get the scenario's nominal data (before randomisation).
+            starters = [make_starter(n, u.base_config, drive) for n in agent_names] + models
+            for agent in starters:
+                if hasattr(agent, "path"):   # a learned starter: record which file it was
+                    policies[agent.name] = {"path": str(agent.path), "sha256": hashlib.sha256(
+                        agent.path.read_bytes()).hexdigest()}
+                t0 = time.perf_counter()
+                episodes = []
+                for k, seed in enumerate(seeds[sc]):
+                    trace = [] if (sc == "nominal" and k == 0) else None
+                    episodes.append(run_episode(env, agent, seed, trace))
+                    if trace is not None:
+                        traces[agent.name] = np.array(trace)
+                rows.append(summarise(agent.name, sc, episodes))
+                print(f"  {agent.name:22s} {sc:12s} {rows[-1]['successes']:4d}/{len(episodes)} "
+                      f"started  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+            env.close()
+    except (PolicyLoadError, ValueError) as err:
+        print(f"evaluate.py: error: {err}", file=sys.stderr)
+        return 2
+
+    print(markdown_table(rows))
+    plots = []
+    if not args.no_plots:
+        args.plots.mkdir(parents=True, exist_ok=True)
+        if traces:
+            plots += plot_traces(traces, window, args.plots)
+        plots.append(plot_time_to_start(rows, args.plots))
+    if args.json:
+        record = {
+            "command": ["evaluate.py", *(sys.argv[1:] if argv is None else argv)],
+            "seed": args.seed, "episodes": args.episodes,
+            "seeds": seeds,
+            "scenarios": {sc: {"env_id": SCENARIOS[sc][0], "description": SCENARIOS[sc][1],
+                               "env_kwargs": gym.spec(SCENARIOS[sc][0]).kwargs} for sc in scenarios},
+            "agents": {n: (HAND_DESIGNED[n][0] if n in HAND_DESIGNED else LEARNED[n][0])
+                       for n in agent_names} | {m.name: f"PPO policy {m.path}" for m in models},
+            "policies": policies,
+            "config": {"plant": gym.make("FreePistonStart-v0").unwrapped.base_config.to_dict(),
+                       "randomization": DEFAULT_RANDOMIZATION},
+            "versions": package_versions(),
+            "results": rows,
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(record, indent=1))
+    print(f"evaluate.py: {len(rows)} agent x scenario cells, {args.episodes} episodes each, "
+          f"wall {time.perf_counter() - wall0:.0f} s"
+          + (f"; plots in {args.plots}/" if plots else ""), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,209 @@
+"""Starters: the shared interface, deterministic starts, the agents' physics and their inputs."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import lg_env  # noqa: F401  (registers the environments)
+from agents.bang_bang import BangBangStarter
+from agents.base import ObservationDecoder, Starter
+from agents.catalogue import HAND_DESIGNED, DriveSettings, make_starter
+from agents.energy_shaping import EnergyShapingStarter
+from agents.ppo import PolicyLoadError, PPOStarter
+from agents.stroke_model import StrokeModel
+from lg_env.config import load_plant_config
+from lg_env.plant import layout as L
+from lg_env.plant.model import Plant
+
+SEEDS = (0, 1, 2)
+
+
+def rollout(env: gym.Env, agent, seed: int, max_steps: int = 2500):
+    """(info at the end, actions, observations) of one episode."""
+    obs, info = env.reset(seed=seed)
+    agent.reset()
+    actions, observations = [], [obs]
+    for _ in range(max_steps):
+        a = agent.act(obs, info)
+        actions.append(a)
+        obs, _, terminated, truncated, info = env.step(a)
+        observations.append(obs)
+        if terminated or truncated:
+            break
+    return info, np.array(actions), np.array(observations)
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return load_plant_config()
+
+
+@pytest.fixture(scope="module")
+def tiny_ppo(tmp_path_factory):
+    """An untrained PPO policy saved like train.py does (a file to load, not a good starter)."""
+    from stable_baselines3 import PPO
+    path = tmp_path_factory.mktemp("policy") / "tiny.zip"
+    PPO("MlpPolicy", gym.make("FreePistonStart-v0"), n_steps=64, batch_size=64, seed=0,
+        device="cpu", policy_kwargs={"net_arch": [16, 16]}).save(path)
+    return path
+
+
+# --- interface -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", list(HAND_DESIGNED))
+def test_hand_designed_starters_follow_the_interface(name, nominal):
+    env = gym.make("FreePistonStart-v0", time_limit_s=0.3)
+    agent = make_starter(name, nominal, DriveSettings())
+    assert isinstance(agent, Starter) and agent.name == name
+    _, actions, _ = rollout(env, agent, seed=0)
+    assert actions.dtype == np.float32 and actions.shape[1:] == (1,)
+    assert all(env.action_space.contains(a) for a in actions)
+
+
+def test_ppo_starter_follows_the_interface_and_matches_predict(tiny_ppo):
+    agent = PPOStarter(tiny_ppo)
+    assert isinstance(agent, Starter)
+    assert agent.layers is not None          # the numpy copy of the actor is in use
+    env = gym.make("FreePistonStart-v0", time_limit_s=0.05)
+    _, actions, observations = rollout(env, agent, seed=0)
+    assert all(env.action_space.contains(a) for a in actions)
+    for obs, a in zip(observations, actions):
+        ref, _ = agent.model.predict(obs, deterministic=True)
+        assert np.allclose(a, np.clip(ref, -1, 1), atol=1e-5)
+
+
+def test_ppo_starter_errors_name_the_file(tmp_path):
+    with pytest.raises(PolicyLoadError, match="not found"):
+        PPOStarter(tmp_path / "missing.zip")
+    bad = tmp_path / "corrupt.zip"
+    bad.write_bytes(b"not a zip file")
+    with pytest.raises(PolicyLoadError, match="corrupt.zip"):
+        PPOStarter(bad)
+
+
+def test_ppo_starter_rejects_a_policy_for_another_observation(tmp_path):
+    from stable_baselines3 import PPO
+    path = tmp_path / "encoder.zip"
+    PPO("MlpPolicy", gym.make("FreePistonStart-v0", observation="encoder"), n_steps=64,
+        batch_size=64, device="cpu").save(path)
+    with pytest.raises(PolicyLoadError, match="shape"):
+        PPOStarter(path)
+
+
+def test_decoder_matches_the_environment_info(nominal):
+    """The starters' reading of the observation agrees with the env's own report (SI vs mm/bar)."""
+    env = gym.make("FreePistonStart-v0")
+    decode = ObservationDecoder(nominal)
+    obs, info = env.reset(seed=3)
+    for k in range(120):
+        obs, _, _, _, info = env.step(np.array([1.0 if (k // 15) % 2 else -1.0], np.float32))
+        r = decode(obs)
+        assert r.x_m * 1e3 == pytest.approx(info["position_mm"], abs=1e-4)
+        assert r.v_m_s == pytest.approx(info["velocity_m_s"], abs=1e-5)
+        assert r.current_a == pytest.approx(info["current_a"], abs=1e-4)
+        assert r.p1_pa * 1e-5 == pytest.approx(info["pressure_bar"][0], rel=1e-5)
+        assert r.p2_pa * 1e-5 == pytest.approx(info["pressure_bar"][1], rel=1e-5)
+        assert r.last_turning_point_m * 1e3 == pytest.approx(info["last_turning_point_mm"], abs=1e-4)
+
+
+def test_hand_designed_starters_refuse_the_encoder_observation(nominal):
+    env = gym.make("FreePistonStart-v0", observation="encoder")
+    obs, _ = env.reset(seed=0)
+    for agent in (EnergyShapingStarter(nominal), BangBangStarter(nominal, force_n=350.0)):
+        with pytest.raises(ValueError, match="full"):
+            agent.act(obs)
+
+
+def test_bad_starter_settings_raise_naming_the_field(nominal):
+    with pytest.raises(ValueError, match="current limit"):
+        BangBangStarter(nominal, current_a=50.0)
+    with pytest.raises(ValueError, match="stop_rule"):
+        BangBangStarter(nominal, force_n=300.0, stop_rule="sometimes")
+    with pytest.raises(ValueError, match="exactly one"):
+        BangBangStarter(nominal)
+    with pytest.raises(ValueError, match="aim_fraction"):
+        EnergyShapingStarter(nominal, aim_fraction=1.5)
+    with pytest.raises(ValueError, match="commutation"):
+        EnergyShapingStarter(nominal, commutation="trapezoidal")
+
+
+# --- behaviour -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["energy_shaping", "bang_bang_350n", "bang_bang_400n_halve"])
+def test_starter_starts_the_nominal_plant_deterministically(name, nominal):
+    env = gym.make("FreePistonStart-v0")
+    for seed in SEEDS:
+        info1, actions1, _ = rollout(env, make_starter(name, nominal, DriveSettings()), seed)
+        info2, actions2, _ = rollout(env, make_starter(name, nominal, DriveSettings()), seed)
+        assert info1["is_success"], f"{name} did not start with seed {seed}: {info1['failure']}"
+        assert np.array_equal(actions1, actions2)
+        assert info1["sim_time_s"] == info2["sim_time_s"]
+
+
+def test_energy_shaping_is_faster_than_the_papers_bang_bang(nominal):
+    """Its reason to exist: fewer strokes to start than 350 N in the direction of motion."""
+    env = gym.make("FreePistonStart-v0")
+    es, _, _ = rollout(env, EnergyShapingStarter(nominal), seed=0)
+    bb, _, _ = rollout(env, BangBangStarter(nominal, force_n=350.0), seed=0)
+    assert es["is_success"] and bb["is_success"]
+    assert es["turning_points"] < bb["turning_points"]
+    assert es["sim_time_s"] < bb["sim_time_s"]
+
+
+def test_energy_shaping_reads_the_plant_from_its_config():
+    """A heavier, more frictional plant: the starter built from that plant's config still
+    meters the strokes into the window (nothing about the paper plant is hard-coded)."""
+    overrides = {"translator_mass": 6.5, "coulomb_friction": 220.0, "leak_area": 2.8}
+    env = gym.make("FreePistonStart-v0", plant=overrides)
+    agent = EnergyShapingStarter(load_plant_config(overrides=overrides))
+    for seed in SEEDS:
+        info, _, _ = rollout(env, agent, seed)
+        assert info["is_success"], info["failure"]
+
+
+def test_bang_bang_pushes_along_the_motion_and_backs_off_at_the_window(nominal):
+    env = gym.make("FreePistonStart-v0")
+    agent = BangBangStarter(nominal, current_a=34.0, stop_rule="halve")
+    decode = ObservationDecoder(nominal)
+    _, actions, observations = rollout(env, agent, seed=1)
+    backed_off = 0
+    for obs, a in zip(observations, actions):
+        r = decode(obs)
+        if r.v_m_s != 0.0:
+            assert np.sign(a[0]) == np.sign(r.v_m_s)
+        expected = 0.5 if abs(r.last_turning_point_m) >= 34.0e-3 else 1.0
+        assert abs(a[0]) == pytest.approx(expected)
+        backed_off += expected == 0.5
+    assert backed_off > 0
+
+
+def test_bang_bang_flips_once_when_the_translator_stops(nominal):
+    """At v = 0 it pushes the other way and holds that direction (no chatter against stiction)."""
+    agent = BangBangStarter(nominal, force_n=300.0)
+    moving = np.array([0.0, 0.2, 0.0, 0.0, 0.0, 0.0], np.float32)   # v = +1 m/s
+    stopped = np.zeros(6, np.float32)
+    assert agent.act(moving)[0] > 0
+    assert [agent.act(stopped)[0] < 0 for _ in range(3)] == [True, True, True]
+
+
+@pytest.mark.parametrize("amplitude_mm", [22.0, 30.0, 34.0])
+def test_stroke_model_predicts_the_leak_free_turning_point(amplitude_mm):
+    """The starter's energy balance agrees with the simulator on a leak-free, unforced stroke:
+    released from rest at +x, where does the translator turn on the other side?"""
+    cfg = load_plant_config(overrides={"leak_area": 0.0})
+    plant, model = Plant(cfg, drive="force"), StrokeModel(cfg)
+    plant.reset(0.0)
+    plant.S[L.S_X] = amplitude_mm * 1e-3
+    xp = cfg.si["exhaust_port_from_bdc"] - cfg.si["tdc_amplitude"]
+    plant.S[L.S_M1] = plant.P[L.P_RHO_A] * plant.P[L.P_AREA] * (
+        cfg.si["tdc_amplitude"] + cfg.si["clearance_length"] - xp)   # ambient gas trapped at the port
+    plant.S[L.S_STUCK] = 0.0
+    plant.S[L.S_DIR] = -1.0
+    p1 = plant.pressures_bar[0] * 1e5
+    m1 = model.trapped_mass(plant.S[L.S_X], +1, p1)
+    m2 = model.trapped_mass(plant.S[L.S_X], -1, 1.01325e5)
+    predicted = model.turning_point(plant.S[L.S_X], -1e-9, m1, m2, -1)
+    while plant.turning_points_mm[2] == 0 and plant.time_s < 0.1:
+        plant.step(0.0, 2e-4)
+    assert plant.turning_points_mm[2] == 1
+    assert predicted * 1e3 == pytest.approx(plant.turning_points_mm[1], abs=0.05)

@@ -1,0 +1,127 @@
+"""evaluate.py: the JSON record, paired seeds, reproducibility, and one-line errors (exit code 2)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))     # evaluate.py is a script at the repository root
+import evaluate  # noqa: E402
+SMALL = ["--agents", "energy_shaping", "bang_bang_350n", "--scenarios", "nominal", "randomized",
+         "--episodes", "2", "--seed", "7"]
+REQUIRED_KEYS = {"agent", "scenario", "episodes", "success_rate", "time_to_start_s_median",
+                 "time_to_start_s_iqr", "strokes_to_start_median", "bus_energy_j_median",
+                 "peak_current_a", "rms_current_a_median", "peak_pressure_bar", "failures"}
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval")
+    rc = evaluate.main(SMALL + ["--json", str(out / "r.json"), "--plots", str(out / "plots")])
+    return rc, json.loads((out / "r.json").read_text()), out
+
+
+def test_json_has_the_numbers_config_seeds_and_versions(small_run):
+    rc, record, _ = small_run
+    assert rc == 0
+    rows = record["results"]
+    assert {(r["agent"], r["scenario"]) for r in rows} == {
+        (a, s) for a in ("energy_shaping", "bang_bang_350n") for s in ("nominal", "randomized")}
+    for r in rows:
+        assert REQUIRED_KEYS <= set(r)
+        assert r["episodes"] == 2 == len(r["per_episode"])
+        assert r["success_rate"] == sum(e["outcome"] == "success" for e in r["per_episode"]) / 2
+        assert sum(r["failures"].values()) + r["successes"] == 2
+        assert 0.0 < r["peak_current_a"] <= 34.0 + 1e-6
+    assert record["seed"] == 7 and set(record["seeds"]) == {"nominal", "randomized"}
+    assert record["config"]["plant"]["translator_mass"]["unit"] == "kg"
+    assert record["versions"]["gymnasium"] == gym.__version__
+    es = next(r for r in rows if r["agent"] == "energy_shaping" and r["scenario"] == "nominal")
+    assert es["success_rate"] == 1.0 and es["time_to_start_s_median"] < 0.2
+
+
+def test_plots_are_written(small_run):
+    _, _, out = small_run
+    assert (out / "plots" / "nominal_traces.png").stat().st_size > 10_000
+    assert (out / "plots" / "time_to_start.png").stat().st_size > 10_000
+
+
+def test_seeds_are_paired_across_agents_and_distinct_across_scenarios(small_run):
+    _, record, _ = small_run
+    seeds = {(r["agent"], r["scenario"]): [e["seed"] for e in r["per_episode"]]
+             for r in record["results"]}
+    for sc in ("nominal", "randomized"):
+        assert seeds[("energy_shaping", sc)] == seeds[("bang_bang_350n", sc)] == record["seeds"][sc]
+    assert set(record["seeds"]["nominal"]).isdisjoint(record["seeds"]["randomized"])
+    # A scenario's seeds do not depend on which other scenarios run, nor on the episode count.
+    assert evaluate.episode_seeds(7, "randomized", 5)[:2] == record["seeds"]["randomized"]
+
+
+def test_same_seed_same_table(capsys):
+    args = ["--agents", "bang_bang_400n", "energy_shaping", "--scenarios", "randomized",
+            "--episodes", "2", "--no-plots"]
+    assert evaluate.main(args) == 0
+    first = capsys.readouterr().out
+    assert evaluate.main(args) == 0
+    assert capsys.readouterr().out == first
+    assert evaluate.main(args + ["--seed", "1"]) == 0
+    assert capsys.readouterr().out != first
+
+
+def test_missing_default_policy_is_skipped_with_a_note(monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(evaluate.LEARNED, "ppo", ("test", tmp_path / "absent.zip"))
+    assert evaluate.main(["--scenarios", "nominal", "--episodes", "1", "--no-plots"]) == 0
+    captured = capsys.readouterr()
+    assert "skipping agent 'ppo'" in captured.err and "| ppo |" not in captured.out
+    # Asked for by name, a missing policy is an error.
+    assert evaluate.main(["--agents", "ppo", "--episodes", "1", "--no-plots"]) == 2
+
+
+def test_model_flag_evaluates_a_policy_file(tmp_path):
+    from stable_baselines3 import PPO
+    path = tmp_path / "mine.zip"
+    PPO("MlpPolicy", gym.make("FreePistonStart-v0"), n_steps=64, batch_size=64, device="cpu",
+        policy_kwargs={"net_arch": [16]}).save(path)
+    out = tmp_path / "r.json"
+    assert evaluate.main(["--agents", "energy_shaping", "--model", str(path), "--scenarios",
+                          "nominal", "--episodes", "1", "--no-plots", "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert [r["agent"] for r in record["results"]] == ["energy_shaping", "model:mine"]
+    assert len(record["policies"]["model:mine"]["sha256"]) == 64
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--agents", "no_such_starter"], "unknown agent 'no_such_starter'"),
+    (["--scenarios", "mars"], "unknown scenario 'mars'"),
+    (["--episodes", "0"], "--episodes must be in"),
+    (["--episodes", "many"], "invalid int value"),
+    (["--seed", "-3"], "--seed must be >= 0"),
+    (["--model", "does/not/exist.zip"], "not found"),
+])
+def test_bad_arguments_give_one_line_and_exit_code_2(argv, message, capsys):
+    assert evaluate.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and err.startswith("evaluate.py: error:") and "\n" not in err
+
+
+def test_corrupt_model_gives_one_line_and_exit_code_2(tmp_path, capsys):
+    bad = tmp_path / "corrupt.zip"
+    bad.write_text("this is not a policy")
+    assert evaluate.main(["--model", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "corrupt.zip" in err and "\n" not in err
+
+
+def test_script_exit_code_and_no_traceback():
+    """The real script, as a user runs it."""
+    for argv in (["--agents", "bogus"], ["--model", "missing_policy.zip"]):
+        proc = subprocess.run([sys.executable, str(ROOT / "evaluate.py"), *argv],
+                              capture_output=True, text=True, cwd=ROOT, timeout=120)
+        assert proc.returncode == 2
+        assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
