@@ -1,0 +1,129 @@
+"""The parameter table: shipped values, validation errors that name the field and its range."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from lg_env.config import PARAMETER_NAMES, configs_dir, load_plant_config
+from lg_env.plant import layout as L
+
+PAPER_YAML = configs_dir() / "plant" / "paper.yaml"
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_plant_config()
+
+
+def test_shipped_table_is_complete_and_inside_its_ranges(cfg):
+    assert list(cfg.parameters) == list(PARAMETER_NAMES)
+    for name, p in cfg.parameters.items():
+        assert p.low <= p.value <= p.high, name
+        assert p.unit and p.source, name
+    json.dumps(cfg.to_dict())                               # a result file can record it
+
+
+def test_paper_values_and_fitted_sources(cfg):
+    v = cfg.values
+    assert (v["bore"], v["tdc_amplitude"], v["polytropic_index"]) == (76.0, 34.5, 1.38)
+    assert (v["force_constant"], v["current_limit"]) == (24.2, 34.0)
+    for name, fig in (("leak_area", "Fig. 9"), ("translator_mass", "sec. V"),
+                      ("coulomb_friction", "Fig. 13")):
+        src = cfg.parameters[name].source
+        assert "python -m lg_env.calibrate" in src and fig in src, name
+        assert cfg.parameters[name].estimate
+
+
+def test_si_and_pack(cfg):
+    P = cfg.pack()
+    assert P.shape == (L.N_PARAMS,)
+    assert P[L.P_BORE] == pytest.approx(0.076)
+    assert P[L.P_AREA] == pytest.approx(math.pi / 4 * 0.076 ** 2)
+    assert P[L.P_XPORT] == pytest.approx(-0.0105)        # port 24 mm above BDC at -34.5 mm
+    assert P[L.P_LEAK] == pytest.approx(cfg.values["leak_area"] * 1e-6)
+    assert P[L.P_H] == pytest.approx(cfg.values["substep"] * 1e-6)
+
+
+@pytest.mark.parametrize("overrides, field, rng", [
+    ({"translator_mass": 0.0}, "translator_mass", "[1.0, 20.0]"),
+    ({"translator_mass": -5.0}, "translator_mass", "[1.0, 20.0]"),
+    ({"leak_area": -0.1}, "leak_area", "[0.0, 50.0]"),
+    ({"coulomb_friction": float("nan")}, "coulomb_friction", "[0.0, 1000.0]"),
+    ({"bus_voltage": float("inf")}, "bus_voltage", "[12.0, 600.0]"),
+    ({"bore": "76"}, "bore", "[40.0, 150.0]"),
+    ({"bore": None}, "bore", "[40.0, 150.0]"),
+    ({"bore": True}, "bore", "[40.0, 150.0]"),
+    ({"substep": 1000.0}, "substep", "[1.0, 500.0]"),
+    ({"exhaust_port_from_bdc": 70.0}, "exhaust_port_from_bdc", "[1.0, 60.0]"),
+])
+def test_invalid_value_names_the_field_and_range(cfg, overrides, field, rng):
+    with pytest.raises(ValueError) as e:
+        cfg.replace(**overrides)
+    assert field in str(e.value) and rng in str(e.value)
+    with pytest.raises(ValueError):
+        load_plant_config(overrides=overrides)
+
+
+def test_port_outside_the_stroke(cfg):
+    with pytest.raises(ValueError, match=r"exhaust_port_from_bdc.*inside the stroke \(0, 40.0\)"):
+        cfg.replace(tdc_amplitude=20.0, exhaust_port_from_bdc=45.0)
+
+
+def test_head_gap_must_be_inside_the_clearance(cfg):
+    with pytest.raises(ValueError, match="head_gap.*clearance_length"):
+        cfg.replace(head_gap=7.0)                     # clearance 6.8 mm
+    with pytest.raises(ValueError, match="head_gap"):
+        cfg.replace(head_gap=6.8)                     # equal is not allowed either
+    cfg.replace(head_gap=6.7)
+
+
+def test_unknown_parameter_lists_the_known_ones(cfg):
+    with pytest.raises(ValueError, match="unknown plant parameter 'mass'.*translator_mass"):
+        cfg.replace(mass=5.0)
+
+
+def _write(tmp_path, mutate):
+    raw = yaml.safe_load(PAPER_YAML.read_text())
+    mutate(raw)
+    path = tmp_path / "plant.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ValueError, match="unknown plant parameters.*'spring_rate'"):
+        load_plant_config(_write(tmp_path, lambda r: r["parameters"].update(
+            spring_rate={"value": 1.0, "unit": "-", "range": [0, 2], "source": "x",
+                         "estimate": True})))
+    with pytest.raises(ValueError, match="missing plant parameters.*leak_area"):
+        load_plant_config(_write(tmp_path, lambda r: r["parameters"].pop("leak_area")))
+    with pytest.raises(ValueError, match="translator_mass.*outside its valid range"):
+        load_plant_config(_write(tmp_path, lambda r: r["parameters"]["translator_mass"].update(
+            value=-1.0)))
+    with pytest.raises(ValueError, match="not found"):
+        load_plant_config(tmp_path / "nope.yaml")
+
+
+def test_replace_keeps_the_source_trail(cfg):
+    c = cfg.replace(translator_mass=5.5)
+    assert c.values["translator_mass"] == 5.5
+    assert c.parameters["translator_mass"].source.startswith("user override (was ")
+    assert cfg.values["translator_mass"] != 5.5                  # the original is untouched
+    assert np.isfinite(c.pack()).all()
+
+
+@pytest.mark.parametrize("module", ["lg_env.validate", "lg_env.calibrate"])
+def test_scripts_fail_with_one_line_and_exit_2(tmp_path, module):
+    bad = _write(tmp_path, lambda r: r["parameters"]["leak_area"].update(value=-3.0))
+    res = subprocess.run([sys.executable, "-m", module, "--out", str(tmp_path / "out"),
+                          "--config", str(bad)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "leak_area" in lines[0]
