@@ -31,48 +31,88 @@ from lg_env.envs import task as K
 from lg_env.envs.freepiston_start import FreePistonStartEnv
 from lg_env.plant import layout as L
 
-# Info columns written by the compiled write_info, in this order (all float64).
-(I_TIME, I_X, I_V, I_I, I_PEAK_I, I_P1, I_P2, I_PEAK_P, I_TP_LAST, I_TP_COUNT, I_EBUS,
- I_COST) = range(12)
-N_INFO = 12
+# Rows of the info matrix M (N_INFO x num_envs, float64) written by the compiled code.
+(I_TIME, I_X, I_V, I_I, I_PEAK_I, I_P1, I_P2, I_PEAK_P, I_TP_LAST, I_TP_COUNT, I_EBUS, I_COST,
+ I_R_TASK, I_R_SHAPING) = range(14)
+N_INFO = 14
 # outcome code -> info["failure"] (None when the step did not fail)
 _FAILURES = np.array([K.FAILURE_NAMES.get(code) for code in range(K.TRUNCATED + 1)], dtype=object)
-_TERMINAL = np.array([code in (K.SUCCESS, *K.FAILURE_NAMES) for code in range(K.TRUNCATED + 1)])
+_INFO_KEYS = ("is_success", "failure", "sim_time_s", "position_mm", "velocity_m_s", "current_a",
+              "peak_current_a", "pressure_bar", "peak_pressure_bar", "last_turning_point_mm",
+              "turning_points", "bus_energy_j", "cost", "reward_task", "reward_shaping")
+_MASK_KEYS = tuple("_" + k for k in _INFO_KEYS)
 # Attributes that differ between sub-environments (get_attr returns the row's value).
 _PER_ENV = ("S", "P", "T", "config", "np_random", "np_random_seed")
 
+task_step = K.task_step   # a module global, so that numba compiles it into step_batch
+
+# Not cached on disk: numba's cache would not notice changes in task.py or lg_env/plant (it only
+# checks this file), and stale physics would silently break the equality with the single env.
+
 
 @njit(cache=False)
-def step_rows(S, P, T, actions, active, n_substeps, obs, outcome, r_task, r_shaping):
-    """task_step for every active row: the single environment's step, N times, in one call."""
-    for e in range(S.shape[0]):
+def step_batch(S, P, T, actions, active, discrete, n_substeps, obs, outcome, rewards,
+               terminated, truncated, M) -> int:
+    """One control step of every active row, exactly as FreePistonStartEnv.step.
+
+    actions: raw float64 actions, checked and clipped here as the single env does; returns the
+    index of the first invalid action (nothing is stepped then), or -1. Inactive rows (about to
+    be reset) get outcome RUNNING and zero reward. Writes obs, outcome, rewards, flags and the
+    info matrix M.
+    """
+    n = S.shape[0]
+    a = np.empty(n)
+    for e in range(n):
+        x = actions[e]
+        if discrete:
+            if not (x == 0.0 or x == 1.0 or x == 2.0):
+                return e
+            a[e] = x - 1.0
+        else:
+            if not np.isfinite(x):
+                return e
+            a[e] = min(max(x, -1.0), 1.0)
+    for e in range(n):
         if active[e]:
-            outcome[e], r_task[e], r_shaping[e] = task_step(S[e], P[e], T[e], actions[e],
-                                                            n_substeps, obs[e])
-
-
-task_step = K.task_step   # a module global, so that numba compiles it into step_rows
+            outcome[e], M[I_R_TASK, e], M[I_R_SHAPING, e] = task_step(
+                S[e], P[e], T[e], a[e], n_substeps, obs[e])
+        else:
+            outcome[e], M[I_R_TASK, e], M[I_R_SHAPING, e] = K.RUNNING, 0.0, 0.0
+        o = outcome[e]
+        rewards[e] = M[I_R_TASK, e] + M[I_R_SHAPING, e]
+        terminated[e] = o != K.RUNNING and o != K.TRUNCATED
+        truncated[e] = o == K.TRUNCATED
+        _write_info(S[e], P[e], o, M, e)
+    return -1
 
 
 @njit(cache=False)
-def write_info(S, P, outcome, M):
-    """The single environment's numeric info values, one row per sub-env (columns I_*)."""
+def write_info(S, P, outcome, rows, M) -> None:
+    """Info row of every selected sub-env (after a reset: outcome RUNNING, no reward)."""
     for e in range(S.shape[0]):
-        s = S[e]
-        M[e, I_TIME] = s[L.S_T]
-        M[e, I_X] = s[L.S_X] * 1e3
-        M[e, I_V] = s[L.S_V]
-        M[e, I_I] = s[L.S_I]
-        M[e, I_PEAK_I] = s[L.S_PEAK_I]
-        M[e, I_P1] = s[L.S_P1] * 1e-5
-        M[e, I_P2] = s[L.S_P2] * 1e-5
-        M[e, I_PEAK_P] = max(s[L.S_PEAK_P1], s[L.S_PEAK_P2]) * 1e-5
-        M[e, I_TP_LAST] = s[L.S_TP_LAST] * 1e3 if s[L.S_TP_COUNT] > 0 else 0.0
-        M[e, I_TP_COUNT] = s[L.S_TP_COUNT]
-        M[e, I_EBUS] = s[L.S_EBUS]
-        i_limit = P[e, L.P_IMAX] * (1.0 + 1e-9)
-        M[e, I_COST] = ((1.0 if s[L.S_PEAK_I] > i_limit else 0.0)
-                        + (1.0 if outcome[e] == K.OVER_COMPRESSION else 0.0))
+        if rows[e]:
+            M[I_R_TASK, e] = 0.0
+            M[I_R_SHAPING, e] = 0.0
+            _write_info(S[e], P[e], outcome[e], M, e)
+
+
+@njit(cache=False, inline="always")
+def _write_info(s, p, outcome, M, e) -> None:
+    """The single environment's numeric info values (FreePistonStartEnv._info) into M[:, e]."""
+    M[I_TIME, e] = s[L.S_T]
+    M[I_X, e] = s[L.S_X] * 1e3
+    M[I_V, e] = s[L.S_V]
+    M[I_I, e] = s[L.S_I]
+    M[I_PEAK_I, e] = s[L.S_PEAK_I]
+    M[I_P1, e] = s[L.S_P1] * 1e-5
+    M[I_P2, e] = s[L.S_P2] * 1e-5
+    M[I_PEAK_P, e] = max(s[L.S_PEAK_P1], s[L.S_PEAK_P2]) * 1e-5
+    M[I_TP_LAST, e] = s[L.S_TP_LAST] * 1e3 if s[L.S_TP_COUNT] > 0 else 0.0
+    M[I_TP_COUNT, e] = s[L.S_TP_COUNT]
+    M[I_EBUS, e] = s[L.S_EBUS]
+    i_limit = p[L.P_IMAX] * (1.0 + 1e-9)
+    M[I_COST, e] = (1.0 if s[L.S_PEAK_I] > i_limit else 0.0) + (
+        1.0 if outcome == K.OVER_COMPRESSION else 0.0)
 
 
 class FreePistonStartVectorEnv(VectorEnv):
@@ -123,9 +163,8 @@ class FreePistonStartVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._outcome = np.zeros(n, dtype=np.int64)
-        self._r_task = np.zeros(n)
-        self._r_shaping = np.zeros(n)
         self._all = np.ones(n, dtype=bool)
+        self._all.flags.writeable = False
         self._autoreset = np.zeros(n, dtype=bool)
         self._user_attrs: list[dict[str, Any]] = [{} for _ in range(n)]
 
@@ -163,48 +202,44 @@ class FreePistonStartVectorEnv(VectorEnv):
             self._reset_row(int(i), seeds[i], row_options or None)
         self._autoreset[mask] = False
         self._outcome[mask] = K.RUNNING
-        self._r_task[mask] = 0.0
-        self._r_shaping[mask] = 0.0
-        return self._obs.copy(), self._infos(mask)
+        M = np.zeros((N_INFO, n))
+        write_info(self.S, self.P, self._outcome, mask, M)
+        return self._obs.copy(), self._info_dict(M, self._outcome.copy(), mask)
 
     def step(self, actions):
-        commands = self._commands(actions)
-        mode = self.autoreset_mode
+        raw = self._raw_actions(actions)
+        mode, n = self.autoreset_mode, self.num_envs
         if mode == AutoresetMode.DISABLED and self._autoreset.any():
             raise RuntimeError(f"sub-envs {np.flatnonzero(self._autoreset).tolist()} ended; with "
                                "autoreset_mode=DISABLED reset them with "
                                "reset(options={'reset_mask': mask}) before stepping")
         resetting = self._autoreset if mode == AutoresetMode.NEXT_STEP else None
         active = ~resetting if resetting is not None else self._all
-        step_rows(self.S, self.P, self.T, commands, active, self.n_substeps, self._obs,
-                  self._outcome, self._r_task, self._r_shaping)
-        if resetting is not None and resetting.any():
-            for i in np.flatnonzero(resetting):
-                self._reset_row(int(i), None, None)
-            self._outcome[resetting] = K.RUNNING
-            self._r_task[resetting] = 0.0
-            self._r_shaping[resetting] = 0.0
-        terminated = _TERMINAL[self._outcome]
-        truncated = self._outcome == K.TRUNCATED
-        rewards = self._r_task + self._r_shaping
-        infos = self._infos(self._all)
+        rewards, M = np.empty(n), np.empty((N_INFO, n))
+        terminated, truncated = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+        bad = step_batch(self.S, self.P, self.T, raw, active, self._discrete, self.n_substeps,
+                         self._obs, self._outcome, rewards, terminated, truncated, M)
+        if bad >= 0:
+            what = "discrete action" if self._discrete else "action"
+            allowed = "0, 1 or 2" if self._discrete else "finite"
+            raise ValueError(f"{what} of sub-env {bad} must be {allowed}, got {raw[bad]}")
+        if resetting is not None and resetting.any():   # NEXT_STEP: the episode ended last step
+            self._reset_rows(resetting, M)
         ended = terminated | truncated
+        extra: dict[str, Any] = {}
         if mode == AutoresetMode.SAME_STEP and ended.any():
-            final_obs = np.full(self.num_envs, None, dtype=object)
-            for i in np.flatnonzero(ended):
-                final_obs[i] = self._obs[i].copy()
-                self._reset_row(int(i), None, None)
-            self._outcome[ended] = K.RUNNING
-            self._r_task[ended] = 0.0
-            self._r_shaping[ended] = 0.0
-            final_info = {k: v for k, v in infos.items() if not k.startswith("_")}
             mask = ended.copy()
             mask.flags.writeable = False
-            final_info.update({"_" + k: mask for k in list(final_info)})
-            infos = self._infos(self._all)
-            infos.update(final_obs=final_obs, _final_obs=mask, final_info=final_info,
-                         _final_info=mask)
+            final_obs = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(ended):
+                final_obs[i] = self._obs[i].copy()
+            final_info = self._info_dict(M.copy(), self._outcome.copy(), mask)
+            self._reset_rows(ended, M)
+            extra = {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info,
+                     "_final_info": mask}
         self._autoreset = ended
+        infos = self._info_dict(M, self._outcome, self._all)
+        infos.update(extra)
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -287,8 +322,15 @@ class FreePistonStartVectorEnv(VectorEnv):
             raise ValueError("options['reset_mask'] must select at least one sub-env")
         return mask
 
-    def _commands(self, actions: Any) -> np.ndarray:
-        """Batched actions -> clipped command fractions in [-1, 1] (float64, one per sub-env)."""
+    def _reset_rows(self, rows: np.ndarray, M: np.ndarray) -> None:
+        """Autoreset: each selected sub-env restarts with its own generator (no new seed)."""
+        for i in np.flatnonzero(rows):
+            self._reset_row(int(i), None, None)
+        self._outcome[rows] = K.RUNNING
+        write_info(self.S, self.P, self._outcome, rows, M)
+
+    def _raw_actions(self, actions: Any) -> np.ndarray:
+        """Batched actions -> float64 array of N (checked and clipped in step_batch)."""
         n = self.num_envs
         try:
             arr = np.asarray(actions, dtype=np.float64)
@@ -297,41 +339,32 @@ class FreePistonStartVectorEnv(VectorEnv):
                              f"got {actions!r}") from None
         if arr.shape != (n,) and arr.shape != (n, 1):
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {arr.shape}")
-        arr = arr.reshape(n)
-        bad = ~np.isfinite(arr)
-        if self._discrete:
-            bad |= ~np.isin(arr, (0.0, 1.0, 2.0))
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                raise ValueError(f"discrete action of sub-env {i} must be 0, 1 or 2, got {arr[i]}")
-            return arr - 1.0
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"action of sub-env {i} must be finite, got {arr[i]}")
-        return np.clip(arr, -1.0, 1.0)
+        return np.ascontiguousarray(arr.reshape(n))
 
-    def _infos(self, mask: np.ndarray) -> dict[str, Any]:
-        """The single env's info keys as arrays, each with a '_key' mask (read-only, shared)."""
-        M = np.empty((self.num_envs, N_INFO))
-        write_info(self.S, self.P, self._outcome, M)
-        mask = mask.copy()
-        mask.flags.writeable = False
+    @staticmethod
+    def _info_dict(M: np.ndarray, outcome: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+        """The single env's info keys as arrays (views of M), each with a '_key' mask."""
+        (time_s, x_mm, v, i, peak_i, _, _, peak_p, tp_mm, tp_count, e_bus, cost, r_task,
+         r_shaping) = M   # unpacking gives row views, cheaper than indexing one by one
         info = {
-            "is_success": self._outcome == K.SUCCESS,
-            "failure": _FAILURES[self._outcome],
-            "sim_time_s": M[:, I_TIME],
-            "position_mm": M[:, I_X],
-            "velocity_m_s": M[:, I_V],
-            "current_a": M[:, I_I],
-            "peak_current_a": M[:, I_PEAK_I],
-            "pressure_bar": M[:, I_P1:I_P2 + 1],
-            "peak_pressure_bar": M[:, I_PEAK_P],
-            "last_turning_point_mm": M[:, I_TP_LAST],
-            "turning_points": M[:, I_TP_COUNT].astype(np.int64),
-            "bus_energy_j": M[:, I_EBUS],
-            "cost": M[:, I_COST],
-            "reward_task": self._r_task.copy(),
-            "reward_shaping": self._r_shaping.copy(),
+            "is_success": outcome == K.SUCCESS,
+            "failure": _FAILURES[outcome],
+            "sim_time_s": time_s,
+            "position_mm": x_mm,
+            "velocity_m_s": v,
+            "current_a": i,
+            "peak_current_a": peak_i,
+            "pressure_bar": M[I_P1:I_P2 + 1].T,
+            "peak_pressure_bar": peak_p,
+            "last_turning_point_mm": tp_mm,
+            "turning_points": tp_count.astype(np.int64),
+            "bus_energy_j": e_bus,
+            "cost": cost,
+            "reward_task": r_task,
+            "reward_shaping": r_shaping,
         }
-        info.update({"_" + k: mask for k in list(info)})
+        if mask.flags.writeable:
+            mask = mask.copy()
+            mask.flags.writeable = False
+        info.update(dict.fromkeys(_MASK_KEYS, mask))
         return info
