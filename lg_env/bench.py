@@ -1,0 +1,345 @@
+"""Speed benchmarks, each against a peer measured in the same run (ratios travel, seconds don't).
+
+    python -m lg_env.bench --json bench.json              # everything (~10 min on 2 cores)
+    python -m lg_env.bench --only single --only vector    # parts only
+    python -m lg_env.bench --quick --json /tmp/b.json     # a tiny smoke run
+
+single  gym.make("FreePistonStart-v0") vs gym.make("Pendulum-v1"): steps/s with pre-sampled
+        random actions (resets included, as in training).
+vector  the batched FreePistonStart (gym.make_vec, one compiled call for all N) vs CartPole-v1's
+        native vector env at the same N, and vs SyncVectorEnv over single FreePistonStart envs:
+        sub-env steps/s.
+ppo     PPO training frames/s with the batched SB3 adapter vs DummyVecEnv of single
+        FreePistonStart envs vs DummyVecEnv of Pendulum-v1, same hyperparameters and seed; plus
+        the success rate of both FreePistonStart policies (same seed: they should be identical).
+
+Timing: a warm-up (numba compile, caches) first; the single and vector figures are the best of
+``--repeats`` repeats (the least disturbed by other load on the machine; the median is recorded
+too), with the peer measured interleaved with ours. PPO runs are timed once each, after a warm-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+import lg_env  # noqa: F401  (registers the environments)
+
+PARTS = ("single", "vector", "ppo")
+PPO_HYPERPARAMETERS = {"n_steps": 256, "batch_size": 256, "n_epochs": 10, "learning_rate": 3e-4,
+                       "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
+                       "policy": "MlpPolicy (64, 64) tanh, SB3 default", "device": "cpu",
+                       "torch_threads": 1}
+
+
+# --- measurement helpers ----------------------------------------------------------------------
+def best_and_median(rates: list[float]) -> dict[str, Any]:
+    return {"best": max(rates), "median": statistics.median(rates), "all": rates}
+
+
+def time_single(env_id: str, n_steps: int, seed: int) -> Callable[[], float]:
+    """A timer: steps/s of n_steps pre-sampled random actions on gym.make(env_id)."""
+    env = gym.make(env_id)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(n_steps)]
+
+    def run() -> float:
+        step, reset = env.step, env.reset
+        t0 = time.perf_counter()
+        for a in actions:
+            _, _, terminated, truncated, _ = step(a)
+            if terminated or truncated:
+                reset()
+        return n_steps / (time.perf_counter() - t0)
+
+    return run
+
+
+def time_vector(make: Callable[[], Any], n_iters: int, seed: int) -> Callable[[], float]:
+    """A timer: sub-env steps/s of a Gymnasium vector env over n_iters pre-sampled batches."""
+    envs = make()
+    envs.reset(seed=seed)
+    envs.action_space.seed(seed)
+    actions = [envs.action_space.sample() for _ in range(n_iters)]
+    for a in actions[:min(20, n_iters)]:   # warm-up
+        envs.step(a)
+
+    def run() -> float:
+        step = envs.step
+        t0 = time.perf_counter()
+        for a in actions:
+            step(a)
+        return n_iters * envs.num_envs / (time.perf_counter() - t0)
+
+    return run
+
+
+def interleaved(timers: dict[str, Callable[[], float]], repeats: int) -> dict[str, dict]:
+    rates: dict[str, list[float]] = {name: [] for name in timers}
+    for _ in range(repeats):
+        for name, run in timers.items():
+            rates[name].append(run())
+    return {name: best_and_median(r) for name, r in rates.items()}
+
+
+# --- the three parts --------------------------------------------------------------------------
+def bench_single(args) -> dict[str, Any]:
+    timers = {"freepiston": time_single("FreePistonStart-v0", args.steps, args.seed),
+              "pendulum": time_single("Pendulum-v1", args.steps, args.seed)}
+    for run in timers.values():
+        run()   # warm-up
+    r = interleaved(timers, args.repeats)
+    fp, pe = r["freepiston"]["best"], r["pendulum"]["best"]
+    return {"freepiston_steps_per_s": fp, "pendulum_steps_per_s": pe, "ratio": fp / pe,
+            "steps_per_repeat": args.steps, "repeats": args.repeats, "detail": r}
+
+
+def bench_vector(args) -> dict[str, Any]:
+    rows = []
+    for n in args.num_envs:
+        iters = max(10, args.vector_steps // n)
+        sync_iters = max(5, args.vector_steps // (4 * n))
+        timers = {
+            "freepiston": time_vector(lambda: gym.make_vec("FreePistonStart-v0", num_envs=n),
+                                      iters, args.seed),
+            "cartpole": time_vector(lambda: gym.make_vec(
+                "CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point"),
+                iters, args.seed),
+            "freepiston_sync": time_vector(lambda: gym.make_vec(
+                "FreePistonStart-v0", num_envs=n, vectorization_mode="sync"),
+                sync_iters, args.seed),
+        }
+        r = interleaved(timers, args.repeats)
+        fp, cp, sy = (r[k]["best"] for k in ("freepiston", "cartpole", "freepiston_sync"))
+        rows.append({"num_envs": n, "freepiston_steps_per_s": fp, "cartpole_steps_per_s": cp,
+                     "ratio": fp / cp, "freepiston_sync_steps_per_s": sy,
+                     "batched_over_sync": fp / sy, "iterations": iters,
+                     "sync_iterations": sync_iters, "detail": r})
+        print(f"  vector N={n}: done", file=sys.stderr)
+    return {"repeats": args.repeats, "results": rows}
+
+
+def bench_ppo(args) -> dict[str, Any]:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from lg_env.envs.sb3_vec import make_sb3_vec_env
+
+    torch.set_num_threads(PPO_HYPERPARAMETERS["torch_threads"])
+    hp = {k: v for k, v in PPO_HYPERPARAMETERS.items()
+          if k not in ("policy", "torch_threads", "device")}
+    hp["n_steps"] = args.ppo_n_steps
+    hp["batch_size"] = min(hp["batch_size"], args.ppo_n_steps * args.ppo_n_envs)
+
+    class PhaseTimer(BaseCallback):
+        """Wall time inside collect_rollouts (env steps + policy inference) vs the rest."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.rollout_s, self._t0 = 0.0, 0.0
+
+        def _on_rollout_start(self) -> None:
+            self._t0 = time.perf_counter()
+
+        def _on_rollout_end(self) -> None:
+            self.rollout_s += time.perf_counter() - self._t0
+
+        def _on_step(self) -> bool:
+            return True
+
+    makers = {
+        "freepiston_batched": lambda: make_sb3_vec_env("FreePistonStart-v0", args.ppo_n_envs,
+                                                       seed=args.seed),
+        "freepiston_dummy": lambda: make_vec_env("FreePistonStart-v0", n_envs=args.ppo_n_envs,
+                                                 seed=args.seed, vec_env_cls=DummyVecEnv),
+        "pendulum_dummy": lambda: make_vec_env("Pendulum-v1", n_envs=args.ppo_n_envs,
+                                               seed=args.seed, vec_env_cls=DummyVecEnv),
+    }
+    runs, models = {}, {}
+    for name, make in makers.items():
+        warm = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp)
+        warm.learn(args.ppo_n_steps * args.ppo_n_envs)   # warm-up: numba, torch kernels
+        model = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp)
+        timer = PhaseTimer()
+        t0 = time.perf_counter()
+        model.learn(args.ppo_steps, callback=timer)
+        wall = time.perf_counter() - t0
+        runs[name] = {"frames": model.num_timesteps, "wall_s": wall,
+                      "frames_per_s": model.num_timesteps / wall, "rollout_s": timer.rollout_s,
+                      "update_s": wall - timer.rollout_s,
+                      "episodes": len(model.ep_info_buffer)}
+        if name.startswith("freepiston"):
+            buffer = list(model.ep_success_buffer)
+            runs[name]["success_rate_train_last_100"] = (float(np.mean(buffer)) if buffer
+                                                         else None)
+            runs[name]["success_rate_eval"] = success_rate(model, args.eval_episodes,
+                                                           args.seed + 10_000)
+            models[name] = model
+        print(f"  ppo {name}: {runs[name]['frames_per_s']:.0f} frames/s", file=sys.stderr)
+    a, b = (models[k].policy.state_dict() for k in ("freepiston_batched", "freepiston_dummy"))
+    identical = all(torch.equal(a[k], b[k]) for k in a)
+    fps = {k: v["frames_per_s"] for k, v in runs.items()}
+    return {"hyperparameters": {**PPO_HYPERPARAMETERS, **hp, "n_envs": args.ppo_n_envs,
+                                "total_timesteps": args.ppo_steps},
+            "runs": runs, "identical_weights_batched_vs_dummy": identical,
+            "batched_over_dummy": fps["freepiston_batched"] / fps["freepiston_dummy"],
+            "batched_over_pendulum": fps["freepiston_batched"] / fps["pendulum_dummy"],
+            "dummy_over_pendulum": fps["freepiston_dummy"] / fps["pendulum_dummy"]}
+
+
+def success_rate(model, episodes: int, seed: int) -> float:
+    """Fraction of successful first episodes of `episodes` seeded sub-envs (deterministic policy)."""
+    from lg_env.envs.sb3_vec import make_sb3_vec_env
+    env = make_sb3_vec_env("FreePistonStart-v0", episodes, seed=seed, monitor=False)
+    obs = env.reset()
+    result = np.full(episodes, np.nan)
+    while np.isnan(result).any():
+        actions, _ = model.predict(obs, deterministic=True)
+        obs, _, dones, infos = env.step(actions)
+        for i in np.flatnonzero(dones & np.isnan(result)):
+            result[i] = float(infos[i]["is_success"])
+    env.close()
+    return float(result.mean())
+
+
+# --- record and report ------------------------------------------------------------------------
+def machine_info() -> dict[str, Any]:
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    info = {"cpu_model": cpu, "logical_cores": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(), "load_average_start": os.getloadavg()}
+    try:
+        info["usable_cores"] = len(os.sched_getaffinity(0))
+    except AttributeError:
+        pass
+    return info
+
+
+def versions() -> dict[str, str | None]:
+    out: dict[str, str | None] = {}
+    for dist in ("freepistonstart", "gymnasium", "numpy", "numba", "torch", "stable_baselines3"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    try:
+        out["git_commit"] = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, text=True,
+            capture_output=True, timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        out["git_commit"] = None
+    return out
+
+
+def print_report(result: dict[str, Any]) -> None:
+    m = result["machine"]
+    print(f"\nFreePistonStart speed  ({m['cpu_model']}, {m['logical_cores']} cores, load "
+          f"{m['load_average_start'][0]:.2f} -> {m['load_average_end'][0]:.2f}; "
+          f"best of {result['config']['repeats']})")
+    if "single" in result:
+        s = result["single"]
+        print(f"\n single env    FreePistonStart {s['freepiston_steps_per_s']:>10,.0f} steps/s   "
+              f"Pendulum {s['pendulum_steps_per_s']:>10,.0f} steps/s   ratio {s['ratio']:.2f}")
+    if "vector" in result:
+        print(f"\n {'N':>5}  {'batched FPS':>13}  {'CartPole vec':>13}  {'ratio':>6}  "
+              f"{'Sync FPS':>11}  {'batched/sync':>12}   (sub-env steps/s)")
+        for r in result["vector"]["results"]:
+            print(f" {r['num_envs']:>5}  {r['freepiston_steps_per_s']:>13,.0f}  "
+                  f"{r['cartpole_steps_per_s']:>13,.0f}  {r['ratio']:>6.3f}  "
+                  f"{r['freepiston_sync_steps_per_s']:>11,.0f}  {r['batched_over_sync']:>12.1f}")
+    if "ppo" in result:
+        p = result["ppo"]
+        hp = p["hyperparameters"]
+        print(f"\n PPO, {hp['total_timesteps']:,} frames, {hp['n_envs']} envs, n_steps "
+              f"{hp['n_steps']}, batch {hp['batch_size']}, {hp['n_epochs']} epochs, seed "
+              f"{result['seed']}")
+        for name, r in p["runs"].items():
+            extra = ""
+            if "success_rate_eval" in r:
+                extra = f"   success (eval) {r['success_rate_eval']:.2f}"
+            print(f"   {name:<20} {r['frames_per_s']:>8,.0f} frames/s   rollouts "
+                  f"{r['rollout_s']:6.1f} s   updates {r['update_s']:6.1f} s{extra}")
+        print(f"   batched/dummy {p['batched_over_dummy']:.2f}   batched/pendulum "
+              f"{p['batched_over_pendulum']:.2f}   identical weights (batched vs dummy): "
+              f"{p['identical_weights_batched_vs_dummy']}")
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m lg_env.bench", description=__doc__.split("\n")[0])
+    ap.add_argument("--json", type=Path, help="write the results to this JSON file")
+    ap.add_argument("--only", action="append", choices=PARTS, help="run this part (repeatable)")
+    ap.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test, not numbers")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=20_000, help="single env steps per repeat")
+    ap.add_argument("--vector-steps", type=int, default=200_000,
+                    help="sub-env steps per repeat and N (SyncVectorEnv: a quarter)")
+    ap.add_argument("--num-envs", type=int, nargs="+", default=[1, 16, 256, 1024])
+    ap.add_argument("--ppo-steps", type=int, default=100_000)
+    ap.add_argument("--ppo-n-envs", type=int, default=8)
+    ap.add_argument("--ppo-n-steps", type=int, default=PPO_HYPERPARAMETERS["n_steps"])
+    ap.add_argument("--eval-episodes", type=int, default=20)
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.repeats, args.steps, args.vector_steps = 1, 300, 400
+        args.num_envs = [1, 4]
+        args.ppo_steps, args.ppo_n_envs, args.ppo_n_steps, args.eval_episodes = 64, 2, 16, 2
+    for name in ("repeats", "steps", "vector_steps", "ppo_steps", "ppo_n_envs", "ppo_n_steps",
+                 "eval_episodes"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if min(args.num_envs) < 1:
+        raise ValueError(f"--num-envs must all be >= 1, got {args.num_envs}")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = parse_args(argv)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    parts = args.only or list(PARTS)
+    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+    result: dict[str, Any] = {"machine": machine_info(), "versions": versions(),
+                              "seed": args.seed, "config": config,
+                              "timing": "best (max) of repeats after warm-up; median in detail; "
+                                        "PPO: one timed run after a warm-up run"}
+    for part in PARTS:
+        if part in parts:
+            print(f"running {part} ...", file=sys.stderr)
+            result[part] = {"single": bench_single, "vector": bench_vector,
+                            "ppo": bench_ppo}[part](args)
+    result["machine"]["load_average_end"] = os.getloadavg()
+    print_report(result)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

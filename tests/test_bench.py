@@ -1,0 +1,54 @@
+"""The speed benchmark runs end to end in its tiny mode and records what it promises.
+
+No timing assertions: speed is a benchmark (lg_env.bench), not a test.
+"""
+
+from __future__ import annotations
+
+import json
+
+from lg_env import bench
+
+
+def test_quick_bench_writes_all_keys(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert bench.main(["--quick", "--json", str(out), "--seed", "3"]) == 0
+    result = json.loads(out.read_text())
+    assert result["seed"] == 3
+    assert {"cpu_model", "logical_cores", "load_average_start", "load_average_end"} <= set(
+        result["machine"])
+    assert {"gymnasium", "numba", "torch", "stable_baselines3", "numpy"} <= set(result["versions"])
+    single = result["single"]
+    for key in ("freepiston_steps_per_s", "pendulum_steps_per_s"):
+        assert single[key] > 0
+    assert single["ratio"] == single["freepiston_steps_per_s"] / single["pendulum_steps_per_s"]
+    rows = result["vector"]["results"]
+    assert [r["num_envs"] for r in rows] == [1, 4]
+    for r in rows:
+        assert r["ratio"] == r["freepiston_steps_per_s"] / r["cartpole_steps_per_s"]
+        assert r["freepiston_sync_steps_per_s"] > 0
+    ppo = result["ppo"]
+    assert set(ppo["runs"]) == {"freepiston_batched", "freepiston_dummy", "pendulum_dummy"}
+    for name, run in ppo["runs"].items():
+        assert run["frames"] >= result["config"]["ppo_steps"] and run["frames_per_s"] > 0
+    for name in ("freepiston_batched", "freepiston_dummy"):
+        assert 0.0 <= ppo["runs"][name]["success_rate_eval"] <= 1.0
+    # Same seed and hyperparameters: the adapter must reproduce DummyVecEnv training exactly.
+    assert ppo["identical_weights_batched_vs_dummy"] is True
+    assert (ppo["runs"]["freepiston_batched"]["success_rate_eval"]
+            == ppo["runs"]["freepiston_dummy"]["success_rate_eval"])
+    assert {"n_steps", "batch_size", "n_epochs", "learning_rate", "n_envs"} <= set(
+        ppo["hyperparameters"])
+    assert "Pendulum" in capsys.readouterr().out   # the readable table
+
+
+def test_only_one_part(tmp_path):
+    out = tmp_path / "single.json"
+    assert bench.main(["--quick", "--only", "single", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert "single" in result and "vector" not in result and "ppo" not in result
+
+
+def test_bad_arguments_exit_2(capsys):
+    assert bench.main(["--num-envs", "0"]) == 2
+    assert "--num-envs" in capsys.readouterr().err
