@@ -17,8 +17,8 @@ pinned by its figures. Each is fitted to one piece of evidence, in this order:
    friction: we take the friction at which 280 N reaches full amplitude at 0.75 s, the middle of
    its (0.5, 1.0] s window, which keeps the widest margin to both ends of the evidence.
 
-Mass and friction interact weakly (friction shifts the frequency a little), so 2 and 3 are
-iterated to a fixed point. "Full amplitude" is interpolated in the turning-point sequence so that
+Mass and friction interact weakly (friction shifts the frequency a little), so 3 and 2 are
+iterated to a fixed point (friction first: the frequency needs every force to reach 34.5 mm). "Full amplitude" is interpolated in the turning-point sequence so that
 the fitted quantities are continuous in the parameters: the amplitude envelope crosses 34.5 mm at
 a time (reach time) and a frequency found by linear interpolation between the half-cycles around
 it (half-cycle j from turning point j-1 to j: amplitude (|x_{j-1}| + |x_j|) / 2, frequency
@@ -205,7 +205,10 @@ def mean_frequency(cfg: PlantConfig) -> float:
     """Mean over the Fig. 13 forces of the cyclic frequency at full amplitude, Hz."""
     f = [constant_force_run(cfg, F, 3.0, stop_after_full=True).frequency_hz for F in FIG13_FORCES]
     if not all(math.isfinite(v) for v in f):
-        raise RuntimeError(f"not every Fig. 13 force reaches full amplitude with {cfg.values}")
+        v = cfg.values
+        raise RuntimeError("not every Fig. 13 force reaches full amplitude with translator_mass "
+                           f"{v['translator_mass']} kg, coulomb_friction {v['coulomb_friction']} N, "
+                           f"leak_area {v['leak_area']} mm^2")
     return float(np.mean(f))
 
 
@@ -264,12 +267,14 @@ def calibrate(cfg: PlantConfig, log=print, max_iterations: int = 8) -> dict:
         f"leakage peak {cranked_peak_pressure(cfg, FIG9_CPM) / 1e5:.2f} bar)")
     history = []
     for it in range(max_iterations):
-        mass = round(fit_mass(cfg), ROUNDING["translator_mass"])
-        cfg = cfg.replace(translator_mass=mass)
+        # friction first: its fit needs only that 280 N can reach full amplitude at all, while
+        # the frequency (mass fit) needs all four forces to reach it
         fric = round(fit_friction(cfg), ROUNDING["coulomb_friction"])
         cfg = cfg.replace(coulomb_friction=fric)
-        history.append({"iteration": it, "translator_mass": mass, "coulomb_friction": fric})
-        log(f"iteration {it}: translator_mass = {mass:.3f} kg, coulomb_friction = {fric:.1f} N")
+        mass = round(fit_mass(cfg), ROUNDING["translator_mass"])
+        cfg = cfg.replace(translator_mass=mass)
+        history.append({"iteration": it, "coulomb_friction": fric, "translator_mass": mass})
+        log(f"iteration {it}: coulomb_friction = {fric:.1f} N, translator_mass = {mass:.3f} kg")
         if it > 0 and history[-2]["translator_mass"] == mass and \
                 history[-2]["coulomb_friction"] == fric:
             break

@@ -127,3 +127,19 @@ def test_scripts_fail_with_one_line_and_exit_2(tmp_path, module):
     assert "Traceback" not in res.stderr
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "leak_area" in lines[0]
+
+
+def test_calibration_writes_only_the_fitted_value_and_source_lines(tmp_path):
+    from lg_env.calibrate import write_config
+    path = tmp_path / "plant.yaml"
+    path.write_text(PAPER_YAML.read_text())
+    write_config(path, {"leak_area": 3.0, "translator_mass": 6.0, "coulomb_friction": 100.0})
+    before, after = PAPER_YAML.read_text().splitlines(), path.read_text().splitlines()
+    assert len(before) == len(after)
+    changed = [(a, b) for a, b in zip(before, after) if a != b]
+    assert all(b.startswith(("    value:", "    source:")) for _, b in changed)
+    assert sum(b.startswith("    value:") for _, b in changed) <= 3
+    c = load_plant_config(path)
+    assert (c.values["leak_area"], c.values["translator_mass"], c.values["coulomb_friction"]) \
+        == (3.0, 6.0, 100.0)
+    assert c.ranges() == load_plant_config().ranges()
