@@ -207,7 +207,7 @@ def plot_fig12(d: dict, path: Path) -> None:
         ax[1].plot(e["x_mm"], e["compression_n"], label=lab)
         ax[2].plot(e["x_mm"], e["f_req_n"], label=lab)
     ax[0].set(xlabel="time / stroke time", ylabel="displacement (mm)",
-              title="desired displacement profiles (half-sine)")
+              title="displacement profiles: one half-sine, 5 / 0.5 / 0.25 / 0.125 s")
     ax[1].set(xlabel="displacement (mm)", ylabel="force (N)", title="engine compression force")
     ax[2].set(xlabel="displacement (mm)", ylabel="force (N)", ylim=(-6000, 6000),
               title="required starting force (eq. 10)")
