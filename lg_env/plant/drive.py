@@ -9,7 +9,8 @@ time constant tau_i while the bridge is not saturated,
 
     v_t = clip(k(x) v + R_eq i* + L_eq (i* - i) / tau_i, -V_bus, V_bus).
 
-It cannot overshoot, so |i| <= |i*| <= I_max while the bus can drive the machine. When the
+The set point is limited to |i*| <= I_max and the regulator cannot overshoot, so |i| <= I_max
+while the bus can drive the machine. When the
 back-EMF k v approaches V_bus the bridge saturates and the current collapses; past V_bus the
 current reverses through the bridge's freewheeling diodes and brakes the translator, returning
 energy to the bus, as a real bridge does.
@@ -34,6 +35,7 @@ def terminal_voltage(command: float, i: float, emf: float, r_eq: float, l_eq: fl
     vbus = P[L.P_VBUS]
     if int(P[L.P_MODE]) == L.DRIVE_VOLTAGE and not tripped:
         return command * vbus
-    i_set = 0.0 if tripped else command
+    imax = P[L.P_IMAX]
+    i_set = 0.0 if tripped else min(max(command, -imax), imax)   # the set point is limited too
     vt = emf + r_eq * i_set + l_eq * (i_set - i) / P[L.P_TAU_I]
     return min(max(vt, -vbus), vbus)
