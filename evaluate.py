@@ -53,7 +53,7 @@ SCENARIOS: dict[str, tuple[str, str]] = {
     "square_wave": ("FreePistonStartSquareWave-v0", "180-degree instead of six-step commutation"),
     "bus_60v": ("FreePistonStart60V-v0", "the 60 V battery bus of the UTP rig"),
 }
-DEFAULT_EPISODES = 40
+DEFAULT_EPISODES = 100
 FAILURES = ("over_compression", "head_strike", "overcurrent_trip", "timeout")
 
 
@@ -93,6 +93,16 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     for name in args.agents or []:
         if name not in ALL_NAMES:
             raise UsageError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
+    # Output locations are checked before a run of minutes, not after it.
+    try:
+        if not args.no_plots:
+            args.plots.mkdir(parents=True, exist_ok=True)
+        if args.json:
+            if args.json.is_dir():
+                raise UsageError(f"--json {args.json} is a directory; give a file name")
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"cannot create output location: {err}") from None
     return args
 
 
@@ -286,13 +296,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parse_args(argv)
         agent_names, notes = build_agent_list(args)
-        models = [make_model_starter(path) for path in args.model]   # fail early if unusable
+        # Learned starters are loaded once, before the run: a bad file fails early.
+        learned = ([make_starter(n, None, None) for n in agent_names if n in LEARNED]
+                   + [make_model_starter(path) for path in args.model])
     except (UsageError, PolicyLoadError, ValueError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
     for note in notes:
         print(note, file=sys.stderr)
-    if models or "ppo" in agent_names:
+    if learned:
         import torch
         torch.set_num_threads(1)   # a 64x64 MLP per step: threads only add overhead
 
@@ -306,7 +318,8 @@ def main(argv: list[str] | None = None) -> int:
             window = (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3)
             drive = DriveSettings(u.commutation, u.control_period_s, window)
             # Hand-designed starters get the scenario's nominal data (before randomisation).
-            starters = [make_starter(n, u.base_config, drive) for n in agent_names] + models
+            starters = [make_starter(n, u.base_config, drive)
+                        for n in agent_names if n in HAND_DESIGNED] + learned
             for agent in starters:
                 if hasattr(agent, "path"):   # a learned starter: record which file it was
                     policies[agent.name] = {"path": str(agent.path), "sha256": hashlib.sha256(
@@ -327,9 +340,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     print(markdown_table(rows))
+    print(f"\n{args.episodes} episodes per cell, --seed {args.seed}. Time to start, strokes "
+          "(turning points) and bus energy: over the successful episodes; peak current and "
+          "pressure: maximum over all episodes; RMS current: median of the episodes' RMS.")
     plots = []
     if not args.no_plots:
-        args.plots.mkdir(parents=True, exist_ok=True)
         if traces:
             plots += plot_traces(traces, window, args.plots)
         plots.append(plot_time_to_start(rows, args.plots))
@@ -341,14 +356,13 @@ def main(argv: list[str] | None = None) -> int:
             "scenarios": {sc: {"env_id": SCENARIOS[sc][0], "description": SCENARIOS[sc][1],
                                "env_kwargs": gym.spec(SCENARIOS[sc][0]).kwargs} for sc in scenarios},
             "agents": {n: (HAND_DESIGNED[n][0] if n in HAND_DESIGNED else LEARNED[n][0])
-                       for n in agent_names} | {m.name: f"PPO policy {m.path}" for m in models},
+                       for n in agent_names} | {m.name: f"PPO policy {m.path}" for m in learned},
             "policies": policies,
             "config": {"plant": gym.make("FreePistonStart-v0").unwrapped.base_config.to_dict(),
                        "randomization": DEFAULT_RANDOMIZATION},
             "versions": package_versions(),
             "results": rows,
         }
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(record, indent=1))
     print(f"evaluate.py: {len(rows)} agent x scenario cells, {args.episodes} episodes each, "
           f"wall {time.perf_counter() - wall0:.0f} s"

@@ -64,9 +64,15 @@ LEARNED = {"ppo": ("the shipped PPO policy, agents/policies/ppo_default.zip", DE
 ALL_NAMES: tuple[str, ...] = (*HAND_DESIGNED, *LEARNED)
 
 
-def make_starter(name: str, config: PlantConfig, drive: DriveSettings) -> Starter:
-    """Build a named starter; ValueError lists the valid names for an unknown one."""
+def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | None) -> Starter:
+    """Build a named starter; ValueError lists the valid names for an unknown one.
+
+    Hand-designed starters need the plant config and drive settings; learned ones ignore them.
+    """
     if name in HAND_DESIGNED:
+        if config is None or drive is None:
+            raise ValueError(f"starter {name!r} is hand-designed: it needs the plant config "
+                             "and the drive settings")
         starter = HAND_DESIGNED[name][1](config, drive)
         starter.name = name
         return starter
