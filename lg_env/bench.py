@@ -45,30 +45,40 @@ PPO_HYPERPARAMETERS = {"n_steps": 256, "batch_size": 256, "n_epochs": 10, "learn
 
 
 # --- measurement helpers ----------------------------------------------------------------------
-def best_and_median(rates: list[float]) -> dict[str, Any]:
-    return {"best": max(rates), "median": statistics.median(rates), "all": rates}
+def best_and_median(rates: list[float], cpu_rates: list[float]) -> dict[str, Any]:
+    """Wall-clock rates (headline: best) and the same work per CPU second of this process
+    (less sensitive to other processes on a shared machine)."""
+    return {"best": max(rates), "median": statistics.median(rates), "all": rates,
+            "cpu_time_best": max(cpu_rates), "cpu_time_median": statistics.median(cpu_rates)}
 
 
-def time_single(env_id: str, n_steps: int, seed: int) -> Callable[[], float]:
+def rates(n: int, wall0: float, cpu0: float) -> tuple[float, float]:
+    """(work per wall second, work per CPU second of this process) since (wall0, cpu0)."""
+    return (n / (time.perf_counter() - wall0),
+            n / max(time.process_time() - cpu0, 1e-9))
+
+
+def time_single(env_id: str, n_steps: int, seed: int) -> Callable[[], tuple[float, float]]:
     """A timer: steps/s of n_steps pre-sampled random actions on gym.make(env_id)."""
     env = gym.make(env_id)
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(n_steps)]
 
-    def run() -> float:
+    def run() -> tuple[float, float]:
         step, reset = env.step, env.reset
-        t0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         for a in actions:
             _, _, terminated, truncated, _ = step(a)
             if terminated or truncated:
                 reset()
-        return n_steps / (time.perf_counter() - t0)
+        return rates(n_steps, wall0, cpu0)
 
     return run
 
 
-def time_vector(make: Callable[[], Any], n_iters: int, seed: int) -> Callable[[], float]:
+def time_vector(make: Callable[[], Any], n_iters: int,
+                seed: int) -> Callable[[], tuple[float, float]]:
     """A timer: sub-env steps/s of a Gymnasium vector env over n_iters pre-sampled batches."""
     envs = make()
     envs.reset(seed=seed)
@@ -77,22 +87,25 @@ def time_vector(make: Callable[[], Any], n_iters: int, seed: int) -> Callable[[]
     for a in actions[:min(20, n_iters)]:   # warm-up
         envs.step(a)
 
-    def run() -> float:
+    def run() -> tuple[float, float]:
         step = envs.step
-        t0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         for a in actions:
             step(a)
-        return n_iters * envs.num_envs / (time.perf_counter() - t0)
+        return rates(n_iters * envs.num_envs, wall0, cpu0)
 
     return run
 
 
-def interleaved(timers: dict[str, Callable[[], float]], repeats: int) -> dict[str, dict]:
-    rates: dict[str, list[float]] = {name: [] for name in timers}
+def interleaved(timers: dict[str, Callable[[], tuple[float, float]]],
+                repeats: int) -> dict[str, dict]:
+    """Repeat every timer `repeats` times, alternating between them (shared load hits all)."""
+    measured: dict[str, list[tuple[float, float]]] = {name: [] for name in timers}
     for _ in range(repeats):
         for name, run in timers.items():
-            rates[name].append(run())
-    return {name: best_and_median(r) for name, r in rates.items()}
+            measured[name].append(run())
+    return {name: best_and_median([w for w, _ in m], [c for _, c in m])
+            for name, m in measured.items()}
 
 
 # --- the three parts --------------------------------------------------------------------------
@@ -152,15 +165,18 @@ def bench_ppo(args) -> dict[str, Any]:
 
         def __init__(self) -> None:
             super().__init__()
-            self.rollout_s, self._t0 = 0.0, 0.0
+            self.rollout_s, self.rollout_cpu_s, self._t0, self._c0 = 0.0, 0.0, 0.0, 0.0
+            self.episodes = 0
 
         def _on_rollout_start(self) -> None:
-            self._t0 = time.perf_counter()
+            self._t0, self._c0 = time.perf_counter(), time.process_time()
 
         def _on_rollout_end(self) -> None:
             self.rollout_s += time.perf_counter() - self._t0
+            self.rollout_cpu_s += time.process_time() - self._c0
 
         def _on_step(self) -> bool:
+            self.episodes += int(np.sum(self.locals["dones"]))
             return True
 
     makers = {
@@ -177,13 +193,16 @@ def bench_ppo(args) -> dict[str, Any]:
         warm.learn(args.ppo_n_steps * args.ppo_n_envs)   # warm-up: numba, torch kernels
         model = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp)
         timer = PhaseTimer()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model.learn(args.ppo_steps, callback=timer)
-        wall = time.perf_counter() - t0
-        runs[name] = {"frames": model.num_timesteps, "wall_s": wall,
-                      "frames_per_s": model.num_timesteps / wall, "rollout_s": timer.rollout_s,
-                      "update_s": wall - timer.rollout_s,
-                      "episodes": len(model.ep_info_buffer)}
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        runs[name] = {"frames": model.num_timesteps, "wall_s": wall, "cpu_s": cpu,
+                      "frames_per_s": model.num_timesteps / wall,
+                      "frames_per_cpu_s": model.num_timesteps / cpu,
+                      "rollout_s": timer.rollout_s, "update_s": wall - timer.rollout_s,
+                      "rollout_cpu_s": timer.rollout_cpu_s,
+                      "update_cpu_s": cpu - timer.rollout_cpu_s,
+                      "episodes_completed": timer.episodes}
         if name.startswith("freepiston"):
             buffer = list(model.ep_success_buffer)
             runs[name]["success_rate_train_last_100"] = (float(np.mean(buffer)) if buffer
@@ -279,8 +298,9 @@ def print_report(result: dict[str, Any]) -> None:
             extra = ""
             if "success_rate_eval" in r:
                 extra = f"   success (eval) {r['success_rate_eval']:.2f}"
-            print(f"   {name:<20} {r['frames_per_s']:>8,.0f} frames/s   rollouts "
-                  f"{r['rollout_s']:6.1f} s   updates {r['update_s']:6.1f} s{extra}")
+            print(f"   {name:<20} {r['frames_per_s']:>7,.0f} frames/s ({r['frames_per_cpu_s']:>6,.0f}"
+                  f" per CPU s)   rollouts {r['rollout_s']:6.1f} s   updates "
+                  f"{r['update_s']:6.1f} s{extra}")
         print(f"   batched/dummy {p['batched_over_dummy']:.2f}   batched/pendulum "
               f"{p['batched_over_pendulum']:.2f}   identical weights (batched vs dummy): "
               f"{p['identical_weights_batched_vs_dummy']}")
