@@ -42,7 +42,7 @@ STOP_RULES: dict[str, float | None] = {"none": None, "coast": 0.0, "halve": 0.5}
 
 
 class BangBangStarter:
-    """Fixed current along the motion, with a stop rule at the TDC window's lower edge."""
+    """Fixed current along the motion, with an optional stop rule at the window's lower edge."""
 
     def __init__(self, config: PlantConfig | None = None, *, current_a: float | None = None,
                  force_n: float | None = None, stop_rule: str = "none",

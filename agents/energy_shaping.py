@@ -113,7 +113,7 @@ class EnergyShapingStarter:
         return min(max(i, -self.i_max), self.i_max)
 
     def _learn_from_landing(self, tp: float) -> None:
-        """After a new turning point, move that side's aim point by a share of the miss."""
+        """After a new turning point, move the aim point by a share of the miss."""
         if tp == self._last_tp:
             return
         self._last_tp = tp
