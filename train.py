@@ -1,0 +1,368 @@
+"""Train PPO (stable-baselines3) to start the free-piston engine: ``python train.py``.
+
+Reads a training config (default ``configs/train/ppo.yaml``), trains on the shaped task, evaluates
+the deterministic policy on a held-out, fixed set of reset seeds of the nominal task every
+``eval.every_steps`` steps, and writes to ``runs/<name>/``:
+
+    final_model.zip, best_model.zip   the last policy and the best one on the validation seeds
+    vecnormalize.pkl                  VecNormalize statistics (only if ``normalize`` is set)
+    checkpoints/                      periodic checkpoints
+    tb/                               TensorBoard logs (eval/success_rate, eval/median_start_s, ...)
+    config.yaml                       the fully resolved config
+    record.json                       config, seed, package versions, evaluations, wall time
+
+Overrides: --config FILE --seed N --total-steps N --n-envs N --run-name NAME --out DIR.
+A bad config (unknown key, wrong type, missing file, invalid env argument) prints one line and
+exits with code 2.
+"""
+
+from __future__ import annotations
+
+import time
+
+T_LAUNCH = time.perf_counter()  # wall time is reported from here (imports and numba included)
+
+import argparse  # noqa: E402
+import copy  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from datetime import datetime, timezone  # noqa: E402
+from importlib import metadata  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+import yaml  # noqa: E402
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback  # noqa: E402
+from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize  # noqa: E402
+
+import lg_env  # noqa: F401,E402  (registers FreePistonStart-v0 and its variants)
+from lg_env.envs.sb3_vec import make_sb3_vec_env  # noqa: E402
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "train" / "ppo.yaml"
+
+# --- config schema: key -> type (a dict is a nested section) -------------------------------------
+# PPO arguments passed through to stable_baselines3.PPO; anything else there is an error.
+PPO_KEYS: dict[str, type | tuple[type, ...]] = {
+    "learning_rate": float, "n_steps": int, "batch_size": int, "n_epochs": int, "gamma": float,
+    "gae_lambda": float, "clip_range": float, "ent_coef": float, "vf_coef": float,
+    "max_grad_norm": float, "target_kl": (float, type(None)), "use_sde": bool,
+    "sde_sample_freq": int, "normalize_advantage": bool, "policy_kwargs": dict,
+}
+SCHEMA: dict[str, Any] = {
+    "env_id": str,
+    "env_kwargs": dict,          # passed to gym.make; the env validates names and ranges
+    "n_envs": int,
+    "vec_env": str,              # "batched" (lg_env's compiled VecEnv) or "dummy" (SB3 DummyVecEnv)
+    "lr_schedule": str,          # "constant" or "linear" (decays ppo.learning_rate to 0)
+    "total_steps": int,
+    "seed": int,
+    "torch_threads": int,        # 1 is fastest for a 64x64 MLP on a shared 2-core machine
+    "normalize": (bool, dict),   # false, true, or VecNormalize kwargs (norm_obs, norm_reward, ...)
+    "progress_bar": bool,
+    "checkpoint_every_steps": int,
+    "ppo": PPO_KEYS,
+    "eval": {
+        "env_id": str, "env_kwargs": dict, "every_steps": int, "seed_start": int,
+        "n_episodes": int, "deterministic": bool,
+    },
+}
+
+
+class ConfigError(ValueError):
+    """A bad training config: reported as one line, exit code 2."""
+
+
+def check_section(raw: dict, schema: dict, where: str) -> None:
+    for key, value in raw.items():
+        name = f"{where}{key}"
+        if key not in schema:
+            raise ConfigError(f"unknown key '{name}'; valid keys: {', '.join(schema)}")
+        want = schema[key]
+        if isinstance(want, dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f"'{name}' must be a mapping, got {value!r}")
+            check_section(value, want, name + ".")
+            continue
+        types = want if isinstance(want, tuple) else (want,)
+        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
+        if float in types and isinstance(value, int) and not isinstance(value, bool):
+            ok = True  # an int where a float is expected is fine (gamma: 1)
+        if not ok:
+            hint = ""
+            if float in types and isinstance(value, str) and _is_number(value):
+                hint = " (YAML 1.1 reads 3e-4 as text: write 3.0e-4)"
+            names = "/".join("null" if t is type(None) else t.__name__ for t in types)
+            raise ConfigError(f"'{name}' must be {names}, got {value!r}{hint}")
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def load_config(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
+    """Read and validate a training config; command-line overrides win."""
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path} is not valid YAML: {str(err).splitlines()[0]}") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path} must hold a mapping of config keys")
+    check_section(raw, SCHEMA, "")
+    missing = [k for k in ("env_id", "total_steps", "n_envs", "seed", "ppo", "eval") if k not in raw]
+    if missing:
+        raise ConfigError(f"{path}: missing required key(s) {', '.join(missing)}")
+    cfg = {"env_kwargs": {}, "vec_env": "batched", "lr_schedule": "constant", "torch_threads": 1, "normalize": False, "progress_bar": True,
+           "checkpoint_every_steps": 100_000, **raw}
+    cfg["eval"] = {"env_id": cfg["env_id"], "env_kwargs": {}, "every_steps": 50_000,
+                   "seed_start": 10_000, "n_episodes": 100, "deterministic": True, **raw["eval"]}
+    cfg.update({k: v for k, v in overrides.items() if v is not None})
+    for key in ("n_envs", "total_steps", "torch_threads"):
+        if cfg[key] < 1:
+            raise ConfigError(f"'{key}' must be >= 1, got {cfg[key]}")
+    for key in ("every_steps", "n_episodes"):
+        if cfg["eval"][key] < 1:
+            raise ConfigError(f"'eval.{key}' must be >= 1, got {cfg['eval'][key]}")
+    for key, choices in (("vec_env", ("batched", "dummy")), ("lr_schedule", ("constant", "linear"))):
+        if cfg[key] not in choices:
+            raise ConfigError(f"'{key}' must be one of {', '.join(choices)}, got {cfg[key]!r}")
+    if cfg["seed"] < 0 or cfg["eval"]["seed_start"] < 0:
+        raise ConfigError("'seed' and 'eval.seed_start' must be >= 0")
+    return cfg
+
+
+def package_versions() -> dict[str, str]:
+    names = ("freepistonstart", "stable_baselines3", "torch", "gymnasium", "numpy", "numba")
+    out = {"python": platform.python_version()}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def plant_commit() -> str:
+    """The git commit that last changed the plant table (results depend on it), if in a repo."""
+    root = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%H", "--",
+                              "configs/plant/paper.yaml"], capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
+                                "configs/plant/paper.yaml"], capture_output=True, text=True,
+                               timeout=10)
+        return out.stdout.strip() + (" (modified)" if dirty.stdout.strip() else "") or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+# --- evaluation on fixed held-out seeds ---------------------------------------------------------
+def make_eval_env(env_id: str, env_kwargs: dict, n: int):
+    """The batched environment (``n`` sub-envs in one compiled call) used for evaluation."""
+    from gymnasium.vector import AutoresetMode
+    return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                        autoreset_mode=AutoresetMode.NEXT_STEP, **env_kwargs)
+
+
+def evaluate(model, venv, seeds: list[int], deterministic: bool = True,
+             obs_normalizer=None) -> dict[str, Any]:
+    """One episode per reset seed, ``venv.num_envs`` episodes at a time; the result of each is
+    taken at its first end. Returns success rate, median time to start and the episodes."""
+    episodes: list[dict[str, Any]] = []
+    n = venv.num_envs
+    for first in range(0, len(seeds), n):
+        batch = seeds[first:first + n]
+        obs, _ = venv.reset(seed=batch + [None] * (n - len(batch)))  # padding rows are ignored
+        done = np.zeros(n, dtype=bool)
+        done[len(batch):] = True
+        returns = np.zeros(n)
+        while not done.all():
+            o = obs if obs_normalizer is None else obs_normalizer(obs)
+            actions, _ = model.predict(o, deterministic=deterministic)
+            obs, _, terminated, truncated, info = venv.step(actions)
+            returns += np.where(done, 0.0, info["reward_task"])
+            for j in np.flatnonzero((terminated | truncated) & ~done):
+                done[j] = True
+                episodes.append({"seed": batch[j], "success": bool(info["is_success"][j]),
+                                 "failure": info["failure"][j],
+                                 "time_s": round(float(info["sim_time_s"][j]), 6),
+                                 "return": round(float(returns[j]), 6)})
+    times = [e["time_s"] for e in episodes if e["success"]]
+    failures: dict[str, int] = {}
+    for e in episodes:
+        if not e["success"]:
+            key = e["failure"] or "timeout"
+            failures[key] = failures.get(key, 0) + 1
+    return {"n_episodes": len(episodes),
+            "success_rate": float(np.mean([e["success"] for e in episodes])),
+            "median_start_s": float(np.median(times)) if times else None,
+            "mean_task_return": float(np.mean([e["return"] for e in episodes])),
+            "failures": failures, "seeds": [seeds[0], seeds[-1]],
+            "episodes": sorted(episodes, key=lambda e: e["seed"])}
+
+
+def make_training_env(cfg: dict[str, Any]) -> VecEnv:
+    """n_envs training environments; sub-env i is seeded with seed + i at the first reset (SB3's
+    convention). The validation seeds (eval.seed_start ...) are far from these."""
+    if cfg["vec_env"] == "batched":
+        env = make_sb3_vec_env(cfg["env_id"], cfg["n_envs"], seed=cfg["seed"], **cfg["env_kwargs"])
+    else:
+        env = make_vec_env(cfg["env_id"], n_envs=cfg["n_envs"], seed=cfg["seed"],
+                           env_kwargs=cfg["env_kwargs"])
+    if cfg["normalize"]:
+        vn_kwargs = cfg["normalize"] if isinstance(cfg["normalize"], dict) else {}
+        env = VecNormalize(env, gamma=cfg["ppo"].get("gamma", 0.99), **vn_kwargs)
+    return env
+
+
+def make_model(cfg: dict[str, Any], env: VecEnv, tb_dir: Path | None) -> PPO:
+    ppo_kwargs = copy.deepcopy(cfg["ppo"])
+    if cfg["lr_schedule"] == "linear":
+        lr0 = float(ppo_kwargs.get("learning_rate", 3e-4))
+        ppo_kwargs["learning_rate"] = lambda progress_remaining: progress_remaining * lr0
+    return PPO("MlpPolicy", env, seed=cfg["seed"], verbose=0, device="cpu",
+               tensorboard_log=None if tb_dir is None else str(tb_dir), **ppo_kwargs)
+
+
+class SuccessEval(BaseCallback):
+    """Every ``every_steps`` env steps: evaluate the policy on the validation seeds, log success
+    rate and median time to start to TensorBoard, and save the best policy so far."""
+
+    def __init__(self, venv, seeds: list[int], every_steps: int, deterministic: bool,
+                 save_best) -> None:
+        super().__init__()
+        self.venv, self.seeds, self.every_steps = venv, seeds, every_steps
+        self.deterministic, self.save_best = deterministic, save_best
+        self.next_eval = every_steps
+        self.history: list[dict[str, Any]] = []
+        self.last: dict[str, Any] = {}
+        self.best: dict[str, Any] = {}
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next_eval:
+            self.next_eval += self.every_steps
+            self.run()
+        return True
+
+    def run(self) -> dict[str, Any]:
+        vn = self.model.get_vec_normalize_env()
+        res = evaluate(self.model, self.venv, self.seeds, self.deterministic,
+                       None if vn is None else vn.normalize_obs)
+        self.logger.record("eval/success_rate", res["success_rate"])
+        self.logger.record("eval/median_start_s", res["median_start_s"] or float("nan"))
+        self.logger.record("eval/mean_task_return", res["mean_task_return"])
+        self.logger.dump(self.num_timesteps)
+        # Best = highest success rate, then the fastest median start.
+        key = (res["success_rate"], -(res["median_start_s"] or 1e9))
+        if not self.best or key > self.best["key"]:
+            self.best = {"key": key, "step": self.num_timesteps,
+                         "success_rate": res["success_rate"],
+                         "median_start_s": res["median_start_s"]}
+            self.save_best()
+        self.last = res
+        wall = round(time.perf_counter() - T_LAUNCH, 1)
+        self.history.append({"step": self.num_timesteps, "wall_s": wall,
+                             **{k: v for k, v in res.items() if k != "episodes"}})
+        start = "-" if res["median_start_s"] is None else f"{res['median_start_s'] * 1e3:.0f} ms"
+        print(f"step {self.num_timesteps}: validation success {res['success_rate']:.0%}, median "
+              f"start {start}, failures {res['failures']} (wall {wall} s)", flush=True)
+        return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--total-steps", type=int)
+    parser.add_argument("--n-envs", type=int)
+    parser.add_argument("--run-name")
+    parser.add_argument("--out", type=Path, default=Path("runs"))
+    parser.add_argument("--no-progress-bar", action="store_true")
+    args = parser.parse_args(argv)
+
+    # 1. Config, environments and model: any error here is the config's, reported in one line.
+    try:
+        cfg = load_config(args.config, {"seed": args.seed, "total_steps": args.total_steps,
+                                        "n_envs": args.n_envs})
+        if args.no_progress_bar:
+            cfg["progress_bar"] = False
+        name = args.run_name or (f"ppo_seed{cfg['seed']}_"
+                                 + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S"))
+        run_dir = args.out / name
+        if (run_dir / "record.json").exists():
+            raise ConfigError(f"{run_dir} already holds a finished run; pick another --run-name")
+        torch.set_num_threads(cfg["torch_threads"])
+        ev = cfg["eval"]
+        val_seeds = list(range(ev["seed_start"], ev["seed_start"] + ev["n_episodes"]))
+        eval_venv = make_eval_env(ev["env_id"], ev["env_kwargs"], min(ev["n_episodes"], 100))
+        env = make_training_env(cfg)
+        model = make_model(cfg, env, run_dir / "tb")
+    except (ConfigError, ValueError, TypeError, AssertionError, gym.error.Error) as err:
+        print(f"train.py: error: {err}", file=sys.stderr)
+        return 2
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    load_at_start = list(os.getloadavg())
+
+    def save_policy(stem: str) -> None:
+        """<stem>.zip, and <stem>_vecnormalize.pkl next to it (agents/ppo.py's convention)."""
+        model.save(run_dir / f"{stem}.zip")
+        if model.get_vec_normalize_env() is not None:
+            model.get_vec_normalize_env().save(str(run_dir / f"{stem}_vecnormalize.pkl"))
+
+    # 2. Train, validating every eval.every_steps steps and checkpointing.
+    evaluator = SuccessEval(eval_venv, val_seeds, ev["every_steps"], ev["deterministic"],
+                            lambda: save_policy("best_model"))
+    checkpoints = CheckpointCallback(max(cfg["checkpoint_every_steps"] // cfg["n_envs"], 1),
+                                     str(run_dir / "checkpoints"), name_prefix="ppo",
+                                     save_vecnormalize=bool(cfg["normalize"]))
+    t_learn, cpu_learn = time.perf_counter(), time.process_time()
+    model.learn(cfg["total_steps"], callback=[evaluator, checkpoints],
+                progress_bar=cfg["progress_bar"], tb_log_name="ppo")
+    learn_wall, learn_cpu = time.perf_counter() - t_learn, time.process_time() - cpu_learn
+    save_policy("final_model")
+
+    # 3. Validation of the final policy (unless the last periodic one was at this very step).
+    if not evaluator.history or evaluator.history[-1]["step"] != model.num_timesteps:
+        evaluator.run()
+    final = evaluator.last
+    total_wall = time.perf_counter() - T_LAUNCH
+    best = {k: v for k, v in evaluator.best.items() if k != "key"}
+    record = {
+        "run_name": name, "algo": "PPO", "seed": cfg["seed"], "config": cfg,
+        "versions": package_versions(), "plant_commit": plant_commit(),
+        "timesteps": int(model.num_timesteps),
+        "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall, 1)},
+        "cpu_s": {"learn": round(learn_cpu, 1), "total_process": round(time.process_time(), 1)},
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                    "load_avg_start": load_at_start, "load_avg_end": list(os.getloadavg())},
+        "validation": {"seeds": final["seeds"], "deterministic": ev["deterministic"],
+                       "env_id": ev["env_id"], "env_kwargs": ev["env_kwargs"]},
+        "best_validation": best,
+        "final_validation": {k: v for k, v in final.items() if k != "episodes"},
+        "final_validation_episodes": final["episodes"],
+        "eval_history": evaluator.history,
+    }
+    (run_dir / "record.json").write_text(json.dumps(record, indent=1))
+    start = "-" if final["median_start_s"] is None else f"{final['median_start_s'] * 1e3:.0f} ms"
+    print(f"{name}: {model.num_timesteps} steps, learn {learn_wall:.0f} s, total {total_wall:.0f} s "
+          f"wall; final validation success {final['success_rate']:.0%}, median start {start}; "
+          f"best {best['success_rate']:.0%} at step {best['step']} -> {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
