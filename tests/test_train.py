@@ -1,0 +1,177 @@
+"""train.py end to end on a tiny config, its run record, config errors, and the shipped policy."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import lg_env  # noqa: F401
+
+pytest.importorskip("stable_baselines3")
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import train  # noqa: E402
+from agents.ppo import PPOStarter, vecnormalize_path  # noqa: E402
+
+TINY = {
+    "env_id": "FreePistonStart-v0",
+    "env_kwargs": {"shaping": 1.0, "time_limit_s": 0.3},
+    "n_envs": 4,
+    "total_steps": 2048,
+    "seed": 3,
+    "progress_bar": False,
+    "checkpoint_every_steps": 1024,
+    "ppo": {"n_steps": 256, "batch_size": 256, "n_epochs": 2},
+    "eval": {"every_steps": 1024, "n_episodes": 4, "seed_start": 500},
+}
+
+
+def write_config(tmp_path: Path, cfg: dict, name: str = "tiny.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def run_episode(starter: PPOStarter, seed: int, env_id: str = "FreePistonStart-v0") -> dict:
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=seed)
+    while True:
+        obs, _, terminated, truncated, info = env.step(starter.act(obs))
+        if terminated or truncated:
+            return {"success": bool(info["is_success"]), "failure": info["failure"],
+                    "time_s": round(info["sim_time_s"], 6)}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    """One tiny training run through the command line (a subprocess: the real exit code)."""
+    tmp = tmp_path_factory.mktemp("train")
+    config = write_config(tmp, TINY)
+    proc = subprocess.run([sys.executable, str(ROOT / "train.py"), "--config", str(config),
+                           "--out", str(tmp / "runs"), "--run-name", "tiny"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return tmp / "runs" / "tiny"
+
+
+def test_tiny_run_writes_policy_config_record_logs(tiny_run: Path) -> None:
+    for name in ("final_model.zip", "best_model.zip", "config.yaml", "record.json"):
+        assert (tiny_run / name).is_file(), name
+    assert list((tiny_run / "tb").rglob("events.out.tfevents.*")), "no TensorBoard log"
+    assert list((tiny_run / "checkpoints").glob("ppo_*_steps.zip")), "no checkpoint"
+    assert not vecnormalize_path(tiny_run / "final_model.zip").exists()  # normalize: false
+
+    resolved = yaml.safe_load((tiny_run / "config.yaml").read_text())
+    assert resolved["seed"] == 3 and resolved["env_kwargs"] == TINY["env_kwargs"]
+    record = json.loads((tiny_run / "record.json").read_text())
+    assert record["seed"] == 3 and record["config"] == resolved
+    assert record["timesteps"] >= TINY["total_steps"]
+    for package in ("stable_baselines3", "torch", "gymnasium", "numpy", "freepistonstart"):
+        assert record["versions"][package] != "not installed"
+    assert [h["step"] for h in record["eval_history"]] == [1024, 2048]
+    final = record["final_validation"]
+    assert final["n_episodes"] == 4 and final["seeds"] == [500, 503]
+    assert 0.0 <= final["success_rate"] <= 1.0
+    assert record["wall_s"]["total_process"] >= record["wall_s"]["learn"] > 0
+
+
+def test_saved_policy_reloads_and_reproduces_the_recorded_validation(tiny_run: Path) -> None:
+    """The loader evaluate.py uses, on the single env, gives the episodes train.py recorded
+    from the batched env (same policy, same seeds, same outcome and time to the step)."""
+    starter = PPOStarter(tiny_run / "final_model.zip")
+    recorded = json.loads((tiny_run / "record.json").read_text())["final_validation_episodes"]
+    for episode in recorded:
+        got = run_episode(starter, episode["seed"])
+        assert got == {k: episode[k] for k in ("success", "failure", "time_s")}, episode["seed"]
+
+
+def test_same_seed_same_policy(tmp_path: Path, tiny_run: Path) -> None:
+    """Reproducibility: the same config and seed give the same weights (CPU, 1 torch thread)."""
+    from stable_baselines3 import PPO
+
+    config = write_config(tmp_path, {**TINY, "eval": {**TINY["eval"], "n_episodes": 1}})
+    assert train.main(["--config", str(config), "--out", str(tmp_path), "--run-name", "again"]) == 0
+    a = PPO.load(tiny_run / "final_model.zip", device="cpu").policy.state_dict()
+    b = PPO.load(tmp_path / "again" / "final_model.zip", device="cpu").policy.state_dict()
+    for key in a:
+        np.testing.assert_array_equal(a[key].numpy(), b[key].numpy(), err_msg=key)
+
+
+def test_vecnormalize_statistics_are_saved_next_to_the_policy_and_used(tmp_path: Path) -> None:
+    cfg = {**TINY, "total_steps": 1024, "normalize": {"norm_obs": True, "norm_reward": True},
+           "eval": {**TINY["eval"], "n_episodes": 2}}
+    assert train.main(["--config", str(write_config(tmp_path, cfg)), "--out", str(tmp_path),
+                       "--run-name", "vn"]) == 0
+    policy = tmp_path / "vn" / "final_model.zip"
+    assert vecnormalize_path(policy).is_file()
+    starter = PPOStarter(policy)
+    assert starter.normalizer is not None
+    recorded = json.loads((tmp_path / "vn" / "record.json").read_text())["final_validation_episodes"]
+    got = run_episode(starter, recorded[0]["seed"])
+    assert got == {k: recorded[0][k] for k in ("success", "failure", "time_s")}
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"learnig_rate": 1.0}, "unknown key 'learnig_rate'"),
+    ({"ppo": {"n_stepz": 8}}, "unknown key 'ppo.n_stepz'"),
+    ({"n_envs": "four"}, "'n_envs' must be int"),
+    ({"ppo": {"learning_rate": "3e-4"}}, "write 3.0e-4"),
+    ({"ppo": {"gamma": True}}, "'ppo.gamma' must be float"),
+    ({"total_steps": 0}, "'total_steps' must be >= 1"),
+    ({"env_kwargs": {"shaping": -1.0}}, "shaping"),
+    ({"env_kwargs": {"shapng": 1.0}}, "unknown FreePistonStart argument"),
+    ({"env_id": "NoSuchEnv-v0"}, "NoSuchEnv"),
+    ({"vec_env": "threads"}, "'vec_env' must be one of"),
+])
+def test_bad_config_is_one_line_and_exit_code_2(tmp_path, capsys, change, message) -> None:
+    cfg = {**TINY, **change}
+    assert train.main(["--config", str(write_config(tmp_path, cfg)), "--out",
+                       str(tmp_path / "runs")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert message in err
+    assert not (tmp_path / "runs").exists()      # nothing written for a rejected config
+
+
+def test_missing_config_file_exits_2_from_the_command_line(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, str(ROOT / "train.py"), "--config",
+                           str(tmp_path / "nope.yaml")], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"train.py: error: config file not found: {tmp_path / 'nope.yaml'}"]
+
+
+def test_default_config_is_valid_and_trains_on_the_nominal_task() -> None:
+    cfg = train.load_config(train.DEFAULT_CONFIG, {})
+    assert cfg["env_id"] == cfg["eval"]["env_id"] == "FreePistonStart-v0"
+    assert cfg["eval"]["env_kwargs"] == {}          # validated on the unshaped nominal task
+    assert cfg["env_kwargs"]["shaping"] > 0
+    # Validation seeds are disjoint from the training envs' seeds (seed .. seed + n_envs - 1).
+    assert cfg["eval"]["seed_start"] >= cfg["seed"] + cfg["n_envs"]
+
+
+def test_rl_zoo_config_has_the_same_hyperparameters() -> None:
+    zoo = yaml.load((ROOT / "configs" / "rl_zoo" / "ppo.yml").read_text(),
+                    Loader=yaml.UnsafeLoader)["FreePistonStart-v0"]
+    cfg = train.load_config(train.DEFAULT_CONFIG, {})
+    assert zoo["env_kwargs"] == cfg["env_kwargs"]
+    assert zoo["n_envs"] == cfg["n_envs"] and zoo["n_timesteps"] == cfg["total_steps"]
+    for key, value in cfg["ppo"].items():
+        if key == "learning_rate":
+            prefix, _, number = str(zoo[key]).rpartition("_")   # "lin_3e-4" or a float
+            assert prefix == ("lin" if cfg["lr_schedule"] == "linear" else "")
+            assert float(number) == value
+        elif key == "policy_kwargs":
+            assert eval(zoo[key]) == value           # the Zoo writes it as a Python expression
+        else:
+            assert zoo[key] == value, key
