@@ -15,10 +15,12 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    for both sides: the plant is symmetric), for the bias of the model: blow-by, and on a
    randomised plant chiefly the translator mass (the kinetic energy 1/2 M v^2 scales with it).
 4. Current lag at the reversal: the gas spring turns the translator within a few ms, and the
-   current loop needs about tau_i to reverse the current. When the estimated time to the
-   turning point (|v| / deceleration) is shorter than lead = control period / 2 + tau_i, the
+   current loop (time constant tau_i) needs tau_i ln 20 = 1.5 ms to swing the current from +I
+   to 90 % of -I; a command also holds for a whole control period dt. So when the estimated
+   time to the turning point (|v| / deceleration) is shorter than lead = dt + tau_i ln 20, the
    starter already commands the current planned for the next stroke, from the predicted turning
-   point at rest.
+   point at rest. (On the nominal plant this gains 2 ms of a 78 ms start: the translator is
+   slow near the turning point, so the force there does little work either way.)
 
 Uses: the observation only (x, v, p1, p2, last turning point); the nominal ``PlantConfig``
 (read at construction: mass, geometry, friction, cogging, force constant, current limit, current
@@ -44,12 +46,15 @@ class EnergyShapingStarter:
     def __init__(self, config: PlantConfig | None = None, *, commutation: str = "six_step",
                  control_period_s: float = 1e-3, window_mm: tuple[float, float] = (34.0, 35.5),
                  aim_fraction: float = 0.5, landing_gain: float = 0.5,
-                 lag_compensation: bool = True, name: str = "energy_shaping") -> None:
+                 lag_compensation: bool = True, lead_s: float | None = None,
+                 name: str = "energy_shaping") -> None:
         if not 0.0 <= aim_fraction <= 1.0:
             raise ValueError(f"aim_fraction must be in [0, 1] (0 = window's lower edge), "
                              f"got {aim_fraction}")
         if not 0.0 <= landing_gain <= 1.0:
             raise ValueError(f"landing_gain must be in [0, 1], got {landing_gain}")
+        if lead_s is not None and not 0.0 <= lead_s <= 0.02:
+            raise ValueError(f"lead_s must be in [0, 0.02] s, got {lead_s}")
         if not 0.0 < control_period_s <= 0.02:
             raise ValueError(f"control_period_s must be in (0, 0.02] s, got {control_period_s}")
         lo, hi = (w * 1e-3 for w in window_mm)
@@ -61,7 +66,9 @@ class EnergyShapingStarter:
         self.decode = ObservationDecoder(self.config)
         si = self.config.si
         self.i_max = si["current_limit"]
-        self.lead_s = 0.5 * control_period_s + si["current_loop_time_constant"]
+        if lead_s is None:
+            lead_s = control_period_s + si["current_loop_time_constant"] * math.log(20.0)
+        self.lead_s = lead_s
         self.aim_m = lo + aim_fraction * (hi - lo)
         self.window_m = (lo, hi)
         self.landing_gain = landing_gain
