@@ -30,18 +30,18 @@ import math
 
 from lg_env.config import PlantConfig
 
-# Mean of cos(u) over a 60-degree commutation sector, u in [-30, 30] deg: sin(30 deg) / (pi / 6).
-_SECTOR_MEAN = 0.5 / (math.pi / 6.0)
-# Square-wave (180-degree) commutation gives 1.5 / sqrt(3) of six-step's force per ampere.
-_COMMUTATION_GAIN = {"six_step": 1.0, "square_wave": 1.5 / math.sqrt(3.0)}
+_SECTOR = math.pi / 3.0   # one commutation sector, 60 electrical degrees
+# commutation -> (force-constant peak relative to the rated 24.2 N/A, angle of the first sector
+# boundary): square wave (180 degrees) gives 1.5 / sqrt(3) of six-step's force per ampere.
+_COMMUTATION = {"six_step": (1.0, _SECTOR / 2.0), "square_wave": (1.5 / math.sqrt(3.0), 0.0)}
 
 
 class StrokeModel:
     """Energy balance of the translator between two turning points (SI units throughout)."""
 
     def __init__(self, config: PlantConfig, commutation: str = "six_step") -> None:
-        if commutation not in _COMMUTATION_GAIN:
-            raise ValueError(f"commutation must be one of {sorted(_COMMUTATION_GAIN)}, "
+        if commutation not in _COMMUTATION:
+            raise ValueError(f"commutation must be one of {sorted(_COMMUTATION)}, "
                              f"got {commutation!r}")
         si = config.si
         self.mass = si["translator_mass"]
@@ -57,7 +57,9 @@ class StrokeModel:
         self.friction = si["coulomb_friction"]
         self.cog_peak = si["cogging_peak"]
         self.cog_period = si["cogging_period"]
-        self.force_constant = si["force_constant"] * _SECTOR_MEAN * _COMMUTATION_GAIN[commutation]
+        gain, self.sector_offset = _COMMUTATION[commutation]
+        self.k_peak = si["force_constant"] * gain
+        self.pole_pitch = si["pole_pitch"]
 
     # --- the pieces of the energy ----------------------------------------------------------
     def volume(self, x: float, side: int) -> float:
@@ -78,6 +80,27 @@ class StrokeModel:
         vol = self.volume(x, side)
         p = self.p_a * (m / (self.rho_a * vol)) ** self.k
         return p * vol / (self.k - 1.0) + self.p_a * vol
+
+    def _sector_angle(self, x: float) -> tuple[float, float]:
+        """(sector count n, angle u in [-30, 30) deg within the sector) at position x."""
+        theta = math.pi * x / self.pole_pitch - self.sector_offset
+        n = math.floor(theta / _SECTOR)
+        return n, theta - n * _SECTOR - _SECTOR / 2.0
+
+    def force_constant(self, x: float) -> float:
+        """Force per ampere at x under rectangular commutation, k(x) = k_peak cos(u), N/A."""
+        return self.k_peak * math.cos(self._sector_angle(x)[1])
+
+    def motor_work_per_ampere(self, x0: float, x: float) -> float:
+        """Integral of k over the travel x0 -> x, J/A (>= 0 for a push along the travel).
+
+        Over a whole sector the integral of cos(u) du is 2 sin(30 deg) = 1, so
+        G(x) = n + sin(u) + 1/2 is an antiderivative in the electrical angle.
+        """
+        def g(xx: float) -> float:
+            n, u = self._sector_angle(xx)
+            return n + math.sin(u) + 0.5
+        return abs(g(x) - g(x0)) * self.k_peak * self.pole_pitch / math.pi
 
     def cogging_energy(self, x: float) -> float:
         lam = self.cog_period
@@ -100,7 +123,8 @@ class StrokeModel:
                             current_a: float = 0.0) -> float:
         """K(x) for a stroke from (x0, v0) to x with current_a along the motion, J."""
         travel = abs(x - x0)
-        k = 0.5 * self.mass * v0 * v0 + (current_a * self.force_constant - self.friction) * travel
+        k = 0.5 * self.mass * v0 * v0 + current_a * self.motor_work_per_ampere(x0, x)
+        k -= self.friction * travel
         k -= self.cogging_energy(x) - self.cogging_energy(x0)
         k -= self._gas_work_stored(m1, x0, x, +1, self.is_closed(x0, +1))
         k -= self._gas_work_stored(m2, x0, x, -1, self.is_closed(x0, -1))
@@ -109,9 +133,8 @@ class StrokeModel:
     def current_to_turn_at(self, x0: float, v0: float, m1: float, m2: float,
                            x_target: float) -> float:
         """Constant current along the motion that makes K(x_target) = 0, A (unclipped)."""
-        travel = abs(x_target - x0)
         k0 = self.kinetic_energy_left(x0, v0, m1, m2, x_target, 0.0)
-        return -k0 / (self.force_constant * max(travel, 1e-6))
+        return -k0 / max(self.motor_work_per_ampere(x0, x_target), 1e-9)
 
     def turning_point(self, x0: float, v0: float, m1: float, m2: float, direction: int,
                       current_a: float = 0.0, resolution_m: float = 1e-5) -> float:
@@ -136,11 +159,15 @@ class StrokeModel:
                 hi = mid
         return 0.5 * (lo + hi)
 
-    def acceleration(self, x: float, v: float, m1: float, m2: float, current_a: float) -> float:
-        """Present acceleration (gas + cogging + motor at k_m + sliding friction), m/s^2."""
+    def force_without_friction(self, x: float, m1: float, m2: float, current_a: float) -> float:
+        """Gas (both cylinders) + cogging + motor force on the translator, N."""
         p1 = self.p_a * (m1 / (self.rho_a * self.volume(x, +1))) ** self.k if self.is_closed(x, +1) else self.p_a
         p2 = self.p_a * (m2 / (self.rho_a * self.volume(x, -1))) ** self.k if self.is_closed(x, -1) else self.p_a
-        f = self.area * (p2 - p1) + current_a * self.force_constant
-        f -= self.cog_peak * math.sin(2.0 * math.pi * x / self.cog_period)
+        f = self.area * (p2 - p1) + current_a * self.force_constant(x)
+        return f - self.cog_peak * math.sin(2.0 * math.pi * x / self.cog_period)
+
+    def acceleration(self, x: float, v: float, m1: float, m2: float, current_a: float) -> float:
+        """Present acceleration, sliding friction included, m/s^2."""
+        f = self.force_without_friction(x, m1, m2, current_a)
         f -= math.copysign(self.friction, v) if v != 0.0 else 0.0
         return f / self.mass

@@ -207,3 +207,34 @@ def test_stroke_model_predicts_the_leak_free_turning_point(amplitude_mm):
         plant.step(0.0, 2e-4)
     assert plant.turning_points_mm[2] == 1
     assert predicted * 1e3 == pytest.approx(plant.turning_points_mm[1], abs=0.05)
+
+
+@pytest.mark.parametrize("commutation", ["six_step", "square_wave"])
+def test_stroke_model_force_constant_and_motor_work_match_the_drive(commutation, nominal):
+    """k(x) equals the plant's commutated force constant; its integral is the motor work."""
+    from lg_env.plant.commutation import force_constant
+    from lg_env.plant.model import pack
+    P = pack(nominal, "current", commutation)
+    model = StrokeModel(nominal, commutation)
+    xs = np.linspace(-0.038, 0.038, 3001)
+    ks = np.array([model.force_constant(x) for x in xs])
+    assert np.allclose(ks, [force_constant(x, P) for x in xs], rtol=1e-12)
+    for a, b in ((-0.038, 0.038), (0.021, -0.004), (0.0, 0.0123)):
+        grid = np.linspace(a, b, 20001)
+        numeric = abs(np.trapezoid([model.force_constant(x) for x in grid], grid))
+        assert model.motor_work_per_ampere(a, b) == pytest.approx(numeric, rel=1e-6)
+
+
+def test_identification_finds_mass_and_friction_of_an_off_nominal_plant(nominal):
+    """The starter built from the nominal data (4.5 kg, 159 N) identifies a 6 kg, 100 N plant
+    from its first stroke, and starts it (without identification it over-compresses)."""
+    plant = {"translator_mass": 6.0, "coulomb_friction": 100.0}
+    env = gym.make("FreePistonStart-v0", plant=plant)
+    agent = EnergyShapingStarter(nominal)
+    info, _, _ = rollout(env, agent, seed=0)
+    assert info["is_success"], info["failure"]
+    mass, friction = agent.estimator.estimate()
+    assert mass == pytest.approx(6.0, rel=0.05)
+    assert friction == pytest.approx(100.0, abs=15.0)
+    blind, _, _ = rollout(env, EnergyShapingStarter(nominal, identify=False), seed=0)
+    assert not blind["is_success"]
