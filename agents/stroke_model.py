@@ -1,15 +1,16 @@
 """An engineer's energy balance of one stroke: where will the translator turn?
 
 The energy-shaping starter's internal model, written from the plant's data sheet (its
-``PlantConfig``), independent of the simulator's code. Leak-free gas springs, mean force constant,
-Coulomb friction, cogging. Between the present position x0 and a position x ahead (same stroke,
-no turning point in between), the kinetic energy left is
+``PlantConfig``), independent of the simulator's code: leak-free gas springs, the commutated
+motor, Coulomb friction, cogging. Between the present position x0 and a position x ahead (same
+stroke, no turning point in between), the kinetic energy left is
 
-    K(x) = 1/2 M v0^2 + u k_m |x - x0| - F_c |x - x0| - [U_cog(x) - U_cog(x0)]
+    K(x) = 1/2 M v0^2 + u W(x0, x) - F_c |x - x0| - [U_cog(x) - U_cog(x0)]
            - [U_1(x) - U_1(x0)] - [U_2(x) - U_2(x0)]
 
-with u the (constant) motor current pushing along the motion, k_m the force constant averaged
-over a commutation sector, and U_j the energy stored in cylinder j's gas spring (paper eq. 1,
+with u the (constant) motor current pushing along the motion, W the integral of the force
+constant k(x) over the travel (rectangular commutation: k = k_peak cos(u) within each 60-degree
+sector, paper sec. III-C), and U_j the energy stored in cylinder j's gas spring (paper eq. 1,
 p V^k = const, with ambient pressure on the piston's back):
 
     U_j = p V / (k - 1) + p_a V,   p = p_a (m / (rho_a V))^k,   so dU_j/dx = -(force of gas j).
@@ -18,10 +19,10 @@ The trapped mass m is read from the measured pressure (m = rho_a (p / p_a)^(1/k)
 whose port is still open will trap ambient gas at its port, and a cylinder whose port opens
 during the travel stops doing work there (its remaining energy is lost in blow-down). The next
 turning point is where K reaches zero. K is linear in u, so the current that puts the turning
-point at a chosen x* is u = -K_0(x*) / (k_m |x* - x0|), K_0 being K at u = 0.
+point at a chosen x* is u = -K_0(x*) / W(x0, x*), K_0 being K at u = 0.
 
-What this model leaves out (blow-by during the rest of the stroke, force ripple, the current
-loop's lag, parameter spread) the starter corrects by feedback: it re-plans every control period.
+What this model leaves out (blow-by during the rest of the stroke, the current loop's lag,
+parameter spread) the starter corrects by feedback: it re-plans every control period.
 """
 
 from __future__ import annotations
