@@ -207,8 +207,9 @@ def bench_ppo(args) -> dict[str, Any]:
             buffer = list(model.ep_success_buffer)
             runs[name]["success_rate_train_last_100"] = (float(np.mean(buffer)) if buffer
                                                          else None)
-            runs[name]["success_rate_eval"] = success_rate(model, args.eval_episodes,
-                                                           args.seed + 10_000)
+            evaluation = success_rate(model, args.eval_episodes, args.seed + 10_000)
+            runs[name]["success_rate_eval"] = evaluation["success_rate"]
+            runs[name]["eval_stalled_episodes"] = evaluation["stalled_episodes"]
             models[name] = model
         print(f"  ppo {name}: {runs[name]['frames_per_s']:.0f} frames/s", file=sys.stderr)
     a, b = (models[k].policy.state_dict() for k in ("freepiston_batched", "freepiston_dummy"))
@@ -222,19 +223,29 @@ def bench_ppo(args) -> dict[str, Any]:
             "dummy_over_pendulum": fps["freepiston_dummy"] / fps["pendulum_dummy"]}
 
 
-def success_rate(model, episodes: int, seed: int) -> float:
-    """Fraction of successful first episodes of `episodes` seeded sub-envs (deterministic policy)."""
+def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
+    """Success fraction of the first episodes of `episodes` seeded sub-envs (deterministic).
+
+    Capped at the time limit plus 10 % in steps: an episode whose simulated time stops
+    advancing (an integrator stall) would otherwise never end; those count as failures.
+    """
+    from lg_env.envs import task as K
     from lg_env.envs.sb3_vec import make_sb3_vec_env
     env = make_sb3_vec_env("FreePistonStart-v0", episodes, seed=seed, monitor=False)
+    cap = int(1.1 * env.get_attr("T")[0][K.T_TIME_LIMIT] / env.get_attr("control_period_s")[0])
     obs = env.reset()
     result = np.full(episodes, np.nan)
-    while np.isnan(result).any():
+    for _ in range(cap):
         actions, _ = model.predict(obs, deterministic=True)
         obs, _, dones, infos = env.step(actions)
         for i in np.flatnonzero(dones & np.isnan(result)):
             result[i] = float(infos[i]["is_success"])
+        if not np.isnan(result).any():
+            break
     env.close()
-    return float(result.mean())
+    stalled = int(np.isnan(result).sum())
+    return {"success_rate": float(np.nan_to_num(result, nan=0.0).mean()), "episodes": episodes,
+            "stalled_episodes": stalled}
 
 
 # --- record and report ------------------------------------------------------------------------
@@ -297,7 +308,8 @@ def print_report(result: dict[str, Any]) -> None:
         for name, r in p["runs"].items():
             extra = ""
             if "success_rate_eval" in r:
-                extra = f"   success (eval) {r['success_rate_eval']:.2f}"
+                extra = (f"   success (eval) {r['success_rate_eval']:.2f}, stalled "
+                         f"{r['eval_stalled_episodes']}")
             print(f"   {name:<20} {r['frames_per_s']:>7,.0f} frames/s ({r['frames_per_cpu_s']:>6,.0f}"
                   f" per CPU s)   rollouts {r['rollout_s']:6.1f} s   updates "
                   f"{r['update_s']:6.1f} s{extra}")
@@ -352,11 +364,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"running {part} ...", file=sys.stderr)
             result[part] = {"single": bench_single, "vector": bench_vector,
                             "ppo": bench_ppo}[part](args)
-    result["machine"]["load_average_end"] = os.getloadavg()
+            result["machine"]["load_average_end"] = os.getloadavg()
+            result["complete"] = part == [p for p in PARTS if p in parts][-1]
+            if args.json:   # after every part, so that a long run never loses finished parts
+                args.json.parent.mkdir(parents=True, exist_ok=True)
+                args.json.write_text(json.dumps(result, indent=2))
     print_report(result)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
         print(f"\nwrote {args.json}")
     return 0
 

@@ -14,7 +14,7 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert bench.main(["--quick", "--json", str(out), "--seed", "3"]) == 0
     result = json.loads(out.read_text())
-    assert result["seed"] == 3
+    assert result["seed"] == 3 and result["complete"] is True
     assert {"cpu_model", "logical_cores", "load_average_start", "load_average_end"} <= set(
         result["machine"])
     assert {"gymnasium", "numba", "torch", "stable_baselines3", "numpy"} <= set(result["versions"])
@@ -33,6 +33,7 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
         assert run["frames"] >= result["config"]["ppo_steps"] and run["frames_per_s"] > 0
     for name in ("freepiston_batched", "freepiston_dummy"):
         assert 0.0 <= ppo["runs"][name]["success_rate_eval"] <= 1.0
+        assert ppo["runs"][name]["eval_stalled_episodes"] >= 0
     # Same seed and hyperparameters: the adapter must reproduce DummyVecEnv training exactly.
     assert ppo["identical_weights_batched_vs_dummy"] is True
     assert (ppo["runs"]["freepiston_batched"]["success_rate_eval"]
