@@ -226,8 +226,8 @@ def bench_ppo(args) -> dict[str, Any]:
 def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
     """Success fraction of the first episodes of `episodes` seeded sub-envs (deterministic).
 
-    Capped at the time limit plus 10 % in steps: an episode whose simulated time stops
-    advancing (an integrator stall) would otherwise never end; those count as failures.
+    Capped at the time limit plus 10 % in steps, so that an episode that never ends (as one did
+    before the integrator's event search was fixed) counts as a failure instead of hanging.
     """
     from lg_env.envs import task as K
     from lg_env.envs.sb3_vec import make_sb3_vec_env

@@ -6,6 +6,7 @@ import pytest
 from lg_env.config import load_plant_config
 from lg_env.plant import layout as L
 from lg_env.plant.integrator import advance, advance_batch, mechanical_energy, reset_state
+from lg_env.plant.gas_spring import volume
 from lg_env.plant.model import Plant, pack
 
 
@@ -149,3 +150,54 @@ def test_deterministic(cfg):
     rb = _run_bang_bang(b, 34.0, 1.0, 200)
     assert np.array_equal(ra, rb)
     assert mechanical_energy(a.S, a.P) == mechanical_energy(b.S, b.P)
+
+
+def test_port_event_then_turning_point_in_one_substep(cfg):
+    """Regression (found by the bench): a piston that has just covered its port (state snapped
+    1e-13 m inside) and turns back within the next substep. The old event search found the port
+    crossing *after* the turning point at s = 0, re-applied it forever, and simulated time stopped.
+    Now the turning point comes first, the port is uncovered after it, and time advances."""
+    plant = Plant(cfg)
+    plant.reset(0.0)
+    S, P = plant.S, plant.P
+    xp = P[L.P_XPORT]                    # cylinder 1 is closed for x > xp (xp = -10.5 mm)
+    # Moving in slowly against the full current: it turns within ~40 us and is back across the
+    # port before the 200 us substep ends.
+    S[L.S_X], S[L.S_V], S[L.S_DIR], S[L.S_I] = xp + 1e-13, 0.0079, 1.0, -34.0
+    S[L.S_STUCK] = 0.0
+    S[L.S_M1] = P[L.P_RHO_A] * volume(xp, 1.0, P)
+    t0, n0 = S[L.S_T], S[L.S_TP_COUNT]
+    advance(S, P, -34.0, 10)             # 2 ms, pushing back toward -x (current rising from 0)
+    assert S[L.S_T] == pytest.approx(t0 + 10 * P[L.P_H], abs=1e-12)
+    assert S[L.S_UNRESOLVED] == 0.0
+    assert S[L.S_TP_COUNT] == n0 + 1     # the turning point was registered
+    assert S[L.S_X] < xp                 # and the piston went back out past its port,
+    assert S[L.S_P1] == P[L.P_PA]        # which opened the cylinder
+
+
+@pytest.mark.parametrize("env_id", ["FreePistonStart-v0", "FreePistonStartRandomized-v0",
+                                    "FreePistonStartSquareWave-v0"])
+def test_time_always_advances_under_random_actions(env_id):
+    """Every step of every sub-environment advances simulated time by one control period (or
+    ends the episode at a head strike), with no substep left unresolved: random actions over
+    512 plants for 300 steps visit port, reversal, stiction and commutation events together
+    (with the old event search, nominal plant, this seed stalled a plant at step 166)."""
+    import gymnasium as gym
+    import lg_env  # noqa: F401  (registers the ids)
+    n = 512
+    env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    rng = np.random.default_rng(0)
+    _, info = env.reset(seed=1)
+    t_prev, done = info["sim_time_s"].copy(), np.zeros(n, bool)
+    dt = base._template.control_period_s
+    for _ in range(300):
+        a = rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32)
+        _, _, term, trunc, info = env.step(a)
+        t = info["sim_time_s"]
+        head = np.array([f == "head_strike" for f in info["failure"]])
+        moved = (t - t_prev) > dt * (1 - 1e-9)
+        assert np.all(done | head | moved), "simulated time stopped advancing"
+        assert not base.S[:, L.S_UNRESOLVED].any()
+        done, t_prev = term | trunc, t
+    env.close()

@@ -78,32 +78,72 @@ def _hermite_crossing(x0, v0, x1, v1, h, target):
 
 
 @njit(cache=True, inline="always")
+def _hermite_x(x0, v0, x1, v1, h, s):
+    """Position at fraction s of the step on the cubic Hermite through both ends."""
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * h * v0
+            + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * h * v1)
+
+
+@njit(cache=True, inline="always")
+def _crossing(x0, v0, x1, v1, h, s_end, x_end, target, sgn):
+    """Fraction in [0, s_end] where x first crosses target, or 2 if it does not before s_end.
+
+    The sides are sgn (x - target) > 0 and <= 0 (sgn = -1 for a level whose "inside" is below
+    it, e.g. cylinder 2's port), so that a state snapped exactly onto the level is on the side
+    the event meant.
+
+    Up to s_end (the turning point, if the step has one) the motion is monotonic, so a sign
+    change of x - target between the ends is the one crossing. Beyond a turning point x can come
+    back across the target; looking only up to it finds the first crossing, never a later one,
+    and never a crossing at s = 0 of the level a state was just snapped off (which would repeat
+    the event forever: the stall found by the bench).
+    """
+    if (sgn * (x0 - target) > 0.0) == (sgn * (x_end - target) > 0.0):
+        return 2.0
+    s = _hermite_crossing(x0, v0, x1, v1, h, target) if s_end >= 1.0 else s_end * (
+        (target - x0) / (x_end - x0))
+    if s_end < 1.0:     # Newton on the Hermite from a start inside [0, s_end]
+        for _ in range(4):
+            s2 = s * s
+            xs = _hermite_x(x0, v0, x1, v1, h, s)
+            dxs = ((6 * s2 - 6 * s) * x0 + (3 * s2 - 4 * s + 1) * h * v0
+                   + (-6 * s2 + 6 * s) * x1 + (3 * s2 - 2 * s) * h * v1)
+            if dxs == 0.0:
+                break
+            s = min(max(s - (xs - target) / dxs, 0.0), s_end)
+    return min(s, s_end)
+
+
+@njit(cache=True, inline="always")
 def _first_event(S, P, command, h, x1, v1, m1, m2, i1, allow_unstick):
     """(fraction, kind) of the earliest event in the candidate step, or (1, EV_NONE)."""
     x0, v0 = S[L.S_X], S[L.S_V]
     best, kind = 2.0, EV_NONE
-    xp = P[L.P_XPORT]
-    if (x0 > xp) != (x1 > xp):
-        best, kind = _hermite_crossing(x0, v0, x1, v1, h, xp), EV_PORT1
-    if (x0 < -xp) != (x1 < -xp):
-        s = _hermite_crossing(x0, v0, x1, v1, h, -xp)
-        if s < best:
-            best, kind = s, EV_PORT2
-    xh = P[L.P_XHEAD]
-    if abs(x1) >= xh and abs(x0) < xh:
-        s = _hermite_crossing(x0, v0, x1, v1, h, xh if x1 > 0 else -xh)
-        if s < best:
-            best, kind = s, EV_HEAD
     stuck = S[L.S_STUCK] > 0.5
+    # A turning point first: position events are looked for only up to it.
+    s_end, x_end = 1.0, x1
     if not stuck:
         d = S[L.S_DIR]
         if v0 * d > 0.0 and v1 * d <= 0.0:
-            s = v0 / (v0 - v1)
-            if s < best:
-                best, kind = s, EV_REVERSAL
+            best, kind = v0 / (v0 - v1), EV_REVERSAL
+            s_end, x_end = best, _hermite_x(x0, v0, x1, v1, h, best)
         elif v0 * d <= 0.0 and v1 * d < 0.0:
-            best, kind = 0.0, EV_STALL      # started from rest, forces fell back below friction
-    elif allow_unstick:
+            return 0.0, EV_STALL      # started from rest, forces fell back below friction
+    xp = P[L.P_XPORT]
+    s = _crossing(x0, v0, x1, v1, h, s_end, x_end, xp, 1.0)
+    if s < best:
+        best, kind = s, EV_PORT1
+    s = _crossing(x0, v0, x1, v1, h, s_end, x_end, -xp, -1.0)
+    if s < best:
+        best, kind = s, EV_PORT2
+    xh = P[L.P_XHEAD]
+    if abs(x0) < xh:
+        s = min(_crossing(x0, v0, x1, v1, h, s_end, x_end, xh, 1.0),
+                _crossing(x0, v0, x1, v1, h, s_end, x_end, -xh, -1.0))
+        if s < best:
+            best, kind = s, EV_HEAD
+    if stuck and allow_unstick:
         tr = S[L.S_TRIPPED] > 0.5
         g1 = abs(external_force(x0, 0.0, m1, m2, i1, command, tr, P)) - P[L.P_FS]
         if g1 > 0.0:     # only now is the force at the step start needed, to locate the break
@@ -120,10 +160,10 @@ def _first_event(S, P, command, h, x1, v1, m1, m2, i1, allow_unstick):
             if s < best:
                 best, kind = s, EV_TRIP
     if mode != L.DRIVE_FORCE and not stuck:
-        k0, k1 = sector_index(x0, P), sector_index(x1, P)
+        k0, k1 = sector_index(x0, P), sector_index(x_end, P)
         if k0 != k1:
             xb = sector_boundary(max(k0, k1), P)
-            s = _hermite_crossing(x0, v0, x1, v1, h, xb)
+            s = _crossing(x0, v0, x1, v1, h, s_end, x_end, xb, 1.0)
             if s * h > _MIN_EVENT_DT and s < best:
                 best, kind = s, EV_SECTOR
     return min(best, 1.0), kind
@@ -243,6 +283,12 @@ def substep(S, P, command: float, h: float) -> None:
         S[L.S_PEAK_I] = max(S[L.S_PEAK_I], abs(S[L.S_I]))
         if remaining <= 1e-15:
             break
+    if remaining > 1e-15 and S[L.S_HEAD] < 0.5:
+        # More events in one substep than the loop allows: finish it unsplit so that time
+        # always advances, and count it (tests assert the count stays 0).
+        _commit(S, P, command, _rk4(S, P, command, remaining), remaining)
+        _sync_open_cylinders(S, P)
+        S[L.S_UNRESOLVED] += 1.0
 
 
 @njit(cache=True)

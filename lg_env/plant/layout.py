@@ -71,7 +71,8 @@ S_PEAK_P1 = 17     # peak cylinder-1 pressure during the last advance() call, Pa
 S_PEAK_P2 = 18     # peak cylinder-2 pressure during the last advance() call, Pa
 S_P1 = 19          # cylinder-1 pressure at the end of the last advance() call, Pa
 S_P2 = 20          # cylinder-2 pressure at the end of the last advance() call, Pa
-N_STATE = 21
+S_UNRESOLVED = 21  # substeps whose events could not all be resolved (diagnostic, should stay 0)
+N_STATE = 22
 
 
 def pack_parameters(si: Mapping[str, float]) -> np.ndarray:
