@@ -155,15 +155,16 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def plant_commit() -> str:
-    """The git commit that last changed the plant table (results depend on it), if in a repo."""
+def git_commit(*paths: str) -> str:
+    """The git commit that last changed ``paths`` (all code if none), " (modified)" if the work
+    tree differs there; "unknown" outside a repository. Results depend on the code and the plant."""
     root = Path(__file__).resolve().parent
     try:
-        out = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%H", "--",
-                              "configs/plant/paper.yaml"], capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
-                                "configs/plant/paper.yaml"], capture_output=True, text=True,
-                               timeout=10)
+        out = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%H", "--", *paths],
+                             capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                "--untracked-files=no", "--", *paths],
+                               capture_output=True, text=True, timeout=10)
         return out.stdout.strip() + (" (modified)" if dirty.stdout.strip() else "") or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -343,7 +344,8 @@ def main(argv: list[str] | None = None) -> int:
     best = {k: v for k, v in evaluator.best.items() if k != "key"}
     record = {
         "run_name": name, "algo": "PPO", "seed": cfg["seed"], "config": cfg,
-        "versions": package_versions(), "plant_commit": plant_commit(),
+        "versions": package_versions(), "plant_commit": git_commit("configs/plant/paper.yaml"),
+        "code_commit": git_commit(),
         "timesteps": int(model.num_timesteps),
         "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall, 1)},
         "cpu_s": {"learn": round(learn_cpu, 1), "total_process": round(time.process_time(), 1)},
