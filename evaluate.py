@@ -19,6 +19,8 @@ both cylinder pressures under it), and the distribution of the time to start.
 Definitions (per agent and scenario): time to start, strokes (turning points) and bus energy
 are over the successful episodes; peak current and peak pressure are the maxima over all
 episodes; RMS current is the median over episodes of each episode's RMS equivalent phase current.
+The JSON also has, per episode and as a median, the largest |turning point| reached
+(``max_turning_point_mm``): how close a failed start came to the window.
 Bad arguments, an unknown agent or a missing / corrupt policy: one line on stderr, exit code 2.
 """
 
@@ -124,15 +126,17 @@ class Episode:
     peak_current_a: float
     rms_current_a: float
     peak_pressure_bar: float
+    max_turning_point_mm: float  # largest |turning point|: how close a failed start came
 
 
 def run_episode(env: gym.Env, agent, seed: int, trace: list | None = None) -> Episode:
     obs, info = env.reset(seed=seed)
     agent.reset()
-    peak_i = peak_p = 0.0
+    peak_i = peak_p = max_tp = 0.0
     while True:
         obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
         peak_i = max(peak_i, info["peak_current_a"])
+        max_tp = max(max_tp, abs(info["last_turning_point_mm"]))
         peak_p = max(peak_p, info["peak_pressure_bar"])
         if trace is not None:
             trace.append((info["sim_time_s"], info["position_mm"], info["current_a"],
@@ -144,7 +148,7 @@ def run_episode(env: gym.Env, agent, seed: int, trace: list | None = None) -> Ep
     rms = math.sqrt(float(env.unwrapped.S[L.S_I2]) / t) if t > 0 else 0.0
     outcome = "success" if info["is_success"] else (info["failure"] or "timeout")
     return Episode(seed, outcome, t, info["turning_points"], info["bus_energy_j"], peak_i, rms,
-                   peak_p)
+                   peak_p, max_tp)
 
 
 def summarise(agent: str, scenario: str, episodes: list[Episode]) -> dict:
@@ -165,6 +169,7 @@ def summarise(agent: str, scenario: str, episodes: list[Episode]) -> dict:
         "peak_current_a": max(e.peak_current_a for e in episodes),
         "rms_current_a_median": median([e.rms_current_a for e in episodes]),
         "peak_pressure_bar": max(e.peak_pressure_bar for e in episodes),
+        "max_turning_point_mm_median": median([e.max_turning_point_mm for e in episodes]),
         "failures": {f: sum(e.outcome == f for e in episodes) for f in FAILURES},
         "per_episode": [asdict(e) for e in episodes],
     }
@@ -299,6 +304,10 @@ def main(argv: list[str] | None = None) -> int:
         # Learned starters are loaded once, before the run: a bad file fails early.
         learned = ([make_starter(n, None, None) for n in agent_names if n in LEARNED]
                    + [make_model_starter(path) for path in args.model])
+        names = [a.name for a in learned]
+        if len(set(names)) < len(names):
+            raise UsageError(f"two --model files get the same name ({', '.join(names)}); "
+                             "rename one of them")
     except (UsageError, PolicyLoadError, ValueError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2

@@ -82,5 +82,9 @@ def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | N
 
 
 def make_model_starter(path: str | Path) -> Starter:
-    """A PPO policy from a user's file (``--model``)."""
-    return PPOStarter(path, name=f"model:{Path(path).stem}")
+    """A PPO policy from a user's file (``--model``), named ``model:<stem>``; train.py's generic
+    stems (final_model, best_model, ...) get their run folder: ``model:<run>/<stem>``."""
+    path = Path(path)
+    generic = path.stem in ("final_model", "best_model") or path.stem.startswith("rl_model")
+    label = f"{path.parent.name}/{path.stem}" if generic and path.parent.name else path.stem
+    return PPOStarter(path, name=f"model:{label}")

@@ -96,6 +96,26 @@ def test_model_flag_evaluates_a_policy_file(tmp_path):
     assert len(record["policies"]["model:mine"]["sha256"]) == 64
 
 
+def test_models_from_train_runs_get_their_run_name(tmp_path, capsys):
+    """Two runs' final_model.zip are told apart; the same file twice is an error."""
+    from stable_baselines3 import PPO
+    paths = []
+    for run in ("seedA", "seedB"):
+        (tmp_path / run).mkdir()
+        paths.append(tmp_path / run / "final_model.zip")
+        PPO("MlpPolicy", gym.make("FreePistonStart-v0"), n_steps=64, batch_size=64,
+            device="cpu", policy_kwargs={"net_arch": [16]}).save(paths[-1])
+    out = tmp_path / "r.json"
+    assert evaluate.main(["--agents", "energy_shaping", "--model", str(paths[0]), "--model",
+                          str(paths[1]), "--scenarios", "nominal", "--episodes", "1",
+                          "--no-plots", "--json", str(out)]) == 0
+    agents = [r["agent"] for r in json.loads(out.read_text())["results"]]
+    assert agents == ["energy_shaping", "model:seedA/final_model", "model:seedB/final_model"]
+    capsys.readouterr()
+    assert evaluate.main(["--model", str(paths[0]), "--model", str(paths[0]), "--no-plots"]) == 2
+    assert "same name" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--agents", "no_such_starter"], "unknown agent 'no_such_starter'"),
     (["--scenarios", "mars"], "unknown scenario 'mars'"),
