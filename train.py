@@ -156,8 +156,8 @@ def package_versions() -> dict[str, str]:
 
 
 def git_commit(*paths: str) -> str:
-    """The git commit that last changed ``paths`` (all code if none), " (modified)" if the work
-    tree differs there; "unknown" outside a repository. Results depend on the code and the plant."""
+    """The git commit that last changed ``paths``, " (modified)" if the work tree differs there;
+    "unknown" outside a repository. Results depend on the code and the plant."""
     root = Path(__file__).resolve().parent
     try:
         out = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%H", "--", *paths],
@@ -345,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
     record = {
         "run_name": name, "algo": "PPO", "seed": cfg["seed"], "config": cfg,
         "versions": package_versions(), "plant_commit": git_commit("configs/plant/paper.yaml"),
-        "code_commit": git_commit(),
+        "code_commit": git_commit("lg_env", "agents", "configs", "train.py"),
         "timesteps": int(model.num_timesteps),
         "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall, 1)},
         "cpu_s": {"learn": round(learn_cpu, 1), "total_process": round(time.process_time(), 1)},

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from operator import itemgetter
 from typing import Any, Mapping
 
 import gymnasium as gym
@@ -27,7 +28,11 @@ DEFAULT_RANDOMIZATION: dict[str, tuple[float, float]] = {
 
 _task_step = K.task_step
 _FAILURE_NAMES = K.FAILURE_NAMES
-_TERMINAL = (K.SUCCESS, K.OVER_COMPRESSION, K.HEAD_STRIKE, K.OVERCURRENT_TRIP)
+_TERMINAL = frozenset((K.SUCCESS, K.OVER_COMPRESSION, K.HEAD_STRIKE, K.OVERCURRENT_TRIP))
+_SUCCESS, _OVER, _TRUNCATED = K.SUCCESS, K.OVER_COMPRESSION, K.TRUNCATED
+# The state slots info reports, fetched in one C call per step (step() is the hot path).
+_INFO_SLOTS = itemgetter(L.S_T, L.S_X, L.S_V, L.S_I, L.S_PEAK_I, L.S_P1, L.S_P2, L.S_PEAK_P1,
+                         L.S_PEAK_P2, L.S_TP_LAST, L.S_TP_COUNT, L.S_EBUS)
 
 _OPTIONS = {
     "drive": ("current", "voltage", "force"),
@@ -199,7 +204,7 @@ class FreePistonStartEnv(gym.Env):
     def step(self, action):
         # Fast path for the common case (a float32 array of shape (1,)); the rest is validated.
         if self.action_type == "continuous" and type(action) is np.ndarray and action.size == 1:
-            a = float(action.flat[0])
+            a = action.item()
             if a != a or a in (math.inf, -math.inf):
                 raise ValueError(f"action must be finite, got {a}")
             a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
@@ -210,7 +215,7 @@ class FreePistonStartEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return (self._obs.copy(), r_task + r_shaping, outcome in _TERMINAL,
-                outcome == K.TRUNCATED, self._info(outcome, r_task, r_shaping))
+                outcome == _TRUNCATED, self._info(outcome, r_task, r_shaping))
 
     def _action_value(self, action) -> float:
         """Action -> clipped command fraction in [-1, 1]; NaN/inf and bad shapes raise."""
@@ -234,23 +239,24 @@ class FreePistonStartEnv(gym.Env):
         return min(max(a, -1.0), 1.0)
 
     def _info(self, outcome: int, r_task: float, r_shaping: float) -> dict[str, Any]:
-        s = self.S.tolist()   # one conversion to Python floats: much cheaper than indexing
-        peak_i = s[L.S_PEAK_I]
+        # One conversion to Python floats and one C-level fetch: much cheaper than indexing.
+        t, x, v, i, peak_i, p1, p2, pp1, pp2, tp_last, tp_count, e_bus = _INFO_SLOTS(
+            self.S.tolist())
         return {
-            "is_success": outcome == K.SUCCESS,
+            "is_success": outcome == _SUCCESS,
             "failure": _FAILURE_NAMES.get(outcome),
-            "sim_time_s": s[L.S_T],
-            "position_mm": s[L.S_X] * 1e3,
-            "velocity_m_s": s[L.S_V],
-            "current_a": s[L.S_I],
+            "sim_time_s": t,
+            "position_mm": x * 1e3,
+            "velocity_m_s": v,
+            "current_a": i,
             "peak_current_a": peak_i,
-            "pressure_bar": (s[L.S_P1] * 1e-5, s[L.S_P2] * 1e-5),
-            "peak_pressure_bar": max(s[L.S_PEAK_P1], s[L.S_PEAK_P2]) * 1e-5,
+            "pressure_bar": (p1 * 1e-5, p2 * 1e-5),
+            "peak_pressure_bar": (pp1 if pp1 > pp2 else pp2) * 1e-5,
             # 0.0 until the first turning point (see "turning_points"); NaN would break equality.
-            "last_turning_point_mm": s[L.S_TP_LAST] * 1e3 if s[L.S_TP_COUNT] > 0 else 0.0,
-            "turning_points": int(s[L.S_TP_COUNT]),
-            "bus_energy_j": s[L.S_EBUS],
-            "cost": float(peak_i > self._i_limit) + float(outcome == K.OVER_COMPRESSION),
+            "last_turning_point_mm": tp_last * 1e3 if tp_count > 0 else 0.0,
+            "turning_points": int(tp_count),
+            "bus_energy_j": e_bus,
+            "cost": float(peak_i > self._i_limit) + float(outcome == _OVER),
             "reward_task": r_task,
             "reward_shaping": r_shaping,
         }

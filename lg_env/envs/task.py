@@ -58,13 +58,13 @@ def pack_task(*, window_mm: tuple[float, float], time_limit_s: float, time_penal
     return T
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def potential(S, P, T) -> float:
     """Shaping potential Phi(s) = -|E - E*| / E_scale."""
     return -abs(mechanical_energy(S, P) - T[T_E_TARGET]) / T[T_E_SCALE]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def observe(S, P, T, obs) -> None:
     """Write the normalised float32 observation of state S into obs."""
     xs = P[L.P_XTDC]
@@ -79,7 +79,7 @@ def observe(S, P, T, obs) -> None:
     obs[5] = 0.0 if math.isnan(tp) else tp / xs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def classify(S, T, tp_count_before: float) -> int:
     """Outcome after a step, from the plant's flags and its turning points."""
     if S[L.S_HEAD] > 0.5:
@@ -100,7 +100,7 @@ def classify(S, T, tp_count_before: float) -> int:
     return RUNNING
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def task_step(S, P, T, action: float, n_substeps: int, obs):
     """Apply a clipped action in [-1, 1] for one control period.
 

@@ -50,7 +50,7 @@ task_step = K.task_step   # a module global, so that numba compiles it into step
 # checks this file), and stale physics would silently break the equality with the single env.
 
 
-@njit(cache=False)
+@njit(cache=False, error_model="numpy")
 def step_batch(S, P, T, actions, active, discrete, n_substeps, obs, outcome, rewards,
                terminated, truncated, M) -> int:
     """One control step of every active row, exactly as FreePistonStartEnv.step.
@@ -86,7 +86,7 @@ def step_batch(S, P, T, actions, active, discrete, n_substeps, obs, outcome, rew
     return -1
 
 
-@njit(cache=False)
+@njit(cache=False, error_model="numpy")
 def write_info(S, P, outcome, rows, M) -> None:
     """Info row of every selected sub-env (after a reset: outcome RUNNING, no reward)."""
     for e in range(S.shape[0]):
@@ -96,7 +96,7 @@ def write_info(S, P, outcome, rows, M) -> None:
             _write_info(S[e], P[e], outcome[e], M, e)
 
 
-@njit(cache=False, inline="always")
+@njit(cache=False, error_model="numpy", inline="always")
 def _write_info(s, p, outcome, M, e) -> None:
     """The single environment's numeric info values (FreePistonStartEnv._info) into M[:, e]."""
     M[I_TIME, e] = s[L.S_T]

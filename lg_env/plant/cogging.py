@@ -18,13 +18,13 @@ from numba import njit
 from lg_env.plant import layout as L
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def cogging_force(x: float, P) -> float:
     """Cogging force on the translator, N."""
     return -P[L.P_COG] * math.sin(2.0 * math.pi * x / P[L.P_COG_PERIOD])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cogging_energy(x: float, P) -> float:
     """Cogging potential energy, J (zero mean)."""
     lam = P[L.P_COG_PERIOD]

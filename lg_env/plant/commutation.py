@@ -28,13 +28,13 @@ from lg_env.plant import layout as L
 SECTOR = math.pi / 3.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def sector_offset(comm: int) -> float:
     """Electrical angle of the first sector boundary, rad."""
     return SECTOR / 2.0 if comm == L.COMM_SIX_STEP else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def force_constant(x: float, P) -> float:
     """Force per ampere of equivalent current at position x, N/A (= back-EMF constant, V s/m)."""
     comm = int(P[L.P_COMM])
@@ -44,20 +44,20 @@ def force_constant(x: float, P) -> float:
     return peak * math.cos(u)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def sector_index(x: float, P) -> float:
     comm = int(P[L.P_COMM])
     return math.floor((math.pi * x / P[L.P_POLE] - sector_offset(comm)) / SECTOR)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def sector_boundary(index: float, P) -> float:
     """Position of the lower boundary of a sector, m."""
     comm = int(P[L.P_COMM])
     return (index * SECTOR + sector_offset(comm)) * P[L.P_POLE] / math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def equivalent_circuit(P):
     """(R_eq ohm, L_eq H) of the conducting phases."""
     if int(P[L.P_COMM]) == L.COMM_SIX_STEP:

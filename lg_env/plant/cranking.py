@@ -78,12 +78,12 @@ def single_stroke(amplitude_m: float, cycles_per_min: float, dt: float = DEFAULT
     return sinusoid(amplitude_m, cycles_per_min, 0.5, dt)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _closed(x: float, side: float, P) -> bool:
     return side * x > P[L.P_XPORT]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rk4_mass(m: float, xa: float, xb: float, h: float, side: float, P) -> float:
     """RK4 for dm/dt = mdot_leak(m, V(x(t))) over h, with x linear from xa to xb."""
     xm = 0.5 * (xa + xb)
@@ -94,7 +94,7 @@ def _rk4_mass(m: float, xa: float, xb: float, h: float, side: float, P) -> float
     return m + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _step_mass(m: float, xa: float, xb: float, dt: float, side: float, P) -> float:
     """Trapped mass of one cylinder after the motion xa -> xb in dt (port events included)."""
     ca, cb = _closed(xa, side, P), _closed(xb, side, P)
@@ -109,7 +109,7 @@ def _step_mass(m: float, xa: float, xb: float, dt: float, side: float, P) -> flo
     return _rk4_mass(m0, xp, xb, (1.0 - s) * dt, side, P)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def crank_pressures(P, x, dt, m1_0, m2_0, p1, p2):
     """Fill p1, p2 (Pa) along the sampled motion x (m, spacing dt) from masses m1_0, m2_0 (kg).
 
@@ -126,7 +126,7 @@ def crank_pressures(P, x, dt, m1_0, m2_0, p1, p2):
         p2[k] = pressure(m2, volume(x[k], -1.0, P), P) if _closed(x[k], -1.0, P) else pa
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cogging_along(P, x, out):
     for k in range(x.shape[0]):
         out[k] = cogging_force(x[k], P)

@@ -28,7 +28,7 @@ from numba import njit
 from lg_env.plant import layout as L
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def terminal_voltage(command: float, i: float, emf: float, r_eq: float, l_eq: float,
                      tripped: bool, P) -> float:
     """Average bridge output voltage, V, for the current or voltage drive."""

@@ -24,7 +24,7 @@ from lg_env.plant.drive import terminal_voltage
 from lg_env.plant.gas_spring import pressure, pressure_and_leak, volume
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def gas_state(x: float, m1: float, m2: float, closed1: bool, closed2: bool, P):
     """(p1, p2, dm1/dt, dm2/dt): pressures (Pa) and blow-by of both cylinders.
 
@@ -43,7 +43,7 @@ def gas_state(x: float, m1: float, m2: float, closed1: bool, closed2: bool, P):
     return p1, p2, dm1, dm2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def motor(x: float, v: float, i: float, command: float, tripped: bool, P):
     """(force N, di/dt A/s, bus power W) of the linear motor and its drive."""
     if int(P[L.P_MODE]) == L.DRIVE_FORCE:
@@ -55,7 +55,7 @@ def motor(x: float, v: float, i: float, command: float, tripped: bool, P):
     return k * i, (vt - r_eq * i - emf) / l_eq, vt * i
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def external_force(x: float, v: float, m1: float, m2: float, i: float, command: float,
                    tripped: bool, P) -> float:
     """All forces but friction, N (what stiction must hold)."""
@@ -66,7 +66,7 @@ def external_force(x: float, v: float, m1: float, m2: float, i: float, command: 
     return P[L.P_AREA] * (p2 - p1) + cogging_force(x, P) + f_mot
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def derivatives(x: float, v: float, m1: float, m2: float, i: float, command: float,
                 closed1: bool, closed2: bool, stuck: bool, direction: float, tripped: bool, P):
     """d/dt of (x, v, m1, m2, i, bus energy, i^2 integral, friction work)."""

@@ -31,13 +31,13 @@ from numba import njit
 from lg_env.plant import layout as L
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def volume(x: float, side: float, P) -> float:
     """Cylinder volume, m^3; side = +1 for cylinder 1 (+x), -1 for cylinder 2."""
     return P[L.P_AREA] * (P[L.P_XTDC] + P[L.P_CLEAR] - side * x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def pressure_and_leak(m: float, vol: float, P):
     """(pressure Pa, dm/dt kg/s) of a closed cylinder holding gas mass m in volume vol."""
     rho = m / vol
@@ -63,13 +63,13 @@ def pressure_and_leak(m: float, vol: float, P):
     return p, cda * math.sqrt(pa * rho_a) * psi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pressure(m: float, vol: float, P) -> float:
     """Pressure of a closed cylinder, Pa (no leak computation)."""
     return P[L.P_PA] * math.exp(P[L.P_K] * math.log(m / vol / P[L.P_RHO_A]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def potential_energy(m: float, vol: float, vol_port: float, closed: bool, P) -> float:
     """Energy stored in one gas spring, with ambient pressure on the piston's back, J.
 

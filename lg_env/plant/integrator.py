@@ -34,7 +34,7 @@ _MIN_EVENT_DT = 1e-9       # s: a kink closer than this to the step start is not
 _SNAP = 1e-13              # m: puts a snapped position on the intended side of a port
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rk4(S, P, command: float, h: float):
     """One RK4 step from S; returns the candidate (x, v, m1, m2, i, e_bus, i2, w_fric)."""
     x, v, m1, m2, i = S[L.S_X], S[L.S_V], S[L.S_M1], S[L.S_M2], S[L.S_I]
@@ -59,7 +59,7 @@ def _rk4(S, P, command: float, h: float):
             S[L.S_WFRIC] + w * (a[7] + 2 * b[7] + 2 * c[7] + e[7]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _hermite_crossing(x0, v0, x1, v1, h, target):
     """Fraction s in [0, 1] of the step where the cubic Hermite x(s) reaches target."""
     dx = x1 - x0
@@ -77,7 +77,7 @@ def _hermite_crossing(x0, v0, x1, v1, h, target):
     return s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _hermite_x(x0, v0, x1, v1, h, s):
     """Position at fraction s of the step on the cubic Hermite through both ends."""
     s2, s3 = s * s, s * s * s
@@ -85,7 +85,7 @@ def _hermite_x(x0, v0, x1, v1, h, s):
             + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * h * v1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _crossing(x0, v0, x1, v1, h, s_end, x_end, target, sgn):
     """Fraction in [0, s_end] where x first crosses target, or 2 if it does not before s_end.
 
@@ -115,7 +115,7 @@ def _crossing(x0, v0, x1, v1, h, s_end, x_end, target, sgn):
     return min(s, s_end)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _first_event(S, P, command, h, x1, v1, m1, m2, i1, allow_unstick):
     """(fraction, kind) of the earliest event in the candidate step, or (1, EV_NONE)."""
     x0, v0 = S[L.S_X], S[L.S_V]
@@ -169,7 +169,7 @@ def _first_event(S, P, command, h, x1, v1, m1, m2, i1, allow_unstick):
     return min(best, 1.0), kind
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _commit(S, P, command, y, h):
     S[L.S_X], S[L.S_V], S[L.S_M1], S[L.S_M2] = y[0], y[1], y[2], y[3]
     S[L.S_EBUS], S[L.S_I2], S[L.S_WFRIC] = y[5], y[6], y[7]
@@ -177,7 +177,7 @@ def _commit(S, P, command, y, h):
     S[L.S_T] += h
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _sync_open_cylinders(S, P):
     """An open cylinder holds ambient gas filling its volume (keeps the state meaningful)."""
     x = S[L.S_X]
@@ -187,7 +187,7 @@ def _sync_open_cylinders(S, P):
         S[L.S_M2] = P[L.P_RHO_A] * volume(x, -1.0, P)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pressures(S, P):
     """(p1, p2) of the state, Pa."""
     x = S[L.S_X]
@@ -196,7 +196,7 @@ def pressures(S, P):
     return p1, p2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _track_pressure_peaks(S, P):
     """Pressure peaks need checking only at turning points and interval ends: between them a
     closed cylinder's pressure is monotonic in x (blow-by is slow against a stroke)."""
@@ -206,7 +206,7 @@ def _track_pressure_peaks(S, P):
     return p1, p2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _settle(S, P, command):
     """At v = 0: stick if stiction can hold the translator, else slide along F_ext."""
     S[L.S_V] = 0.0
@@ -219,7 +219,7 @@ def _settle(S, P, command):
         S[L.S_DIR] = 1.0 if f > 0.0 else -1.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _apply_event(S, P, command, kind):
     x, xp = S[L.S_X], P[L.P_XPORT]
     if kind == EV_PORT1:
@@ -256,7 +256,7 @@ def _apply_event(S, P, command, kind):
         S[L.S_I] = P[L.P_IMAX] if S[L.S_I] > 0.0 else -P[L.P_IMAX]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def substep(S, P, command: float, h: float) -> None:
     """Advance S by h seconds (RK4 with event location)."""
     remaining = h
@@ -291,7 +291,7 @@ def substep(S, P, command: float, h: float) -> None:
         S[L.S_UNRESOLVED] += 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(S, P, command: float, n_substeps: int) -> None:
     """Advance one plant by n_substeps substeps at a constant command; peaks cover this call."""
     S[L.S_PEAK_I] = abs(S[L.S_I])
@@ -306,14 +306,14 @@ def advance(S, P, command: float, n_substeps: int) -> None:
     S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
 
 
-@njit(cache=True, parallel=False)
+@njit(cache=True, error_model="numpy", parallel=False)
 def advance_batch(S, P, commands, n_substeps: int) -> None:
     """advance() for every row of S (N x N_STATE) and P (N x N_PARAMS)."""
     for e in prange(S.shape[0]):
         advance(S[e], P[e], commands[e], n_substeps)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reset_state(S, P, x0: float) -> None:
     """At rest at x0 with ambient gas in both cylinders (leakage has equalised), no current."""
     S[:] = 0.0
@@ -328,7 +328,7 @@ def reset_state(S, P, x0: float) -> None:
     S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mechanical_energy(S, P) -> float:
     """Kinetic + both gas springs + cogging, J (constant offsets arbitrary)."""
     x = S[L.S_X]
