@@ -179,24 +179,33 @@ def bench_ppo(args) -> dict[str, Any]:
             self.episodes += int(np.sum(self.locals["dones"]))
             return True
 
+    # "wide": what batching is for. wide_factor x the envs, n_steps / wide_factor: the same
+    # rollout size, minibatch size and epochs, so the same gradient steps per frame (the update
+    # cost is unchanged); only the collection gets one policy forward pass per wide_factor x
+    # more envs. A different data order, so its learning result is compared, not its weights.
+    wide_envs = args.ppo_n_envs * args.ppo_wide_factor
+    hp_wide = {**hp, "n_steps": max(1, args.ppo_n_steps // args.ppo_wide_factor)}
     makers = {
-        "freepiston_batched": lambda: make_sb3_vec_env("FreePistonStart-v0", args.ppo_n_envs,
-                                                       seed=args.seed),
-        "freepiston_dummy": lambda: make_vec_env("FreePistonStart-v0", n_envs=args.ppo_n_envs,
-                                                 seed=args.seed, vec_env_cls=DummyVecEnv),
-        "pendulum_dummy": lambda: make_vec_env("Pendulum-v1", n_envs=args.ppo_n_envs,
-                                               seed=args.seed, vec_env_cls=DummyVecEnv),
+        "freepiston_batched": (lambda: make_sb3_vec_env("FreePistonStart-v0", args.ppo_n_envs,
+                                                        seed=args.seed), hp),
+        "freepiston_dummy": (lambda: make_vec_env("FreePistonStart-v0", n_envs=args.ppo_n_envs,
+                                                  seed=args.seed, vec_env_cls=DummyVecEnv), hp),
+        "pendulum_dummy": (lambda: make_vec_env("Pendulum-v1", n_envs=args.ppo_n_envs,
+                                                seed=args.seed, vec_env_cls=DummyVecEnv), hp),
+        "freepiston_batched_wide": (lambda: make_sb3_vec_env("FreePistonStart-v0", wide_envs,
+                                                             seed=args.seed), hp_wide),
     }
     runs, models = {}, {}
-    for name, make in makers.items():
-        warm = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp)
-        warm.learn(args.ppo_n_steps * args.ppo_n_envs)   # warm-up: numba, torch kernels
-        model = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp)
+    for name, (make, hp_run) in makers.items():
+        warm = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp_run)
+        warm.learn(hp_run["n_steps"] * warm.n_envs)   # warm-up: numba, torch kernels
+        model = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp_run)
         timer = PhaseTimer()
         t0, c0 = time.perf_counter(), time.process_time()
         model.learn(args.ppo_steps, callback=timer)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        runs[name] = {"frames": model.num_timesteps, "wall_s": wall, "cpu_s": cpu,
+        runs[name] = {"n_envs": model.n_envs, "n_steps": hp_run["n_steps"],
+                      "frames": model.num_timesteps, "wall_s": wall, "cpu_s": cpu,
                       "frames_per_s": model.num_timesteps / wall,
                       "frames_per_cpu_s": model.num_timesteps / cpu,
                       "rollout_s": timer.rollout_s, "update_s": wall - timer.rollout_s,
@@ -209,6 +218,7 @@ def bench_ppo(args) -> dict[str, Any]:
                                                          else None)
             evaluation = success_rate(model, args.eval_episodes, args.seed + 10_000)
             runs[name]["success_rate_eval"] = evaluation["success_rate"]
+            runs[name]["mean_return_eval"] = evaluation["mean_return"]
             runs[name]["eval_stalled_episodes"] = evaluation["stalled_episodes"]
             models[name] = model
         print(f"  ppo {name}: {runs[name]['frames_per_s']:.0f} frames/s", file=sys.stderr)
@@ -220,11 +230,13 @@ def bench_ppo(args) -> dict[str, Any]:
             "runs": runs, "identical_weights_batched_vs_dummy": identical,
             "batched_over_dummy": fps["freepiston_batched"] / fps["freepiston_dummy"],
             "batched_over_pendulum": fps["freepiston_batched"] / fps["pendulum_dummy"],
+            "batched_wide_over_dummy": fps["freepiston_batched_wide"] / fps["freepiston_dummy"],
             "dummy_over_pendulum": fps["freepiston_dummy"] / fps["pendulum_dummy"]}
 
 
 def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
-    """Success fraction of the first episodes of `episodes` seeded sub-envs (deterministic).
+    """Success fraction and mean return of the first episodes of `episodes` seeded sub-envs of
+    the nominal task (deterministic policy).
 
     Capped at the time limit plus 10 % in steps, so that an episode that never ends (as one did
     before the integrator's event search was fixed) counts as a failure instead of hanging.
@@ -234,10 +246,11 @@ def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
     env = make_sb3_vec_env("FreePistonStart-v0", episodes, seed=seed, monitor=False)
     cap = int(1.1 * env.get_attr("T")[0][K.T_TIME_LIMIT] / env.get_attr("control_period_s")[0])
     obs = env.reset()
-    result = np.full(episodes, np.nan)
+    result, returns = np.full(episodes, np.nan), np.zeros(episodes)
     for _ in range(cap):
         actions, _ = model.predict(obs, deterministic=True)
-        obs, _, dones, infos = env.step(actions)
+        obs, rewards, dones, infos = env.step(actions)
+        returns += np.where(np.isnan(result), rewards, 0.0)
         for i in np.flatnonzero(dones & np.isnan(result)):
             result[i] = float(infos[i]["is_success"])
         if not np.isnan(result).any():
@@ -245,7 +258,7 @@ def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
     env.close()
     stalled = int(np.isnan(result).sum())
     return {"success_rate": float(np.nan_to_num(result, nan=0.0).mean()), "episodes": episodes,
-            "stalled_episodes": stalled}
+            "mean_return": float(returns.mean()), "stalled_episodes": stalled}
 
 
 # --- record and report ------------------------------------------------------------------------
@@ -308,12 +321,13 @@ def print_report(result: dict[str, Any]) -> None:
         for name, r in p["runs"].items():
             extra = ""
             if "success_rate_eval" in r:
-                extra = (f"   success (eval) {r['success_rate_eval']:.2f}, stalled "
-                         f"{r['eval_stalled_episodes']}")
-            print(f"   {name:<20} {r['frames_per_s']:>7,.0f} frames/s ({r['frames_per_cpu_s']:>6,.0f}"
+                extra = (f"   eval: success {r['success_rate_eval']:.2f}, return "
+                         f"{r['mean_return_eval']:+.3f}, stalled {r['eval_stalled_episodes']}")
+            print(f"   {name:<23} {r['n_envs']:>3} x {r['n_steps']:<3} {r['frames_per_s']:>7,.0f} frames/s ({r['frames_per_cpu_s']:>6,.0f}"
                   f" per CPU s)   rollouts {r['rollout_s']:6.1f} s   updates "
                   f"{r['update_s']:6.1f} s{extra}")
-        print(f"   batched/dummy {p['batched_over_dummy']:.2f}   batched/pendulum "
+        print(f"   batched/dummy {p['batched_over_dummy']:.2f}   batched wide/dummy "
+              f"{p['batched_wide_over_dummy']:.2f}   batched/pendulum "
               f"{p['batched_over_pendulum']:.2f}   identical weights (batched vs dummy): "
               f"{p['identical_weights_batched_vs_dummy']}")
 
@@ -332,14 +346,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--ppo-steps", type=int, default=100_000)
     ap.add_argument("--ppo-n-envs", type=int, default=8)
     ap.add_argument("--ppo-n-steps", type=int, default=PPO_HYPERPARAMETERS["n_steps"])
+    ap.add_argument("--ppo-wide-factor", type=int, default=8,
+                    help="the wide batched run: this many times the envs, n_steps / factor")
     ap.add_argument("--eval-episodes", type=int, default=20)
     args = ap.parse_args(argv)
     if args.quick:
         args.repeats, args.steps, args.vector_steps = 1, 300, 400
         args.num_envs = [1, 4]
         args.ppo_steps, args.ppo_n_envs, args.ppo_n_steps, args.eval_episodes = 64, 2, 16, 2
+        args.ppo_wide_factor = 2
     for name in ("repeats", "steps", "vector_steps", "ppo_steps", "ppo_n_envs", "ppo_n_steps",
-                 "eval_episodes"):
+                 "ppo_wide_factor", "eval_episodes"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if min(args.num_envs) < 1:

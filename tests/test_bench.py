@@ -28,11 +28,16 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
         assert r["ratio"] == r["freepiston_steps_per_s"] / r["cartpole_steps_per_s"]
         assert r["freepiston_sync_steps_per_s"] > 0
     ppo = result["ppo"]
-    assert set(ppo["runs"]) == {"freepiston_batched", "freepiston_dummy", "pendulum_dummy"}
+    assert set(ppo["runs"]) == {"freepiston_batched", "freepiston_dummy", "pendulum_dummy",
+                                "freepiston_batched_wide"}
+    wide, base = ppo["runs"]["freepiston_batched_wide"], ppo["runs"]["freepiston_batched"]
+    assert wide["n_envs"] * wide["n_steps"] == base["n_envs"] * base["n_steps"]   # same rollout
+    assert wide["n_envs"] == 2 * base["n_envs"]                                   # --quick: x2
     for name, run in ppo["runs"].items():
         assert run["frames"] >= result["config"]["ppo_steps"] and run["frames_per_s"] > 0
-    for name in ("freepiston_batched", "freepiston_dummy"):
+    for name in ("freepiston_batched", "freepiston_dummy", "freepiston_batched_wide"):
         assert 0.0 <= ppo["runs"][name]["success_rate_eval"] <= 1.0
+        assert -3.0 <= ppo["runs"][name]["mean_return_eval"] <= 1.0
         assert ppo["runs"][name]["eval_stalled_episodes"] >= 0
     # Same seed and hyperparameters: the adapter must reproduce DummyVecEnv training exactly.
     assert ppo["identical_weights_batched_vs_dummy"] is True
