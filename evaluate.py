@@ -41,7 +41,8 @@ import gymnasium as gym
 import numpy as np
 
 import lg_env  # noqa: F401  (registers the FreePistonStart environments)
-from agents.catalogue import ALL_NAMES, HAND_DESIGNED, LEARNED, DriveSettings, make_model_starter, make_starter
+from agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
+                              make_model_starter, make_starter)
 from agents.ppo import PolicyLoadError
 from lg_env.envs import task as K
 from lg_env.envs.freepiston_start import DEFAULT_RANDOMIZATION
@@ -72,7 +73,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = OneLineParser(description=__doc__.split("\n\n")[0],
                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--agents", nargs="+", metavar="NAME",
-                   help=f"subset of starters (default: all); known: {', '.join(ALL_NAMES)}")
+                   help=f"starters (default: all but the energy_shaping_* ablations); known: "
+                   f"{', '.join(ALL_NAMES)}")
     p.add_argument("--scenarios", nargs="+", metavar="NAME",
                    help=f"subset of scenarios (default: all); known: {', '.join(SCENARIOS)}")
     p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
@@ -284,7 +286,7 @@ def plot_time_to_start(rows: list[dict], out_dir: Path) -> Path:
 def build_agent_list(args) -> tuple[list[str], list[str]]:
     """Names to evaluate and notes to print. A missing default PPO policy is skipped unless it
     was asked for by name."""
-    names = list(args.agents or ALL_NAMES)
+    names = list(args.agents or DEFAULT_NAMES)
     notes = []
     if "ppo" in names and not LEARNED["ppo"][1].is_file():
         if args.agents:

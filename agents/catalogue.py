@@ -39,10 +39,14 @@ def _bang_bang(stop_rule: str, force_n: float | None = None) -> Factory:
     return make
 
 
-def _energy_shaping(config: PlantConfig, drive: DriveSettings) -> Starter:
+def _energy_shaping(config: PlantConfig, drive: DriveSettings, **options) -> Starter:
     return EnergyShapingStarter(config, commutation=drive.commutation,
                                 control_period_s=drive.control_period_s,
-                                window_mm=drive.window_mm)
+                                window_mm=drive.window_mm, **options)
+
+
+def _energy_shaping_without(**options) -> Factory:
+    return lambda config, drive: _energy_shaping(config, drive, **options)
 
 
 # name -> (one-line description, factory). Forces are converted with the force constant
@@ -60,8 +64,20 @@ HAND_DESIGNED: dict[str, tuple[str, Factory]] = {
                             _bang_bang("coast")),
     "energy_shaping": ("energy balance per stroke: pump, then meter onto the window", _energy_shaping),
 }
+# Ablations of the energy-shaping starter: each drops one of its parts. Known to evaluate.py
+# (``--agents``) but not in its default run.
+ABLATIONS: dict[str, tuple[str, Factory]] = {
+    "energy_shaping_meter_only": ("energy shaping without the full-current push phase",
+                                  _energy_shaping_without(push_first=False)),
+    "energy_shaping_no_identification": ("energy shaping with the data-sheet mass and friction",
+                                         _energy_shaping_without(identify=False)),
+    "energy_shaping_no_lead": ("energy shaping without the reversal lead for the current lag",
+                               _energy_shaping_without(lag_compensation=False)),
+}
+HAND_DESIGNED.update(ABLATIONS)
 LEARNED = {"ppo": ("the shipped PPO policy, agents/policies/ppo_default.zip", DEFAULT_POLICY)}
 ALL_NAMES: tuple[str, ...] = (*HAND_DESIGNED, *LEARNED)
+DEFAULT_NAMES: tuple[str, ...] = tuple(n for n in ALL_NAMES if n not in ABLATIONS)
 
 
 def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | None) -> Starter:
