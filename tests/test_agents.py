@@ -238,3 +238,18 @@ def test_identification_finds_mass_and_friction_of_an_off_nominal_plant(nominal)
     assert friction == pytest.approx(100.0, abs=15.0)
     blind, _, _ = rollout(env, EnergyShapingStarter(nominal, identify=False), seed=0)
     assert not blind["is_success"]
+
+
+def test_280n_starts_from_an_ideal_force_source_but_not_through_the_drive(nominal):
+    """The paper's weakest Fig. 13 force: as an ideal force source (the paper's simulation) it
+    starts the engine (~0.71 s); as 11.6 A through six-step commutation it cannot, because the
+    commutated force ripples between 0.866 and 1 of its peak (mean 0.955) and lags at reversals.
+    README ("Which starter is best") reports this; evaluate.py's table shows the drive case."""
+    outcomes = {}
+    for drive in ("force", "current"):
+        env = gym.make("FreePistonStart-v0", drive=drive)
+        agent = BangBangStarter(nominal, force_n=280.0, stop_rule="none")
+        info, _, _ = rollout(env, agent, seed=0)
+        outcomes[drive] = (info["is_success"], info["sim_time_s"])
+    assert outcomes["force"][0] and 0.5 < outcomes["force"][1] < 1.0
+    assert not outcomes["current"][0] and outcomes["current"][1] == pytest.approx(2.0)
