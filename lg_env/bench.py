@@ -381,6 +381,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"running {part} ...", file=sys.stderr)
             result[part] = {"single": bench_single, "vector": bench_vector,
                             "ppo": bench_ppo}[part](args)
+            if part == "single":   # the headline figures, also at the top level
+                result.update({k: result["single"][k] for k in
+                               ("freepiston_steps_per_s", "pendulum_steps_per_s", "ratio")})
             result["machine"]["load_average_end"] = os.getloadavg()
             result["complete"] = part == [p for p in PARTS if p in parts][-1]
             if args.json:   # after every part, so that a long run never loses finished parts

@@ -15,6 +15,8 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
     assert bench.main(["--quick", "--json", str(out), "--seed", "3"]) == 0
     result = json.loads(out.read_text())
     assert result["seed"] == 3 and result["complete"] is True
+    assert result["ratio"] == result["freepiston_steps_per_s"] / result["pendulum_steps_per_s"]
+    assert result["ratio"] == result["single"]["ratio"]
     assert {"cpu_model", "logical_cores", "load_average_start", "load_average_end"} <= set(
         result["machine"])
     assert {"gymnasium", "numba", "torch", "stable_baselines3", "numpy"} <= set(result["versions"])
