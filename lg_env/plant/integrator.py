@@ -60,24 +60,6 @@ def _rk4(S, P, command: float, h: float):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _hermite_crossing(x0, v0, x1, v1, h, target):
-    """Fraction s in [0, 1] of the step where the cubic Hermite x(s) reaches target."""
-    dx = x1 - x0
-    s = (target - x0) / dx if dx != 0.0 else 0.0
-    s = min(max(s, 0.0), 1.0)
-    for _ in range(4):
-        s2, s3 = s * s, s * s * s
-        xs = ((2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * h * v0
-              + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * h * v1)
-        dxs = ((6 * s2 - 6 * s) * x0 + (3 * s2 - 4 * s + 1) * h * v0
-               + (-6 * s2 + 6 * s) * x1 + (3 * s2 - 2 * s) * h * v1)
-        if dxs == 0.0:
-            break
-        s = min(max(s - (xs - target) / dxs, 0.0), 1.0)
-    return s
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def _hermite_x(x0, v0, x1, v1, h, s):
     """Position at fraction s of the step on the cubic Hermite through both ends."""
     s2, s3 = s * s, s * s * s
@@ -93,26 +75,25 @@ def _crossing(x0, v0, x1, v1, h, s_end, x_end, target, sgn):
     it, e.g. cylinder 2's port), so that a state snapped exactly onto the level is on the side
     the event meant.
 
-    Up to s_end (the turning point, if the step has one) the motion is monotonic, so a sign
-    change of x - target between the ends is the one crossing. Beyond a turning point x can come
-    back across the target; looking only up to it finds the first crossing, never a later one,
-    and never a crossing at s = 0 of the level a state was just snapped off (which would repeat
-    the event forever: the stall found by the bench).
+    Up to s_end (the turning point, if the step has one; else 1, with x_end = x1) the motion is
+    monotonic, so a sign change of x - target between the ends is the one crossing. Beyond a
+    turning point x can come back across the target; looking only up to it finds the first
+    crossing, never a later one, and never a crossing at s = 0 of the level a state was just
+    snapped off (which would repeat the event forever: the stall found by the bench). The root
+    is found by Newton on the cubic Hermite from the linear guess, kept inside [0, s_end].
     """
     if (sgn * (x0 - target) > 0.0) == (sgn * (x_end - target) > 0.0):
         return 2.0
-    s = _hermite_crossing(x0, v0, x1, v1, h, target) if s_end >= 1.0 else s_end * (
-        (target - x0) / (x_end - x0))
-    if s_end < 1.0:     # Newton on the Hermite from a start inside [0, s_end]
-        for _ in range(4):
-            s2 = s * s
-            xs = _hermite_x(x0, v0, x1, v1, h, s)
-            dxs = ((6 * s2 - 6 * s) * x0 + (3 * s2 - 4 * s + 1) * h * v0
-                   + (-6 * s2 + 6 * s) * x1 + (3 * s2 - 2 * s) * h * v1)
-            if dxs == 0.0:
-                break
-            s = min(max(s - (xs - target) / dxs, 0.0), s_end)
-    return min(s, s_end)
+    s = min(max(s_end * (target - x0) / (x_end - x0), 0.0), s_end)
+    for _ in range(4):
+        s2 = s * s
+        xs = _hermite_x(x0, v0, x1, v1, h, s)
+        dxs = ((6 * s2 - 6 * s) * x0 + (3 * s2 - 4 * s + 1) * h * v0
+               + (-6 * s2 + 6 * s) * x1 + (3 * s2 - 2 * s) * h * v1)
+        if dxs == 0.0:
+            break
+        s = min(max(s - (xs - target) / dxs, 0.0), s_end)
+    return s
 
 
 @njit(cache=True, error_model="numpy", inline="always")
