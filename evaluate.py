@@ -210,32 +210,44 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def plot_traces(traces: dict[str, np.ndarray], window_mm, out_dir: Path) -> list[Path]:
-    """Fig. 13 analogue: per agent, displacement over time, current and pressures under it."""
+def plot_traces(traces: dict[str, np.ndarray], window_mm, out_dir: Path,
+                columns: int = 4) -> list[Path]:
+    """Fig. 13 analogue: per agent, displacement over time, current and pressures under it;
+    agents in rows of ``columns`` panels so that each stays readable."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     n = len(traces)
-    fig, axes = plt.subplots(3, n, figsize=(3.2 * n + 1, 6.5), sharex="col", squeeze=False,
-                             gridspec_kw={"height_ratios": [2, 1, 1]})
-    for j, (agent, tr) in enumerate(traces.items()):
+    cols = min(n, columns)
+    blocks = math.ceil(n / cols)
+    fig = plt.figure(figsize=(3.6 * cols + 0.6, 4.4 * blocks + 0.4), layout="constrained")
+    outer = fig.add_gridspec(blocks, cols)
+    for k, (agent, tr) in enumerate(traces.items()):
         t, x, i, p1, p2 = tr.T
-        ax = axes[0, j]
+        c = k % cols
+        inner = outer[k // cols, c].subgridspec(3, 1, height_ratios=[2, 1, 1], hspace=0.05)
+        ax = fig.add_subplot(inner[0])
+        ax_i = fig.add_subplot(inner[1], sharex=ax)
+        ax_p = fig.add_subplot(inner[2], sharex=ax)
         ax.plot(t, x, lw=0.8)
-        for s in (1, -1):
-            ax.axhspan(s * window_mm[0], s * window_mm[1], color="tab:green", alpha=0.3, lw=0)
+        for sign in (1, -1):
+            ax.axhspan(sign * window_mm[0], sign * window_mm[1], color="tab:green", alpha=0.3,
+                       lw=0)
         ax.set_title(agent, fontsize=9)
-        axes[1, j].plot(t, i, lw=0.8, color="tab:orange")
-        axes[2, j].plot(t, p1, lw=0.8, label="p1 (+x)")
-        axes[2, j].plot(t, p2, lw=0.8, label="p2 (-x)")
-        axes[2, j].set_xlabel("time (s)")
-    axes[0, 0].set_ylabel("displacement (mm)")
-    axes[1, 0].set_ylabel("current (A)")
-    axes[2, 0].set_ylabel("pressure (bar)")
-    axes[2, 0].legend(fontsize=7)
+        ax_i.plot(t, i, lw=0.8, color="tab:orange")
+        ax_p.plot(t, p1, lw=0.8, label="p1 (+x)")
+        ax_p.plot(t, p2, lw=0.8, label="p2 (-x)")
+        ax_p.set_xlabel("time (s)")
+        for a in (ax, ax_i):
+            a.tick_params(labelbottom=False)
+        if c == 0:
+            ax.set_ylabel("displacement (mm)")
+            ax_i.set_ylabel("current (A)")
+            ax_p.set_ylabel("pressure (bar)")
+        if k == 0:
+            ax_p.legend(fontsize=7)
     fig.suptitle("Nominal plant, episode 0 (green: TDC windows)", fontsize=10)
-    fig.tight_layout()
     path = out_dir / "nominal_traces.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
