@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from operator import itemgetter
 from typing import Any, Mapping
 
 import gymnasium as gym
@@ -26,13 +25,10 @@ DEFAULT_RANDOMIZATION: dict[str, tuple[float, float]] = {
     "cogging_peak": (250.0, 350.0),       # FEA vs build
 }
 
-_task_step = K.task_step
+_env_step = K.env_step
 _FAILURE_NAMES = K.FAILURE_NAMES
 _TERMINAL = frozenset((K.SUCCESS, K.OVER_COMPRESSION, K.HEAD_STRIKE, K.OVERCURRENT_TRIP))
-_SUCCESS, _OVER, _TRUNCATED = K.SUCCESS, K.OVER_COMPRESSION, K.TRUNCATED
-# The state slots info reports, fetched in one C call per step (step() is the hot path).
-_INFO_SLOTS = itemgetter(L.S_T, L.S_X, L.S_V, L.S_I, L.S_PEAK_I, L.S_P1, L.S_P2, L.S_PEAK_P1,
-                         L.S_PEAK_P2, L.S_TP_LAST, L.S_TP_COUNT, L.S_EBUS)
+_SUCCESS, _TRUNCATED = K.SUCCESS, K.TRUNCATED
 
 _OPTIONS = {
     "drive": ("current", "voltage", "force"),
@@ -162,6 +158,8 @@ class FreePistonStartEnv(gym.Env):
             self.action_space = spaces.Discrete(3)
         self._obs = np.zeros(K.OBS_SIZES[obs_mode], dtype=np.float32)
         self.S = np.zeros(L.N_STATE)
+        self._info_m = np.zeros((K.N_INFO, 1))      # written by the compiled step
+        self._info_col = self._info_m[:, 0]
         self._configure(self.base_config)
         reset_state(self.S, self.P, 0.0)
 
@@ -170,7 +168,6 @@ class FreePistonStartEnv(gym.Env):
         """Pack plant and task arrays for a (possibly randomised) plant."""
         self.config = config
         self.P = pack(config, self.drive, self.commutation)
-        self._i_limit = float(self.P[L.P_IMAX]) * (1.0 + 1e-9)
         if self.drive == "current":
             cmd_scale = self.P[L.P_IMAX]
         elif self.drive == "voltage":
@@ -196,10 +193,10 @@ class FreePistonStartEnv(gym.Env):
             x0 = _check_range("options['x0_mm']", options["x0_mm"], -20.0, 20.0) * 1e-3
         reset_state(self.S, self.P, x0)
         K.observe(self.S, self.P, self.T, self._obs)
-        self._failure = None
+        K.write_info(self.S, self.P, K.RUNNING, 0.0, 0.0, self._info_m, 0)
         if self.render_mode == "human":
             self.render()
-        return self._obs.copy(), self._info(K.RUNNING, 0.0, 0.0)
+        return self._obs.copy(), self._info(K.RUNNING)
 
     def step(self, action):
         # Fast path for the common case (a float32 array of shape (1,)); the rest is validated.
@@ -210,12 +207,12 @@ class FreePistonStartEnv(gym.Env):
             a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
         else:
             a = self._action_value(action)
-        outcome, r_task, r_shaping = _task_step(self.S, self.P, self.T, a, self.n_substeps,
-                                                self._obs)
+        outcome = _env_step(self.S, self.P, self.T, a, self.n_substeps, self._obs, self._info_m)
         if self.render_mode == "human":
             self.render()
-        return (self._obs.copy(), r_task + r_shaping, outcome in _TERMINAL,
-                outcome == _TRUNCATED, self._info(outcome, r_task, r_shaping))
+        info = self._info(outcome)
+        return (self._obs.copy(), info["reward_task"] + info["reward_shaping"],
+                outcome in _TERMINAL, outcome == _TRUNCATED, info)
 
     def _action_value(self, action) -> float:
         """Action -> clipped command fraction in [-1, 1]; NaN/inf and bad shapes raise."""
@@ -238,25 +235,24 @@ class FreePistonStartEnv(gym.Env):
             raise ValueError(f"action must be finite, got {a}")
         return min(max(a, -1.0), 1.0)
 
-    def _info(self, outcome: int, r_task: float, r_shaping: float) -> dict[str, Any]:
-        # One conversion to Python floats and one C-level fetch: much cheaper than indexing.
-        t, x, v, i, peak_i, p1, p2, pp1, pp2, tp_last, tp_count, e_bus = _INFO_SLOTS(
-            self.S.tolist())
+    def _info(self, outcome: int) -> dict[str, Any]:
+        """The info dict from the values the compiled step wrote (lg_env.envs.task.write_info)."""
+        (t, x_mm, v, i, peak_i, p1, p2, peak_p, tp_mm, n_tp, e_bus, cost, r_task,
+         r_shaping) = self._info_col.tolist()
         return {
             "is_success": outcome == _SUCCESS,
             "failure": _FAILURE_NAMES.get(outcome),
             "sim_time_s": t,
-            "position_mm": x * 1e3,
+            "position_mm": x_mm,
             "velocity_m_s": v,
             "current_a": i,
             "peak_current_a": peak_i,
-            "pressure_bar": (p1 * 1e-5, p2 * 1e-5),
-            "peak_pressure_bar": (pp1 if pp1 > pp2 else pp2) * 1e-5,
-            # 0.0 until the first turning point (see "turning_points"); NaN would break equality.
-            "last_turning_point_mm": tp_last * 1e3 if tp_count > 0 else 0.0,
-            "turning_points": int(tp_count),
+            "pressure_bar": (p1, p2),
+            "peak_pressure_bar": peak_p,
+            "last_turning_point_mm": tp_mm,
+            "turning_points": int(n_tp),
             "bus_energy_j": e_bus,
-            "cost": float(peak_i > self._i_limit) + float(outcome == _OVER),
+            "cost": cost,
             "reward_task": r_task,
             "reward_shaping": r_shaping,
         }

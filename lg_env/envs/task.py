@@ -38,6 +38,12 @@ OBS_FULL = 0       # [x, v, i, p1, p2, last turning point] (Markov)
 OBS_ENCODER = 1    # [x] only, as on the rig (a partially observed task)
 OBS_SIZES = {OBS_FULL: 6, OBS_ENCODER: 1}
 
+# Rows of an info matrix M (N_INFO x number of envs, float64): the numeric info values in
+# engineers' units, written by compiled code for the single env (one column) and the batched one.
+(I_TIME, I_X, I_V, I_I, I_PEAK_I, I_P1, I_P2, I_PEAK_P, I_TP_LAST, I_TP_COUNT, I_EBUS, I_COST,
+ I_R_TASK, I_R_SHAPING) = range(14)
+N_INFO = 14
+
 # Outcome codes of a step.
 RUNNING, SUCCESS, OVER_COMPRESSION, HEAD_STRIKE, OVERCURRENT_TRIP, TRUNCATED = range(6)
 FAILURE_NAMES = {OVER_COMPRESSION: "over_compression", HEAD_STRIKE: "head_strike",
@@ -123,3 +129,34 @@ def task_step(S, P, T, action: float, n_substeps: int, obs):
         shaped = T[T_SHAPING] * (T[T_SHAPING_GAMMA] * phi1 - phi0)
     observe(S, P, T, obs)
     return outcome, r, shaped
+
+
+@njit(cache=True, error_model="numpy")
+def write_info(S, P, outcome: int, r_task: float, r_shaping: float, M, e: int) -> None:
+    """The numeric info values of state S after a step with this outcome into column e of M."""
+    M[I_TIME, e] = S[L.S_T]
+    M[I_X, e] = S[L.S_X] * 1e3
+    M[I_V, e] = S[L.S_V]
+    M[I_I, e] = S[L.S_I]
+    M[I_PEAK_I, e] = S[L.S_PEAK_I]
+    M[I_P1, e] = S[L.S_P1] * 1e-5
+    M[I_P2, e] = S[L.S_P2] * 1e-5
+    M[I_PEAK_P, e] = max(S[L.S_PEAK_P1], S[L.S_PEAK_P2]) * 1e-5
+    # 0.0 until the first turning point (see "turning_points"); NaN would break equality.
+    M[I_TP_LAST, e] = S[L.S_TP_LAST] * 1e3 if S[L.S_TP_COUNT] > 0 else 0.0
+    M[I_TP_COUNT, e] = S[L.S_TP_COUNT]
+    M[I_EBUS, e] = S[L.S_EBUS]
+    # Safety-Gymnasium style: 1 for a current above the limit, 1 for an over-compression.
+    i_limit = P[L.P_IMAX] * (1.0 + 1e-9)
+    M[I_COST, e] = (1.0 if S[L.S_PEAK_I] > i_limit else 0.0) + (
+        1.0 if outcome == OVER_COMPRESSION else 0.0)
+    M[I_R_TASK, e] = r_task
+    M[I_R_SHAPING, e] = r_shaping
+
+
+@njit(cache=True, error_model="numpy")
+def env_step(S, P, T, action: float, n_substeps: int, obs, M) -> int:
+    """task_step and its info values (column 0 of M) in one compiled call: the single env's step."""
+    outcome, r_task, r_shaping = task_step(S, P, T, action, n_substeps, obs)
+    write_info(S, P, outcome, r_task, r_shaping, M, 0)
+    return outcome

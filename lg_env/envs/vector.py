@@ -31,10 +31,6 @@ from lg_env.envs import task as K
 from lg_env.envs.freepiston_start import FreePistonStartEnv
 from lg_env.plant import layout as L
 
-# Rows of the info matrix M (N_INFO x num_envs, float64) written by the compiled code.
-(I_TIME, I_X, I_V, I_I, I_PEAK_I, I_P1, I_P2, I_PEAK_P, I_TP_LAST, I_TP_COUNT, I_EBUS, I_COST,
- I_R_TASK, I_R_SHAPING) = range(14)
-N_INFO = 14
 # outcome code -> info["failure"] (None when the step did not fail)
 _FAILURES = np.array([K.FAILURE_NAMES.get(code) for code in range(K.TRUNCATED + 1)], dtype=object)
 _INFO_KEYS = ("is_success", "failure", "sim_time_s", "position_mm", "velocity_m_s", "current_a",
@@ -44,7 +40,10 @@ _MASK_KEYS = tuple("_" + k for k in _INFO_KEYS)
 # Attributes that differ between sub-environments (get_attr returns the row's value).
 _PER_ENV = ("S", "P", "T", "config", "np_random", "np_random_seed")
 
-task_step = K.task_step   # a module global, so that numba compiles it into step_batch
+# Module globals, so that numba compiles them into step_batch. The info matrix M
+# (K.N_INFO x num_envs) has the single env's info rows (K.I_*).
+task_step = K.task_step
+info_column = K.write_info
 
 # Not cached on disk: numba's cache would not notice changes in task.py or lg_env/plant (it only
 # checks this file), and stale physics would silently break the equality with the single env.
@@ -74,45 +73,23 @@ def step_batch(S, P, T, actions, active, discrete, n_substeps, obs, outcome, rew
             a[e] = min(max(x, -1.0), 1.0)
     for e in range(n):
         if active[e]:
-            outcome[e], M[I_R_TASK, e], M[I_R_SHAPING, e] = task_step(
-                S[e], P[e], T[e], a[e], n_substeps, obs[e])
+            o, r_task, r_shaping = task_step(S[e], P[e], T[e], a[e], n_substeps, obs[e])
         else:
-            outcome[e], M[I_R_TASK, e], M[I_R_SHAPING, e] = K.RUNNING, 0.0, 0.0
-        o = outcome[e]
-        rewards[e] = M[I_R_TASK, e] + M[I_R_SHAPING, e]
+            o, r_task, r_shaping = K.RUNNING, 0.0, 0.0
+        outcome[e] = o
+        rewards[e] = r_task + r_shaping
         terminated[e] = o != K.RUNNING and o != K.TRUNCATED
         truncated[e] = o == K.TRUNCATED
-        _write_info(S[e], P[e], o, M, e)
+        info_column(S[e], P[e], o, r_task, r_shaping, M, e)
     return -1
 
 
 @njit(cache=False, error_model="numpy")
 def write_info(S, P, outcome, rows, M) -> None:
-    """Info row of every selected sub-env (after a reset: outcome RUNNING, no reward)."""
+    """Info column of every selected sub-env (after a reset: outcome RUNNING, no reward)."""
     for e in range(S.shape[0]):
         if rows[e]:
-            M[I_R_TASK, e] = 0.0
-            M[I_R_SHAPING, e] = 0.0
-            _write_info(S[e], P[e], outcome[e], M, e)
-
-
-@njit(cache=False, error_model="numpy", inline="always")
-def _write_info(s, p, outcome, M, e) -> None:
-    """The single environment's numeric info values (FreePistonStartEnv._info) into M[:, e]."""
-    M[I_TIME, e] = s[L.S_T]
-    M[I_X, e] = s[L.S_X] * 1e3
-    M[I_V, e] = s[L.S_V]
-    M[I_I, e] = s[L.S_I]
-    M[I_PEAK_I, e] = s[L.S_PEAK_I]
-    M[I_P1, e] = s[L.S_P1] * 1e-5
-    M[I_P2, e] = s[L.S_P2] * 1e-5
-    M[I_PEAK_P, e] = max(s[L.S_PEAK_P1], s[L.S_PEAK_P2]) * 1e-5
-    M[I_TP_LAST, e] = s[L.S_TP_LAST] * 1e3 if s[L.S_TP_COUNT] > 0 else 0.0
-    M[I_TP_COUNT, e] = s[L.S_TP_COUNT]
-    M[I_EBUS, e] = s[L.S_EBUS]
-    i_limit = p[L.P_IMAX] * (1.0 + 1e-9)
-    M[I_COST, e] = (1.0 if s[L.S_PEAK_I] > i_limit else 0.0) + (
-        1.0 if outcome == K.OVER_COMPRESSION else 0.0)
+            info_column(S[e], P[e], outcome[e], 0.0, 0.0, M, e)
 
 
 class FreePistonStartVectorEnv(VectorEnv):
@@ -202,7 +179,7 @@ class FreePistonStartVectorEnv(VectorEnv):
             self._reset_row(int(i), seeds[i], row_options or None)
         self._autoreset[mask] = False
         self._outcome[mask] = K.RUNNING
-        M = np.zeros((N_INFO, n))
+        M = np.zeros((K.N_INFO, n))
         write_info(self.S, self.P, self._outcome, mask, M)
         return self._obs.copy(), self._info_dict(M, self._outcome.copy(), mask)
 
@@ -215,7 +192,7 @@ class FreePistonStartVectorEnv(VectorEnv):
                                "reset(options={'reset_mask': mask}) before stepping")
         resetting = self._autoreset if mode == AutoresetMode.NEXT_STEP else None
         active = ~resetting if resetting is not None else self._all
-        rewards, M = np.empty(n), np.empty((N_INFO, n))
+        rewards, M = np.empty(n), np.empty((K.N_INFO, n))
         terminated, truncated = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
         bad = step_batch(self.S, self.P, self.T, raw, active, self._discrete, self.n_substeps,
                          self._obs, self._outcome, rewards, terminated, truncated, M)
@@ -354,7 +331,7 @@ class FreePistonStartVectorEnv(VectorEnv):
             "velocity_m_s": v,
             "current_a": i,
             "peak_current_a": peak_i,
-            "pressure_bar": M[I_P1:I_P2 + 1].T,
+            "pressure_bar": M[K.I_P1:K.I_P2 + 1].T,
             "peak_pressure_bar": peak_p,
             "last_turning_point_mm": tp_mm,
             "turning_points": tp_count.astype(np.int64),
