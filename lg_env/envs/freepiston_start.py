@@ -142,6 +142,8 @@ class FreePistonStartEnv(gym.Env):
         self._reward = (time_limit_s, time_penalty, success_bonus, failure_penalty, shaping,
                         shaping_gamma)
         self.render_mode = render_mode
+        self._human = render_mode == "human"          # step() is the hot path: no string tests
+        self._continuous = action_type == "continuous"
         self._renderer = None
 
         obs_mode = K.OBS_FULL if observation == "full" else K.OBS_ENCODER
@@ -200,15 +202,15 @@ class FreePistonStartEnv(gym.Env):
 
     def step(self, action):
         # Fast path for the common case (a float32 array of shape (1,)); the rest is validated.
-        if self.action_type == "continuous" and type(action) is np.ndarray and action.size == 1:
+        if self._continuous and type(action) is np.ndarray and action.size == 1:
             a = action.item()
-            if a != a or a in (math.inf, -math.inf):
+            if not -math.inf < a < math.inf:          # NaN fails every comparison
                 raise ValueError(f"action must be finite, got {a}")
             a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
         else:
             a = self._action_value(action)
         outcome = _env_step(self.S, self.P, self.T, a, self.n_substeps, self._obs, self._info_m)
-        if self.render_mode == "human":
+        if self._human:
             self.render()
         info = self._info(outcome)
         return (self._obs.copy(), info["reward_task"] + info["reward_shaping"],
