@@ -94,6 +94,19 @@ def test_render_rgb_array_frame():
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 3     # something is drawn
 
 
+def test_render_human_opens_a_window_and_closes(monkeypatch):
+    """human mode draws the same frame into a pygame window (SDL's dummy driver: no screen)."""
+    pygame = pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    env = gym.make("FreePistonStart-v0", render_mode="human")
+    env.reset(seed=0)                              # human mode renders on reset and every step
+    for _ in range(3):
+        env.step(np.array([1.0], np.float32))
+    assert pygame.display.get_surface().get_size() == env.unwrapped._renderer._screen.get_size()
+    env.close()
+    assert not pygame.display.get_init()
+
+
 # --- determinism ----------------------------------------------------------------------------------
 @pytest.mark.parametrize("env_id", VARIANTS)
 def test_same_seed_same_trajectory(env_id):
