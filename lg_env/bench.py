@@ -134,12 +134,17 @@ def bench_vector(args) -> dict[str, Any]:
             "freepiston_sync": time_vector(lambda: gym.make_vec(
                 "FreePistonStart-v0", num_envs=n, vectorization_mode="sync"),
                 sync_iters, args.seed),
+            # the same batched env on numba's threads (all cores): what parallel=True buys
+            "freepiston_parallel": time_vector(lambda: gym.make_vec(
+                "FreePistonStart-v0", num_envs=n, parallel=True), iters, args.seed),
         }
         r = interleaved(timers, args.repeats)
-        fp, cp, sy = (r[k]["best"] for k in ("freepiston", "cartpole", "freepiston_sync"))
+        fp, cp, sy, par = (r[k]["best"] for k in ("freepiston", "cartpole", "freepiston_sync",
+                                                  "freepiston_parallel"))
         rows.append({"num_envs": n, "freepiston_steps_per_s": fp, "cartpole_steps_per_s": cp,
                      "ratio": fp / cp, "freepiston_sync_steps_per_s": sy,
-                     "batched_over_sync": fp / sy, "iterations": iters,
+                     "batched_over_sync": fp / sy, "freepiston_parallel_steps_per_s": par,
+                     "parallel_ratio": par / cp, "iterations": iters,
                      "sync_iterations": sync_iters, "detail": r})
         print(f"  vector N={n}: done", file=sys.stderr)
     return {"repeats": args.repeats, "results": rows}
@@ -307,11 +312,13 @@ def print_report(result: dict[str, Any]) -> None:
               f"Pendulum {s['pendulum_steps_per_s']:>10,.0f} steps/s   ratio {s['ratio']:.2f}")
     if "vector" in result:
         print(f"\n {'N':>5}  {'batched FPS':>13}  {'CartPole vec':>13}  {'ratio':>6}  "
-              f"{'Sync FPS':>11}  {'batched/sync':>12}   (sub-env steps/s)")
+              f"{'Sync FPS':>11}  {'batched/sync':>12}  {'parallel FPS':>13}  {'ratio':>6}"
+              "   (sub-env steps/s)")
         for r in result["vector"]["results"]:
             print(f" {r['num_envs']:>5}  {r['freepiston_steps_per_s']:>13,.0f}  "
                   f"{r['cartpole_steps_per_s']:>13,.0f}  {r['ratio']:>6.3f}  "
-                  f"{r['freepiston_sync_steps_per_s']:>11,.0f}  {r['batched_over_sync']:>12.1f}")
+                  f"{r['freepiston_sync_steps_per_s']:>11,.0f}  {r['batched_over_sync']:>12.1f}  "
+                  f"{r['freepiston_parallel_steps_per_s']:>13,.0f}  {r['parallel_ratio']:>6.3f}")
     if "ppo" in result:
         p = result["ppo"]
         hp = p["hyperparameters"]

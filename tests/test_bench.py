@@ -29,6 +29,7 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
     for r in rows:
         assert r["ratio"] == r["freepiston_steps_per_s"] / r["cartpole_steps_per_s"]
         assert r["freepiston_sync_steps_per_s"] > 0
+        assert r["parallel_ratio"] == r["freepiston_parallel_steps_per_s"] / r["cartpole_steps_per_s"]
     ppo = result["ppo"]
     assert set(ppo["runs"]) == {"freepiston_batched", "freepiston_dummy", "pendulum_dummy",
                                 "freepiston_batched_wide"}

@@ -312,3 +312,21 @@ def test_ppo_on_the_adapter_equals_ppo_on_dummy_vec_env():
     np.testing.assert_array_equal(v1.obs_rms.mean, v2.obs_rms.mean)
     assert len(m1.ep_info_buffer) == len(m2.ep_info_buffer) > 0
     assert [e["r"] for e in m1.ep_info_buffer] == [e["r"] for e in m2.ep_info_buffer]
+
+
+def test_parallel_stepping_gives_the_same_numbers():
+    """parallel=True steps the rows on numba's threads; every array must be identical."""
+    kw = {"time_limit_s": 0.07}
+    envs = [gym.make_vec("FreePistonStartRandomized-v0", num_envs=16, parallel=p, **kw)
+            for p in (False, True)]
+    rng = np.random.default_rng(5)
+    outs = [e.reset(seed=3) for e in envs]
+    for _ in range(150):
+        a = rng.uniform(-1.2, 1.2, (16, 1)).astype(np.float32)
+        outs = [e.step(a) for e in envs]
+        for x, y in zip(outs[0][:4], outs[1][:4]):
+            np.testing.assert_array_equal(x, y)
+        assert_infos_equal(outs[1][4], outs[0][4], "parallel")
+    np.testing.assert_array_equal(envs[0].unwrapped.S, envs[1].unwrapped.S)
+    with pytest.raises(ValueError, match="parallel must be True or False"):
+        gym.make_vec("FreePistonStart-v0", num_envs=2, parallel="yes")
