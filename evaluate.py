@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import importlib.util
 import json
 import math
 import platform
@@ -97,7 +98,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     for name in args.agents or []:
         if name not in ALL_NAMES:
             raise UsageError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
-    # Output locations are checked before a run of minutes, not after it.
+    # Output locations and the plotting library are checked before a run of minutes, not after.
+    if not args.no_plots and importlib.util.find_spec("matplotlib") is None:
+        raise UsageError("the plots need matplotlib: pip install -e \".[plots]\", or pass "
+                         "--no-plots")
     try:
         if not args.no_plots:
             args.plots.mkdir(parents=True, exist_ok=True)

@@ -22,6 +22,7 @@ target the model misses is reported with its shortfall, never with a widened tol
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import sys
@@ -261,18 +262,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="folder for figures and validation.json")
     ap.add_argument("--seed", type=int, default=0, help="recorded (the runs are deterministic)")
     ap.add_argument("--config", type=Path, default=None, help="plant YAML (default: paper.yaml)")
+    ap.add_argument("--no-plots", action="store_true", help="validation.json only, no figures")
     args = ap.parse_args(argv)
+    if not args.no_plots and importlib.util.find_spec("matplotlib") is None:
+        print('error: the figures need matplotlib: pip install -e ".[plots]", or pass --no-plots',
+              file=sys.stderr)
+        return 2
     try:
         cfg = load_plant_config(args.config)
         np.random.seed(args.seed)
         args.out.mkdir(parents=True, exist_ok=True)
-        targets = validate(cfg, args.out)
+        targets = validate(cfg, None if args.no_plots else args.out)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     record = {"targets": targets, "passed": sum(t["pass"] for t in targets), "total": len(targets),
-              "figures": ["fig09_pressure_volume.png", "fig12_starting_force.png",
-                          "fig13_constant_force.png"],
+              "figures": [] if args.no_plots else [
+                  "fig09_pressure_volume.png", "fig12_starting_force.png",
+                  "fig13_constant_force.png"],
               "config": cfg.to_dict(), "config_file": cfg.path, "seed": args.seed,
               "versions": package_versions()}
     (args.out / "validation.json").write_text(json.dumps(record, indent=2, allow_nan=False))

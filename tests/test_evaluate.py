@@ -145,3 +145,15 @@ def test_script_exit_code_and_no_traceback():
                               capture_output=True, text=True, cwd=ROOT, timeout=120)
         assert proc.returncode == 2
         assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_missing_matplotlib_is_reported_before_the_run(monkeypatch, capsys):
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    assert evaluate.main(["--agents", "energy_shaping", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "matplotlib" in err and "--no-plots" in err and "\n" not in err
+    assert evaluate.main(["--agents", "energy_shaping", "--episodes", "1", "--scenarios",
+                          "nominal", "--no-plots"]) == 0

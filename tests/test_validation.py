@@ -5,6 +5,7 @@ met by the model and is marked as a strict expected failure with the reason: if 
 makes it pass, the marker must go (strict=True turns an unexpected pass into a failure).
 """
 
+import json
 import math
 
 import pytest
@@ -101,3 +102,19 @@ def test_mass_is_the_sec5_fit(cfg):
 def test_friction_is_the_fig13_fit(cfg):
     """280 N reaches full amplitude at 0.75 s (0.1 N of friction moves it by ~5 ms)."""
     assert C.reach_time(cfg, 280.0) == pytest.approx(C.FRICTION_TARGET_TIME, abs=0.01)
+
+
+def test_validate_without_matplotlib_says_what_to_do(monkeypatch, tmp_path, capsys):
+    """No matplotlib (the environment-only install): one line naming the extra, exit 2; with
+    --no-plots the targets are still written."""
+    import importlib.util
+    from lg_env import validate as V
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    assert V.main(["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "matplotlib" in err and "--no-plots" in err and "\n" not in err
+    assert V.main(["--out", str(tmp_path), "--no-plots"]) == 0
+    record = json.loads((tmp_path / "validation.json").read_text())
+    assert record["figures"] == [] and record["total"] == 14
