@@ -36,12 +36,18 @@ from typing import Any  # noqa: E402
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
 import yaml  # noqa: E402
-from stable_baselines3 import PPO  # noqa: E402
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback  # noqa: E402
-from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize  # noqa: E402
+
+try:
+    import torch  # noqa: E402
+    from stable_baselines3 import PPO  # noqa: E402
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback  # noqa: E402
+    from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+    from stable_baselines3.common.vec_env import VecEnv, VecNormalize  # noqa: E402
+except ImportError as _missing:   # the environment-only install: say what to install
+    print(f"train.py: error: {_missing.name} is not installed; training needs the train extra: "
+          'pip install torch==2.13.0 -e ".[train]" (see README, "Set-up")', file=sys.stderr)
+    sys.exit(2)
 
 import lg_env  # noqa: F401,E402  (registers FreePistonStart-v0 and its variants)
 from lg_env.envs.sb3_vec import make_sb3_vec_env  # noqa: E402
