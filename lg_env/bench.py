@@ -21,6 +21,7 @@ too), with the peer measured interleaved with ours. PPO runs are timed once each
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -378,6 +379,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     parts = args.only or list(PARTS)
+    missing = [m for m in ("torch", "stable_baselines3") if importlib.util.find_spec(m) is None]
+    if "ppo" in parts and missing:   # before the other parts run, not after them
+        print(f"error: the ppo part needs {' and '.join(missing)}: pip install torch==2.13.0 "
+              '-e ".[train]", or run --only single --only vector', file=sys.stderr)
+        return 2
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     result: dict[str, Any] = {"machine": machine_info(), "versions": versions(),
                               "seed": args.seed, "config": config,
