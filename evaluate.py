@@ -20,7 +20,8 @@ Definitions (per agent and scenario): time to start, strokes (turning points) an
 are over the successful episodes; peak current and peak pressure are the maxima over all
 episodes; RMS current is the median over episodes of each episode's RMS equivalent phase current.
 The JSON also has, per episode and as a median, the largest |turning point| reached
-(``max_turning_point_mm``): how close a failed start came to the window.
+(``max_turning_point_mm``): how close a failed start came to the window; and the peak speed
+(``peak_speed_m_s``, at the control steps; maximum over episodes), which sets the back-EMF.
 Bad arguments, an unknown agent or a missing / corrupt policy: one line on stderr, exit code 2.
 """
 
@@ -133,16 +134,18 @@ class Episode:
     rms_current_a: float
     peak_pressure_bar: float
     max_turning_point_mm: float  # largest |turning point|: how close a failed start came
+    peak_speed_m_s: float        # largest |v| at the control steps (sets the back-EMF)
 
 
 def run_episode(env: gym.Env, agent, seed: int, trace: list | None = None) -> Episode:
     obs, info = env.reset(seed=seed)
     agent.reset()
-    peak_i = peak_p = max_tp = 0.0
+    peak_i = peak_p = max_tp = peak_v = 0.0
     while True:
         obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
         peak_i = max(peak_i, info["peak_current_a"])
         max_tp = max(max_tp, abs(info["last_turning_point_mm"]))
+        peak_v = max(peak_v, abs(info["velocity_m_s"]))
         peak_p = max(peak_p, info["peak_pressure_bar"])
         if trace is not None:
             trace.append((info["sim_time_s"], info["position_mm"], info["current_a"],
@@ -154,7 +157,7 @@ def run_episode(env: gym.Env, agent, seed: int, trace: list | None = None) -> Ep
     rms = math.sqrt(float(env.unwrapped.S[L.S_I2]) / t) if t > 0 else 0.0
     outcome = "success" if info["is_success"] else (info["failure"] or "timeout")
     return Episode(seed, outcome, t, info["turning_points"], info["bus_energy_j"], peak_i, rms,
-                   peak_p, max_tp)
+                   peak_p, max_tp, peak_v)
 
 
 def summarise(agent: str, scenario: str, episodes: list[Episode]) -> dict:
@@ -176,6 +179,7 @@ def summarise(agent: str, scenario: str, episodes: list[Episode]) -> dict:
         "rms_current_a_median": median([e.rms_current_a for e in episodes]),
         "peak_pressure_bar": max(e.peak_pressure_bar for e in episodes),
         "max_turning_point_mm_median": median([e.max_turning_point_mm for e in episodes]),
+        "peak_speed_m_s": max(e.peak_speed_m_s for e in episodes),
         "failures": {f: sum(e.outcome == f for e in episodes) for f in FAILURES},
         "per_episode": [asdict(e) for e in episodes],
     }

@@ -156,7 +156,7 @@ parameters:
     value: 150.0
     unit: V
     range: [12.0, 600.0]
-    source: "design choice: above the 131 V back-EMF at the 5.4 m/s peak speed of a full start (34 A can be driven up to about 4.8 m/s); the 60 V rig bus of Zainal Abidin et al. 2012 does not start this plant: see the 60 V variant"
+    source: "design choice: above the ~132 V back-EMF at the ~5.5 m/s peak speed of a full start (34 A can be driven up to about 4.8 m/s); the 60 V rig bus of Zainal Abidin et al. 2012 does not start this plant: see the 60 V variant"
     estimate: true
   current_loop_time_constant:
     value: 0.5
