@@ -175,3 +175,29 @@ def test_rl_zoo_config_has_the_same_hyperparameters() -> None:
             assert eval(zoo[key]) == value           # the Zoo writes it as a Python expression
         else:
             assert zoo[key] == value, key
+
+
+def test_shipped_policy_comes_from_the_default_config_and_starts_the_engine() -> None:
+    """agents/policies/ppo_default.zip: its record is a train.py run of the shipped default
+    config (only the run bookkeeping differs), and it starts the nominal plant, deterministically."""
+    from agents.ppo import DEFAULT_POLICY
+    record = json.loads(DEFAULT_POLICY.with_suffix(".json").read_text())
+    cfg = train.load_config(train.DEFAULT_CONFIG, {})
+    for key in ("env_id", "env_kwargs", "n_envs", "vec_env", "total_steps", "seed", "ppo", "eval",
+                "normalize", "lr_schedule"):
+        assert record["config"][key] == cfg[key], key
+    assert record["final_validation"]["success_rate"] >= 0.95
+    env = gym.make("FreePistonStart-v0")
+    for seed in (0, 1, 2):
+        runs = []
+        for _ in range(2):
+            starter = PPOStarter(DEFAULT_POLICY)
+            obs, info = env.reset(seed=seed)
+            starter.reset()
+            while True:
+                obs, _, terminated, truncated, info = env.step(starter.act(obs, info))
+                if terminated or truncated:
+                    break
+            runs.append((info["is_success"], info["sim_time_s"]))
+        assert runs[0][0], f"the shipped policy did not start seed {seed}"
+        assert runs[0] == runs[1]
