@@ -119,9 +119,10 @@ def _first_event(S, P, command, h, x1, v1, m1, m2, i1, allow_unstick):
     if s < best:
         best, kind = s, EV_PORT2
     xh = P[L.P_XHEAD]
-    if abs(x0) < xh:
-        s = min(_crossing(x0, v0, x1, v1, h, s_end, x_end, xh, 1.0),
-                _crossing(x0, v0, x1, v1, h, s_end, x_end, -xh, -1.0))
+    if abs(x0) < xh <= abs(x_end):
+        side = 1.0 if x_end > 0.0 else -1.0
+        # min: a step ending exactly on the head strikes it at its end
+        s = min(_crossing(x0, v0, x1, v1, h, s_end, x_end, side * xh, side), s_end)
         if s < best:
             best, kind = s, EV_HEAD
     if stuck and allow_unstick:
