@@ -227,27 +227,11 @@ def reach_time(cfg: PlantConfig, force_n: float, duration_s: float = 3.0) -> flo
     return t if math.isfinite(t) else math.inf
 
 
-def fit_friction(cfg: PlantConfig, tol_n: float = 0.01) -> float:
-    """coulomb_friction (N) at which 280 N reaches full amplitude at 0.75 s (Fig. 13).
-
-    Bisection: the reach time grows with friction (to infinity where the force can no longer
-    sustain 34.5 mm), so the bracket is [0 N, first friction that never reaches].
-    """
-    lo, hi = 0.0, FRICTION_TARGET_FORCE
-    if reach_time(cfg.replace(coulomb_friction=lo), FRICTION_TARGET_FORCE) > FRICTION_TARGET_TIME:
-        raise RuntimeError("even without friction 280 N needs more than 0.75 s")
-    while hi - lo > tol_n:
-        mid = 0.5 * (lo + hi)
-        if reach_time(cfg.replace(coulomb_friction=mid), FRICTION_TARGET_FORCE) <= FRICTION_TARGET_TIME:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
-
-
-def largest_friction_within(cfg: PlantConfig, force_n: float, window_s: float,
-                            tol_n: float = 0.05) -> float:
-    """The largest friction (N) with which force_n still reaches full amplitude within window_s."""
+def friction_bracket(cfg: PlantConfig, force_n: float, window_s: float,
+                     tol_n: float) -> tuple[float, float]:
+    """(lo, hi), hi - lo <= tol_n: force_n reaches full amplitude within window_s with friction
+    lo but not with hi. Bisection: the reach time grows with friction (to infinity where the
+    force can no longer sustain 34.5 mm), so the bracket starts as [0 N, force_n]."""
     lo, hi = 0.0, force_n
     while hi - lo > tol_n:
         mid = 0.5 * (lo + hi)
@@ -255,7 +239,21 @@ def largest_friction_within(cfg: PlantConfig, force_n: float, window_s: float,
             lo = mid
         else:
             hi = mid
-    return lo
+    return lo, hi
+
+
+def fit_friction(cfg: PlantConfig, tol_n: float = 0.01) -> float:
+    """coulomb_friction (N) at which 280 N reaches full amplitude at 0.75 s (Fig. 13)."""
+    if reach_time(cfg.replace(coulomb_friction=0.0), FRICTION_TARGET_FORCE) > FRICTION_TARGET_TIME:
+        raise RuntimeError("even without friction 280 N needs more than 0.75 s")
+    lo, hi = friction_bracket(cfg, FRICTION_TARGET_FORCE, FRICTION_TARGET_TIME, tol_n)
+    return 0.5 * (lo + hi)
+
+
+def largest_friction_within(cfg: PlantConfig, force_n: float, window_s: float,
+                            tol_n: float = 0.05) -> float:
+    """The largest friction (N) with which force_n still reaches full amplitude within window_s."""
+    return friction_bracket(cfg, force_n, window_s, tol_n)[0]
 
 
 def calibrate(cfg: PlantConfig, log=print, max_iterations: int = 8) -> dict:

@@ -20,18 +20,26 @@ OPTIONS = [
 ]
 
 
+class MotionDirection:
+    """The sign of the velocity; once stopped, the reverse of the last motion (+1 from rest)."""
+
+    def __init__(self) -> None:
+        self.last, self.moved = 1.0, False
+
+    def __call__(self, v: float) -> float:
+        if v != 0.0:
+            self.last, self.moved = math.copysign(1.0, v), True
+            return self.last
+        return -self.last if self.moved else 1.0
+
+
 def scripted_starter(env, seed=0, base=0.3, gain=0.1, max_steps=3000):
     """Full current until the amplitude is near, then a current proportional to the shortfall,
     always in the direction of motion (reversing when the translator stops)."""
     obs, info = env.reset(seed=seed)
-    last, moved = 1.0, False
+    direction = MotionDirection()
     for _ in range(max_steps):
-        v = obs[1]
-        if v != 0.0:
-            last, moved = math.copysign(1.0, v), True
-            d = last
-        else:
-            d = -last if moved else 1.0
+        d = direction(obs[1])
         tp = abs(info["last_turning_point_mm"])
         amp = float(np.clip(base + gain * (34.75 - tp), 0.0, 1.0)) if tp > 25.0 else 1.0
         obs, reward, terminated, truncated, info = env.step(np.array([amp * d], np.float32))
@@ -42,16 +50,11 @@ def scripted_starter(env, seed=0, base=0.3, gain=0.1, max_steps=3000):
 
 def bang_bang(env, amp=1.0, seed=0, max_steps=3000):
     obs, info = env.reset(seed=seed)
-    last, moved = 1.0, False
+    direction = MotionDirection()
     infos = []
     for _ in range(max_steps):
-        v = obs[1]
-        if v != 0.0:
-            last, moved = math.copysign(1.0, v), True
-            d = last
-        else:
-            d = -last if moved else 1.0
-        obs, r, terminated, truncated, info = env.step(np.array([amp * d], np.float32))
+        obs, r, terminated, truncated, info = env.step(np.array([amp * direction(obs[1])],
+                                                                np.float32))
         infos.append(info)
         if terminated or truncated:
             break
