@@ -50,6 +50,7 @@ except ImportError as _missing:   # the environment-only install: say what to in
     sys.exit(2)
 
 import lg_env  # noqa: F401,E402  (registers FreePistonStart-v0 and its variants)
+from lg_env.config import read_yaml  # noqa: E402
 from lg_env.envs.sb3_vec import make_sb3_vec_env  # noqa: E402
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "train" / "ppo.yaml"
@@ -119,12 +120,10 @@ def _is_number(text: str) -> bool:
 
 def load_config(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
     """Read and validate a training config; command-line overrides win."""
-    if not path.is_file():
-        raise ConfigError(f"config file not found: {path}")
     try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path} is not valid YAML: {str(err).splitlines()[0]}") from None
+        raw = read_yaml(path, "config")
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     if not isinstance(raw, dict):
         raise ConfigError(f"{path} must hold a mapping of config keys")
     check_section(raw, SCHEMA, "")

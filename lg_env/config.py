@@ -178,6 +178,16 @@ def _check_consistency(p: Mapping[str, Parameter]) -> None:
             f"{clearance} mm (the gas volume at head contact must stay positive)")
 
 
+def read_yaml(path: Path, what: str) -> Any:
+    """The parsed YAML file; a ValueError naming the file if it is missing or not YAML."""
+    if not path.is_file():
+        raise ValueError(f"{what} file not found: {path}")
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+
+
 def load_plant_config(path: str | Path | None = None,
                       overrides: Mapping[str, Any] | None = None) -> PlantConfig:
     """Load a plant YAML (default: the shipped paper calibration) and apply overrides.
@@ -187,12 +197,7 @@ def load_plant_config(path: str | Path | None = None,
     if path is None:
         path = configs_dir() / DEFAULT_PLANT_FILE
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"plant config file not found: {path}")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML ({exc})") from None
+    raw = read_yaml(path, "plant config")
     base = _parse_table(raw, str(path))
     return _build(base, dict(overrides or {}), str(path))
 
