@@ -196,7 +196,7 @@ class FreePistonStartEnv(gym.Env):
         reset_state(self.S, self.P, x0)
         K.observe(self.S, self.P, self.T, self._obs)
         K.write_info(self.S, self.P, K.RUNNING, 0.0, 0.0, self._info_m, 0)
-        if self.render_mode == "human":
+        if self._human:
             self.render()
         return self._obs.copy(), self._info(K.RUNNING)
 
