@@ -9,9 +9,13 @@ single  gym.make("FreePistonStart-v0") vs gym.make("Pendulum-v1"): steps/s with 
 vector  the batched FreePistonStart (gym.make_vec, one compiled call for all N) vs CartPole-v1's
         native vector env at the same N, and vs SyncVectorEnv over single FreePistonStart envs:
         sub-env steps/s.
-ppo     PPO training frames/s with the batched SB3 adapter vs DummyVecEnv of single
-        FreePistonStart envs vs DummyVecEnv of Pendulum-v1, same hyperparameters and seed; plus
-        the success rate of both FreePistonStart policies (same seed: they should be identical).
+ppo     PPO training frames/s, hyperparameters read from the training configs:
+        configs/train/ppo.yaml with the batched SB3 adapter vs with DummyVecEnv of single
+        FreePistonStart envs (same seed: identical weights) vs on Pendulum-v1 (DummyVecEnv);
+        configs/train/ppo_wide.yaml (many batched envs, larger minibatches: what batching is
+        for); and the wide layout with the default's updates (what batching alone gives).
+        Each FreePistonStart policy is then validated on held-out nominal reset seeds
+        (success rate, median start). --ppo-steps 1000000 compares the learning results too.
 
 Timing: a warm-up (numba compile, caches) first; the single and vector figures are the best of
 ``--repeats`` repeats (the least disturbed by other load on the machine; the median is recorded
@@ -39,10 +43,8 @@ import numpy as np
 import lg_env  # noqa: F401  (registers the environments)
 
 PARTS = ("single", "vector", "ppo")
-PPO_HYPERPARAMETERS = {"n_steps": 256, "batch_size": 256, "n_epochs": 10, "learning_rate": 3e-4,
-                       "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
-                       "policy": "MlpPolicy (64, 64) tanh, SB3 default", "device": "cpu",
-                       "torch_threads": 1}
+# PPO runs read their hyperparameters from the training configs (default: the repository's).
+TRAIN_CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "train"
 
 
 # --- measurement helpers ----------------------------------------------------------------------
@@ -151,6 +153,38 @@ def bench_vector(args) -> dict[str, Any]:
     return {"repeats": args.repeats, "results": rows}
 
 
+def ppo_setup(path: Path, quick: bool) -> dict[str, Any]:
+    """What train.py builds from a training config: env id and kwargs, n_envs, PPO kwargs (the
+    linear learning-rate schedule included). Read from the config file itself, so that the
+    benchmark cannot drift from what training runs. --quick shrinks the rollout to a smoke test
+    (n_envs / 8 envs, at least 2; 2048 / 64 = 32 frames per rollout) keeping the layout's shape."""
+    from lg_env.config import read_yaml
+    cfg = read_yaml(path, "training config")
+    kwargs = dict(cfg["ppo"])
+    n_envs = int(cfg["n_envs"])
+    if quick:
+        rollout = n_envs * kwargs["n_steps"]
+        n_envs = max(2, n_envs // 8)
+        kwargs["n_steps"] = max(1, rollout // 64 // n_envs)
+        kwargs["batch_size"] = min(kwargs["batch_size"], n_envs * kwargs["n_steps"])
+    try:
+        shown = str(path.resolve().relative_to(TRAIN_CONFIGS.parents[1]))
+    except ValueError:      # a config outside the repository: its full path
+        shown = str(path.resolve())
+    setup = {"config": shown, "env_id": cfg["env_id"],
+             "env_kwargs": cfg.get("env_kwargs", {}), "n_envs": n_envs,
+             "lr_schedule": cfg.get("lr_schedule", "constant"), "ppo": kwargs}
+    return setup
+
+
+def ppo_kwargs(setup: dict[str, Any]) -> dict[str, Any]:
+    kwargs = dict(setup["ppo"])
+    if setup["lr_schedule"] == "linear":    # as train.py: decays to 0 over the run
+        lr0 = float(kwargs["learning_rate"])
+        kwargs["learning_rate"] = lambda progress_remaining: progress_remaining * lr0
+    return kwargs
+
+
 def bench_ppo(args) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO
@@ -160,11 +194,7 @@ def bench_ppo(args) -> dict[str, Any]:
 
     from lg_env.envs.sb3_vec import make_sb3_vec_env
 
-    torch.set_num_threads(PPO_HYPERPARAMETERS["torch_threads"])
-    hp = {k: v for k, v in PPO_HYPERPARAMETERS.items()
-          if k not in ("policy", "torch_threads", "device")}
-    hp["n_steps"] = args.ppo_n_steps
-    hp["batch_size"] = min(hp["batch_size"], args.ppo_n_steps * args.ppo_n_envs)
+    torch.set_num_threads(1)     # as train.py's configs (torch_threads: 1)
 
     class PhaseTimer(BaseCallback):
         """Wall time inside collect_rollouts (env steps + policy inference) vs the rest."""
@@ -185,32 +215,43 @@ def bench_ppo(args) -> dict[str, Any]:
             self.episodes += int(np.sum(self.locals["dones"]))
             return True
 
-    # "wide": what batching is for. wide_factor x the envs, n_steps / wide_factor: the same
-    # rollout size, minibatch size and epochs, so the same gradient steps per frame (the update
-    # cost is unchanged); only the collection gets one policy forward pass per wide_factor x
-    # more envs. A different data order, so its learning result is compared, not its weights.
-    wide_envs = args.ppo_n_envs * args.ppo_wide_factor
-    hp_wide = {**hp, "n_steps": max(1, args.ppo_n_steps // args.ppo_wide_factor)}
-    makers = {
-        "freepiston_batched": (lambda: make_sb3_vec_env("FreePistonStart-v0", args.ppo_n_envs,
-                                                        seed=args.seed), hp),
-        "freepiston_dummy": (lambda: make_vec_env("FreePistonStart-v0", n_envs=args.ppo_n_envs,
-                                                  seed=args.seed, vec_env_cls=DummyVecEnv), hp),
-        "pendulum_dummy": (lambda: make_vec_env("Pendulum-v1", n_envs=args.ppo_n_envs,
-                                                seed=args.seed, vec_env_cls=DummyVecEnv), hp),
-        "freepiston_batched_wide": (lambda: make_sb3_vec_env("FreePistonStart-v0", wide_envs,
-                                                             seed=args.seed), hp_wide),
-    }
+    default = ppo_setup(args.ppo_config, args.quick)
+    wide = ppo_setup(args.ppo_wide_config, args.quick)
+    # "wide, same updates": the wide layout's envs with the default's rollout size, minibatch,
+    # epochs and learning rate, so the same gradient steps per frame: what batching alone gives.
+    same = {**default, "n_envs": wide["n_envs"],
+            "ppo": {**default["ppo"], "n_steps": max(1, default["n_envs"] * default["ppo"]["n_steps"]
+                                                     // wide["n_envs"])}}
+    pendulum = {**default, "env_id": "Pendulum-v1", "env_kwargs": {}}
+
+    def batched(setup):
+        return lambda: make_sb3_vec_env(setup["env_id"], setup["n_envs"], seed=args.seed,
+                                        **setup["env_kwargs"])
+
+    def dummy(setup):
+        return lambda: make_vec_env(setup["env_id"], n_envs=setup["n_envs"], seed=args.seed,
+                                    env_kwargs=setup["env_kwargs"], vec_env_cls=DummyVecEnv)
+
+    makers = {"freepiston_batched": (batched(default), default),
+              "freepiston_dummy": (dummy(default), default),
+              "pendulum_dummy": (dummy(pendulum), pendulum),
+              "freepiston_batched_wide_same_updates": (batched(same), same),
+              "freepiston_batched_wide": (batched(wide), wide)}
     runs, models = {}, {}
-    for name, (make, hp_run) in makers.items():
-        warm = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp_run)
-        warm.learn(hp_run["n_steps"] * warm.n_envs)   # warm-up: numba, torch kernels
-        model = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **hp_run)
+    for name, (make, setup) in makers.items():
+        warm = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **ppo_kwargs(setup))
+        warm.learn(setup["ppo"]["n_steps"] * warm.n_envs)   # warm-up: numba, torch kernels
+        model = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **ppo_kwargs(setup))
         timer = PhaseTimer()
         t0, c0 = time.perf_counter(), time.process_time()
         model.learn(args.ppo_steps, callback=timer)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        runs[name] = {"n_envs": model.n_envs, "n_steps": hp_run["n_steps"],
+        runs[name] = {"config": setup["config"], "n_envs": model.n_envs,
+                      "n_steps": setup["ppo"]["n_steps"],
+                      "batch_size": setup["ppo"]["batch_size"],
+                      "n_epochs": setup["ppo"]["n_epochs"],
+                      "learning_rate": setup["ppo"]["learning_rate"],
+                      "gradient_steps": model._n_updates,
                       "frames": model.num_timesteps, "wall_s": wall, "cpu_s": cpu,
                       "frames_per_s": model.num_timesteps / wall,
                       "frames_per_cpu_s": model.num_timesteps / cpu,
@@ -223,26 +264,28 @@ def bench_ppo(args) -> dict[str, Any]:
             runs[name]["success_rate_train_last_100"] = (float(np.mean(buffer)) if buffer
                                                          else None)
             evaluation = success_rate(model, args.eval_episodes, args.seed + 10_000)
-            runs[name]["success_rate_eval"] = evaluation["success_rate"]
-            runs[name]["mean_return_eval"] = evaluation["mean_return"]
-            runs[name]["eval_stalled_episodes"] = evaluation["stalled_episodes"]
+            runs[name].update({"success_rate_eval": evaluation["success_rate"],
+                               "median_start_s_eval": evaluation["median_start_s"],
+                               "mean_return_eval": evaluation["mean_return"],
+                               "eval_stalled_episodes": evaluation["stalled_episodes"]})
             models[name] = model
         print(f"  ppo {name}: {runs[name]['frames_per_s']:.0f} frames/s", file=sys.stderr)
     a, b = (models[k].policy.state_dict() for k in ("freepiston_batched", "freepiston_dummy"))
     identical = all(torch.equal(a[k], b[k]) for k in a)
     fps = {k: v["frames_per_s"] for k, v in runs.items()}
-    return {"hyperparameters": {**PPO_HYPERPARAMETERS, **hp, "n_envs": args.ppo_n_envs,
-                                "total_timesteps": args.ppo_steps},
-            "runs": runs, "identical_weights_batched_vs_dummy": identical,
+    return {"total_timesteps": args.ppo_steps, "default_config": default,
+            "wide_config": wide, "runs": runs, "identical_weights_batched_vs_dummy": identical,
             "batched_over_dummy": fps["freepiston_batched"] / fps["freepiston_dummy"],
             "batched_over_pendulum": fps["freepiston_batched"] / fps["pendulum_dummy"],
+            "batched_wide_same_updates_over_dummy":
+                fps["freepiston_batched_wide_same_updates"] / fps["freepiston_dummy"],
             "batched_wide_over_dummy": fps["freepiston_batched_wide"] / fps["freepiston_dummy"],
             "dummy_over_pendulum": fps["freepiston_dummy"] / fps["pendulum_dummy"]}
 
 
 def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
-    """Success fraction and mean return of the first episodes of `episodes` seeded sub-envs of
-    the nominal task (deterministic policy).
+    """Success fraction, median time to start and mean return of the first episodes of
+    `episodes` seeded sub-envs of the nominal task (deterministic policy).
 
     Capped at the time limit plus 10 % in steps, so that an episode that never ends (as one did
     before the integrator's event search was fixed) counts as a failure instead of hanging.
@@ -252,18 +295,21 @@ def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
     env = make_sb3_vec_env("FreePistonStart-v0", episodes, seed=seed, monitor=False)
     cap = int(1.1 * env.get_attr("T")[0][K.T_TIME_LIMIT] / env.get_attr("control_period_s")[0])
     obs = env.reset()
-    result, returns = np.full(episodes, np.nan), np.zeros(episodes)
+    result, returns, times = np.full(episodes, np.nan), np.zeros(episodes), np.full(episodes, np.nan)
     for _ in range(cap):
         actions, _ = model.predict(obs, deterministic=True)
         obs, rewards, dones, infos = env.step(actions)
         returns += np.where(np.isnan(result), rewards, 0.0)
         for i in np.flatnonzero(dones & np.isnan(result)):
             result[i] = float(infos[i]["is_success"])
+            times[i] = infos[i]["sim_time_s"] if infos[i]["is_success"] else np.nan
         if not np.isnan(result).any():
             break
     env.close()
     stalled = int(np.isnan(result).sum())
+    starts = times[~np.isnan(times)]
     return {"success_rate": float(np.nan_to_num(result, nan=0.0).mean()), "episodes": episodes,
+            "median_start_s": float(np.median(starts)) if starts.size else None,
             "mean_return": float(returns.mean()), "stalled_episodes": stalled}
 
 
@@ -322,19 +368,21 @@ def print_report(result: dict[str, Any]) -> None:
                   f"{r['freepiston_parallel_steps_per_s']:>13,.0f}  {r['parallel_ratio']:>6.3f}")
     if "ppo" in result:
         p = result["ppo"]
-        hp = p["hyperparameters"]
-        print(f"\n PPO, {hp['total_timesteps']:,} frames, {hp['n_envs']} envs, n_steps "
-              f"{hp['n_steps']}, batch {hp['batch_size']}, {hp['n_epochs']} epochs, seed "
-              f"{result['seed']}")
+        print(f"\n PPO, {p['total_timesteps']:,} frames, seed {result['seed']} "
+              f"(configs: {p['default_config']['config']}, {p['wide_config']['config']})")
         for name, r in p["runs"].items():
             extra = ""
             if "success_rate_eval" in r:
-                extra = (f"   eval: success {r['success_rate_eval']:.2f}, return "
+                start = r["median_start_s_eval"]
+                extra = (f"   eval: success {r['success_rate_eval']:.2f}, median start "
+                         f"{'-' if start is None else f'{start * 1e3:.0f} ms'}, return "
                          f"{r['mean_return_eval']:+.3f}, stalled {r['eval_stalled_episodes']}")
-            print(f"   {name:<23} {r['n_envs']:>3} x {r['n_steps']:<3} {r['frames_per_s']:>7,.0f} frames/s ({r['frames_per_cpu_s']:>6,.0f}"
-                  f" per CPU s)   rollouts {r['rollout_s']:6.1f} s   updates "
-                  f"{r['update_s']:6.1f} s{extra}")
-        print(f"   batched/dummy {p['batched_over_dummy']:.2f}   batched wide/dummy "
+            print(f"   {name:<37} {r['n_envs']:>3} x {r['n_steps']:<3} batch {r['batch_size']:<4} "
+                  f"{r['gradient_steps']:>5} grad steps {r['frames_per_s']:>7,.0f} frames/s "
+                  f"({r['frames_per_cpu_s']:>6,.0f} per CPU s)   rollouts {r['rollout_s']:6.1f} s"
+                  f"   updates {r['update_s']:6.1f} s{extra}")
+        print(f"   batched/dummy {p['batched_over_dummy']:.2f}   wide, same updates/dummy "
+              f"{p['batched_wide_same_updates_over_dummy']:.2f}   wide/dummy "
               f"{p['batched_wide_over_dummy']:.2f}   batched/pendulum "
               f"{p['batched_over_pendulum']:.2f}   identical weights (batched vs dummy): "
               f"{p['identical_weights_batched_vs_dummy']}")
@@ -352,23 +400,24 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="sub-env steps per repeat and N (SyncVectorEnv: a quarter)")
     ap.add_argument("--num-envs", type=int, nargs="+", default=[1, 16, 256, 1024])
     ap.add_argument("--ppo-steps", type=int, default=100_000)
-    ap.add_argument("--ppo-n-envs", type=int, default=8)
-    ap.add_argument("--ppo-n-steps", type=int, default=PPO_HYPERPARAMETERS["n_steps"])
-    ap.add_argument("--ppo-wide-factor", type=int, default=8,
-                    help="the wide batched run: this many times the envs, n_steps / factor")
+    ap.add_argument("--ppo-config", type=Path, default=TRAIN_CONFIGS / "ppo.yaml",
+                    help="the default training config: DummyVecEnv and batched runs")
+    ap.add_argument("--ppo-wide-config", type=Path, default=TRAIN_CONFIGS / "ppo_wide.yaml",
+                    help="the wide training config (many batched envs, larger minibatches)")
     ap.add_argument("--eval-episodes", type=int, default=20)
     args = ap.parse_args(argv)
     if args.quick:
         args.repeats, args.steps, args.vector_steps = 1, 300, 400
         args.num_envs = [1, 4]
-        args.ppo_steps, args.ppo_n_envs, args.ppo_n_steps, args.eval_episodes = 64, 2, 16, 2
-        args.ppo_wide_factor = 2
-    for name in ("repeats", "steps", "vector_steps", "ppo_steps", "ppo_n_envs", "ppo_n_steps",
-                 "ppo_wide_factor", "eval_episodes"):
+        args.ppo_steps, args.eval_episodes = 64, 2
+    for name in ("repeats", "steps", "vector_steps", "ppo_steps", "eval_episodes"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if min(args.num_envs) < 1:
         raise ValueError(f"--num-envs must all be >= 1, got {args.num_envs}")
+    for flag, path in (("--ppo-config", args.ppo_config), ("--ppo-wide-config", args.ppo_wide_config)):
+        if not path.is_file():
+            raise ValueError(f"{flag}: training config not found: {path}")
     return args
 
 

@@ -32,22 +32,32 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
         assert r["parallel_ratio"] == r["freepiston_parallel_steps_per_s"] / r["cartpole_steps_per_s"]
     ppo = result["ppo"]
     assert set(ppo["runs"]) == {"freepiston_batched", "freepiston_dummy", "pendulum_dummy",
-                                "freepiston_batched_wide"}
-    wide, base = ppo["runs"]["freepiston_batched_wide"], ppo["runs"]["freepiston_batched"]
-    assert wide["n_envs"] * wide["n_steps"] == base["n_envs"] * base["n_steps"]   # same rollout
-    assert wide["n_envs"] == 2 * base["n_envs"]                                   # --quick: x2
-    for name, run in ppo["runs"].items():
+                                "freepiston_batched_wide_same_updates", "freepiston_batched_wide"}
+    runs = ppo["runs"]
+    base, same, wide = (runs[k] for k in ("freepiston_batched",
+                                          "freepiston_batched_wide_same_updates",
+                                          "freepiston_batched_wide"))
+    # The runs use the training configs' hyperparameters (shrunk by --quick, shape kept).
+    assert base["config"] == "configs/train/ppo.yaml"
+    assert wide["config"] == "configs/train/ppo_wide.yaml"
+    assert wide["n_envs"] > base["n_envs"] and wide["batch_size"] >= base["batch_size"]
+    # "same updates": the wide layout, the default's rollout size and update settings.
+    assert same["n_envs"] == wide["n_envs"]
+    assert same["n_envs"] * same["n_steps"] == base["n_envs"] * base["n_steps"]
+    for key in ("batch_size", "n_epochs", "learning_rate"):
+        assert same[key] == base[key]
+    for name, run in runs.items():
         assert run["frames"] >= result["config"]["ppo_steps"] and run["frames_per_s"] > 0
+        assert run["gradient_steps"] > 0
     for name in ("freepiston_batched", "freepiston_dummy", "freepiston_batched_wide"):
-        assert 0.0 <= ppo["runs"][name]["success_rate_eval"] <= 1.0
-        assert -3.0 <= ppo["runs"][name]["mean_return_eval"] <= 1.0
-        assert ppo["runs"][name]["eval_stalled_episodes"] >= 0
+        assert 0.0 <= runs[name]["success_rate_eval"] <= 1.0
+        assert -3.0 <= runs[name]["mean_return_eval"] <= 1.0
+        assert runs[name]["eval_stalled_episodes"] >= 0
+        assert (runs[name]["median_start_s_eval"] is None) == (runs[name]["success_rate_eval"] == 0)
     # Same seed and hyperparameters: the adapter must reproduce DummyVecEnv training exactly.
     assert ppo["identical_weights_batched_vs_dummy"] is True
-    assert (ppo["runs"]["freepiston_batched"]["success_rate_eval"]
-            == ppo["runs"]["freepiston_dummy"]["success_rate_eval"])
-    assert {"n_steps", "batch_size", "n_epochs", "learning_rate", "n_envs"} <= set(
-        ppo["hyperparameters"])
+    assert runs["freepiston_batched"]["success_rate_eval"] == runs["freepiston_dummy"]["success_rate_eval"]
+    assert ppo["batched_wide_over_dummy"] == wide["frames_per_s"] / runs["freepiston_dummy"]["frames_per_s"]
     assert "Pendulum" in capsys.readouterr().out   # the readable table
 
 
@@ -61,3 +71,10 @@ def test_only_one_part(tmp_path):
 def test_bad_arguments_exit_2(capsys):
     assert bench.main(["--num-envs", "0"]) == 2
     assert "--num-envs" in capsys.readouterr().err
+
+
+def test_missing_training_config_is_one_line_error(tmp_path, capsys):
+    missing = tmp_path / "nope.yaml"
+    assert bench.main(["--quick", "--only", "ppo", "--ppo-wide-config", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert "--ppo-wide-config" in err and "nope.yaml" in err and "Traceback" not in err

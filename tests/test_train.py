@@ -160,6 +160,29 @@ def test_default_config_is_valid_and_trains_on_the_nominal_task() -> None:
     assert cfg["eval"]["seed_start"] >= cfg["seed"] + cfg["n_envs"]
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "configs" / "train").glob("*.yaml")),
+                         ids=lambda p: p.name)
+def test_every_shipped_training_config_is_valid(path: Path) -> None:
+    cfg = train.load_config(path, {})
+    assert cfg["eval"]["seed_start"] >= cfg["seed"] + cfg["n_envs"]
+
+
+def test_wide_config_changes_only_the_layout_and_update_size() -> None:
+    """configs/train/ppo_wide.yaml is the default with the same rollout size (n_envs x n_steps),
+    a larger minibatch and the learning rate scaled with it: nothing else may drift."""
+    default = train.load_config(train.DEFAULT_CONFIG, {})
+    wide = train.load_config(ROOT / "configs" / "train" / "ppo_wide.yaml", {})
+    assert wide["n_envs"] * wide["ppo"]["n_steps"] == default["n_envs"] * default["ppo"]["n_steps"]
+    scale = wide["ppo"]["batch_size"] / default["ppo"]["batch_size"]
+    assert wide["ppo"]["learning_rate"] == pytest.approx(scale * default["ppo"]["learning_rate"])
+    changed = {"n_envs", "ppo.n_steps", "ppo.batch_size", "ppo.learning_rate"}
+    flat = lambda c: {**{k: v for k, v in c.items() if k != "ppo"},
+                      **{f"ppo.{k}": v for k, v in c["ppo"].items()}}
+    a, b = flat(default), flat(wide)
+    assert a.keys() == b.keys()
+    assert {k for k in a if a[k] != b[k]} == changed
+
+
 def test_rl_zoo_config_has_the_same_hyperparameters() -> None:
     zoo = yaml.load((ROOT / "configs" / "rl_zoo" / "ppo.yml").read_text(),
                     Loader=yaml.UnsafeLoader)["FreePistonStart-v0"]
