@@ -185,6 +185,12 @@ def ppo_kwargs(setup: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
+def gradient_steps(model) -> int:
+    """Minibatch updates done so far: SB3's _n_updates counts epochs, each of
+    ceil(rollout / batch_size) minibatches (no target_kl here to cut an epoch short)."""
+    return model._n_updates * -(-model.n_envs * model.n_steps // model.batch_size)
+
+
 def bench_ppo(args) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO
@@ -251,7 +257,7 @@ def bench_ppo(args) -> dict[str, Any]:
                       "batch_size": setup["ppo"]["batch_size"],
                       "n_epochs": setup["ppo"]["n_epochs"],
                       "learning_rate": setup["ppo"]["learning_rate"],
-                      "gradient_steps": model._n_updates,
+                      "gradient_steps": gradient_steps(model),
                       "frames": model.num_timesteps, "wall_s": wall, "cpu_s": cpu,
                       "frames_per_s": model.num_timesteps / wall,
                       "frames_per_cpu_s": model.num_timesteps / cpu,

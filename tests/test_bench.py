@@ -49,6 +49,11 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
     for name, run in runs.items():
         assert run["frames"] >= result["config"]["ppo_steps"] and run["frames_per_s"] > 0
         assert run["gradient_steps"] > 0
+    # gradient steps = rollouts x epochs x minibatches per epoch
+    for run in (base, same, wide):
+        rollouts = run["frames"] // (run["n_envs"] * run["n_steps"])
+        per_epoch = -(-run["n_envs"] * run["n_steps"] // run["batch_size"])
+        assert run["gradient_steps"] == rollouts * run["n_epochs"] * per_epoch
     for name in ("freepiston_batched", "freepiston_dummy", "freepiston_batched_wide"):
         assert 0.0 <= runs[name]["success_rate_eval"] <= 1.0
         assert -3.0 <= runs[name]["mean_return_eval"] <= 1.0
