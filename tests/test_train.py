@@ -169,13 +169,13 @@ def test_every_shipped_training_config_is_valid(path: Path) -> None:
 
 def test_wide_config_changes_only_the_layout_and_update_size() -> None:
     """configs/train/ppo_wide.yaml is the default with the same rollout size (n_envs x n_steps),
-    a larger minibatch and the learning rate scaled with it: nothing else may drift."""
+    a larger minibatch, the learning rate scaled with it and more epochs: nothing else may drift."""
     default = train.load_config(train.DEFAULT_CONFIG, {})
     wide = train.load_config(ROOT / "configs" / "train" / "ppo_wide.yaml", {})
     assert wide["n_envs"] * wide["ppo"]["n_steps"] == default["n_envs"] * default["ppo"]["n_steps"]
     scale = wide["ppo"]["batch_size"] / default["ppo"]["batch_size"]
     assert wide["ppo"]["learning_rate"] == pytest.approx(scale * default["ppo"]["learning_rate"])
-    changed = {"n_envs", "ppo.n_steps", "ppo.batch_size", "ppo.learning_rate"}
+    changed = {"n_envs", "ppo.n_steps", "ppo.batch_size", "ppo.learning_rate", "ppo.n_epochs"}
     flat = lambda c: {**{k: v for k, v in c.items() if k != "ppo"},
                       **{f"ppo.{k}": v for k, v in c["ppo"].items()}}
     a, b = flat(default), flat(wide)

@@ -2,12 +2,13 @@
 # (configs/train/ppo.yaml) with only the layout and the update size changed:
 #   32 batched envs x 64 steps   the same 2048-frame rollout, one policy forward pass per 32 env
 #                                steps instead of per 8 (the collection gets ~3x cheaper)
-#   batch_size 1024              2 minibatches per epoch instead of 8: 4x fewer gradient steps
-#                                (PPO's updates were 60 % of the default's wall time)
+#   batch_size 1024, 15 epochs   2 minibatches per epoch instead of 8: 30 gradient steps per
+#                                rollout instead of 80 (PPO's updates were 60 % of the default's
+#                                wall time)
 #   learning_rate 1.2e-3         4x the default's, with the 4x batch (the linear scaling rule)
-# Alternatives measured over seeds (README, "Training PPO"): at 3e-4 or 6e-4 with larger batches,
-# or with 64 envs x 32 steps, PPO more often learns a starter one stroke slower.
-# Everything else (reward shaping, horizon, validation) is the default's.
+# Over 12 seeds it learns as the default does (README, "Training PPO"; docs/results/ppo_layouts.md);
+# with 10 epochs, or without the scaled learning rate, PPO more often learns a starter one
+# stroke slower. Everything else (reward shaping, horizon, validation) is the default's.
 env_id: FreePistonStart-v0
 env_kwargs:
   shaping: 1.0
@@ -26,7 +27,7 @@ ppo:
   learning_rate: 1.2e-3
   n_steps: 64
   batch_size: 1024
-  n_epochs: 10
+  n_epochs: 15
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
