@@ -43,7 +43,7 @@ try:
     from stable_baselines3 import PPO  # noqa: E402
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback  # noqa: E402
     from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
-    from stable_baselines3.common.vec_env import VecEnv, VecNormalize  # noqa: E402
+    from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize  # noqa: E402
 except ImportError as _missing:   # the environment-only install: say what to install
     print(f"train.py: error: {_missing.name} is not installed; training needs the train extra: "
           'pip install torch==2.13.0 -e ".[train]" (see README, "Set-up")', file=sys.stderr)
@@ -73,6 +73,7 @@ SCHEMA: dict[str, Any] = {
     "seed": int,
     "torch_threads": int,        # 1 is fastest for a 64x64 MLP on a shared 2-core machine
     "normalize": (bool, dict),   # false, true, or VecNormalize kwargs (norm_obs, norm_reward, ...)
+    "frame_stack": int,          # the policy sees the last k observations (SB3 VecFrameStack)
     "progress_bar": bool,
     "checkpoint_every_steps": int,
     "ppo": PPO_KEYS,
@@ -130,12 +131,13 @@ def load_config(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
     missing = [k for k in ("env_id", "total_steps", "n_envs", "seed", "ppo", "eval") if k not in raw]
     if missing:
         raise ConfigError(f"{path}: missing required key(s) {', '.join(missing)}")
-    cfg = {"env_kwargs": {}, "vec_env": "batched", "lr_schedule": "constant", "torch_threads": 1, "normalize": False, "progress_bar": True,
+    cfg = {"env_kwargs": {}, "vec_env": "batched", "lr_schedule": "constant", "torch_threads": 1,
+           "normalize": False, "frame_stack": 1, "progress_bar": True,
            "checkpoint_every_steps": 100_000, **raw}
     cfg["eval"] = {"env_id": cfg["env_id"], "env_kwargs": {}, "every_steps": 50_000,
                    "seed_start": 10_000, "n_episodes": 100, "deterministic": True, **raw["eval"]}
     cfg.update({k: v for k, v in overrides.items() if v is not None})
-    for key in ("n_envs", "total_steps", "torch_threads"):
+    for key in ("n_envs", "total_steps", "torch_threads", "frame_stack"):
         if cfg[key] < 1:
             raise ConfigError(f"'{key}' must be >= 1, got {cfg[key]}")
     for key in ("every_steps", "n_episodes"):
@@ -184,9 +186,12 @@ def make_eval_env(env_id: str, env_kwargs: dict, n: int):
 
 
 def evaluate(model, venv, seeds: list[int], deterministic: bool = True,
-             obs_normalizer=None) -> dict[str, Any]:
+             obs_normalizer=None, frame_stack: int = 1) -> dict[str, Any]:
     """One episode per reset seed, ``venv.num_envs`` episodes at a time; the result of each is
-    taken at its first end. Returns success rate, median time to start and the episodes."""
+    taken at its first end. Returns success rate, median time to start and the episodes.
+
+    With frame_stack = k the policy gets the last k (normalised) observations, oldest first,
+    zeros before the first, as SB3's VecFrameStack gives them in training."""
     episodes: list[dict[str, Any]] = []
     n = venv.num_envs
     for first in range(0, len(seeds), n):
@@ -195,8 +200,13 @@ def evaluate(model, venv, seeds: list[int], deterministic: bool = True,
         done = np.zeros(n, dtype=bool)
         done[len(batch):] = True
         returns = np.zeros(n)
+        stack = None
         while not done.all():
             o = obs if obs_normalizer is None else obs_normalizer(obs)
+            if frame_stack > 1:     # episodes are taken at their first end: no resets inside
+                stack = (np.concatenate([np.zeros_like(o)] * (frame_stack - 1) + [o], axis=1)
+                         if stack is None else np.concatenate([stack[:, o.shape[1]:], o], axis=1))
+                o = stack
             actions, _ = model.predict(o, deterministic=deterministic)
             obs, _, terminated, truncated, info = venv.step(actions)
             returns += np.where(done, 0.0, info["reward_task"])
@@ -231,6 +241,8 @@ def make_training_env(cfg: dict[str, Any]) -> VecEnv:
     if cfg["normalize"]:
         vn_kwargs = cfg["normalize"] if isinstance(cfg["normalize"], dict) else {}
         env = VecNormalize(env, gamma=cfg["ppo"].get("gamma", 0.99), **vn_kwargs)
+    if cfg["frame_stack"] > 1:   # after VecNormalize: the statistics stay per observation
+        env = VecFrameStack(env, n_stack=cfg["frame_stack"])
     return env
 
 
@@ -239,8 +251,10 @@ def make_model(cfg: dict[str, Any], env: VecEnv, tb_dir: Path | None) -> PPO:
     if cfg["lr_schedule"] == "linear":
         lr0 = float(ppo_kwargs.get("learning_rate", 3e-4))
         ppo_kwargs["learning_rate"] = lambda progress_remaining: progress_remaining * lr0
-    return PPO("MlpPolicy", env, seed=cfg["seed"], verbose=0, device="cpu",
-               tensorboard_log=None if tb_dir is None else str(tb_dir), **ppo_kwargs)
+    model = PPO("MlpPolicy", env, seed=cfg["seed"], verbose=0, device="cpu",
+                tensorboard_log=None if tb_dir is None else str(tb_dir), **ppo_kwargs)
+    model.frame_stack = cfg["frame_stack"]   # saved in the zip: agents/ppo.py stacks as trained
+    return model
 
 
 class SuccessEval(BaseCallback):
@@ -248,9 +262,10 @@ class SuccessEval(BaseCallback):
     rate and median time to start to TensorBoard, and save the best policy so far."""
 
     def __init__(self, venv, seeds: list[int], every_steps: int, deterministic: bool,
-                 save_best) -> None:
+                 save_best, frame_stack: int = 1) -> None:
         super().__init__()
         self.venv, self.seeds, self.every_steps = venv, seeds, every_steps
+        self.frame_stack = frame_stack
         self.deterministic, self.save_best = deterministic, save_best
         self.next_eval = every_steps
         self.history: list[dict[str, Any]] = []
@@ -266,7 +281,7 @@ class SuccessEval(BaseCallback):
     def run(self) -> dict[str, Any]:
         vn = self.model.get_vec_normalize_env()
         res = evaluate(self.model, self.venv, self.seeds, self.deterministic,
-                       None if vn is None else vn.normalize_obs)
+                       None if vn is None else vn.normalize_obs, self.frame_stack)
         self.logger.record("eval/success_rate", res["success_rate"])
         self.logger.record("eval/median_start_s", res["median_start_s"] or float("nan"))
         self.logger.record("eval/mean_task_return", res["mean_task_return"])
@@ -331,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # 2. Train, validating every eval.every_steps steps and checkpointing.
     evaluator = SuccessEval(eval_venv, val_seeds, ev["every_steps"], ev["deterministic"],
-                            lambda: save_policy("best_model"))
+                            lambda: save_policy("best_model"), cfg["frame_stack"])
     checkpoints = CheckpointCallback(max(cfg["checkpoint_every_steps"] // cfg["n_envs"], 1),
                                      str(run_dir / "checkpoints"), name_prefix="ppo",
                                      save_vecnormalize=bool(cfg["normalize"]))

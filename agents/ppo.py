@@ -9,7 +9,8 @@ them, frozen). It acts deterministically (the mean of the Gaussian policy, clipp
 copied into numpy when it is a plain Linear / Tanh / ReLU stack; the copy is checked against
 ``predict`` on random observations at load, and ``predict`` is used if they differ.
 A policy trained on the discrete action space (-I_max, 0, +I_max) is mapped onto the same
-fractions of the continuous one. A missing, corrupt or mismatched file raises
+fractions of the continuous one. A policy trained with ``frame_stack: k`` (train.py writes k into
+the zip) gets the last k observations, oldest first and zeros before the first, as in training. A missing, corrupt or mismatched file raises
 :class:`PolicyLoadError` saying which file and what to do.
 
 Uses: the observation only (whatever the policy was trained on). Never the info dict.
@@ -56,10 +57,14 @@ class PPOStarter:
             raise PolicyLoadError(f"cannot load PPO policy {self.path}: not a stable-baselines3 "
                                   f"PPO zip ({type(err).__name__}: {err})") from None
         obs_space, act_space = self.model.observation_space, self.model.action_space
-        if obs_space.shape != (observation_size,):
+        self.frame_stack = int(getattr(self.model, "frame_stack", 1))
+        self.observation_size = observation_size
+        if obs_space.shape != (observation_size * self.frame_stack,):
+            stacked = f" x {self.frame_stack} stacked frames" if self.frame_stack > 1 else ""
             raise PolicyLoadError(
                 f"PPO policy {self.path} expects observations of shape {obs_space.shape}, the "
-                f"environment gives ({observation_size},): was it trained on another observation?")
+                f"environment gives ({observation_size},){stacked}: was it trained on another "
+                "observation?")
         self.discrete = hasattr(act_space, "n")
         if self.discrete and act_space.n != 3:
             raise PolicyLoadError(f"PPO policy {self.path} has {act_space.n} discrete actions; "
@@ -71,6 +76,7 @@ class PPOStarter:
         self.layers = _numpy_actor(self.model)
         if self.layers is not None and not self._numpy_matches_predict():
             self.layers = None
+        self.reset()
 
     @staticmethod
     def _load_normalizer(path: Path):
@@ -101,12 +107,16 @@ class PPOStarter:
         return True
 
     def reset(self) -> None:
-        """The policy is memoryless (an MLP on the Markov observation): nothing to reset."""
+        """A new episode: the frame stack (if any) starts from zeros; the MLP has no state."""
+        self._stack = np.zeros(self.observation_size * self.frame_stack, dtype=np.float32)
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
         if self.normalizer is not None:
             o = self.normalizer.normalize_obs(o).astype(np.float32)
+        if self.frame_stack > 1:
+            self._stack = np.concatenate([self._stack[self.observation_size:], o.reshape(-1)])
+            o = self._stack
         if self.layers is not None:
             action = _forward(self.layers, o)
             action = np.argmax(action) if self.discrete else action

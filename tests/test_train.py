@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import train  # noqa: E402
-from agents.ppo import PPOStarter, vecnormalize_path  # noqa: E402
+from agents.ppo import PolicyLoadError, PPOStarter, vecnormalize_path  # noqa: E402
 
 TINY = {
     "env_id": "FreePistonStart-v0",
@@ -41,9 +41,11 @@ def write_config(tmp_path: Path, cfg: dict, name: str = "tiny.yaml") -> Path:
     return path
 
 
-def run_episode(starter: PPOStarter, seed: int, env_id: str = "FreePistonStart-v0") -> dict:
-    env = gym.make(env_id)
+def run_episode(starter: PPOStarter, seed: int, env_id: str = "FreePistonStart-v0",
+                **env_kwargs) -> dict:
+    env = gym.make(env_id, **env_kwargs)
     obs, info = env.reset(seed=seed)
+    starter.reset()
     while True:
         obs, _, terminated, truncated, info = env.step(starter.act(obs))
         if terminated or truncated:
@@ -104,6 +106,27 @@ def test_same_seed_same_policy(tmp_path: Path, tiny_run: Path) -> None:
     b = PPO.load(tmp_path / "again" / "final_model.zip", device="cpu").policy.state_dict()
     for key in a:
         np.testing.assert_array_equal(a[key].numpy(), b[key].numpy(), err_msg=key)
+
+
+def test_frame_stack_trains_and_the_loader_stacks_as_training_did(tmp_path: Path) -> None:
+    """frame_stack: 3 on the encoder-only observation: the policy sees 3 positions; train.py's
+    batched validation and the single-env PPOStarter (which reads k from the zip) give the same
+    episodes, to the step."""
+    enc = {"observation": "encoder"}
+    cfg = {**TINY, "total_steps": 1024, "frame_stack": 3,
+           "env_kwargs": {**TINY["env_kwargs"], **enc},
+           "eval": {**TINY["eval"], "env_kwargs": enc}}
+    assert train.main(["--config", str(write_config(tmp_path, cfg)), "--out", str(tmp_path),
+                       "--run-name", "stacked"]) == 0
+    run = tmp_path / "stacked"
+    starter = PPOStarter(run / "final_model.zip", observation_size=1)
+    assert starter.frame_stack == 3 and starter.model.observation_space.shape == (3,)
+    recorded = json.loads((run / "record.json").read_text())["final_validation_episodes"]
+    for episode in recorded:
+        got = run_episode(starter, episode["seed"], **enc)
+        assert got == {k: episode[k] for k in ("success", "failure", "time_s")}, episode["seed"]
+    with pytest.raises(PolicyLoadError, match="3 stacked frames"):
+        PPOStarter(run / "final_model.zip", observation_size=6)
 
 
 def test_vecnormalize_statistics_are_saved_next_to_the_policy_and_used(tmp_path: Path) -> None:
