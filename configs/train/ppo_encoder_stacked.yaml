@@ -1,7 +1,7 @@
-# PPO on the encoder-only observation with frame stacking: ppo_encoder.yaml plus frame_stack: 4,
-# so the MLP sees the last four positions (1 ms apart) instead of one. A memoryless policy on one
-# position cannot tell the velocity or the stroke's energy (ppo_encoder.yaml: 0 % success); four
-# positions give it velocity and acceleration by differences (the README reports the result).
+# PPO on the encoder-only observation with frame stacking: ppo_encoder.yaml plus frame_stack: 16,
+# so the MLP sees the last 16 positions (1 ms apart) instead of one. A memoryless policy on one
+# position cannot tell the velocity or the stroke's energy (ppo_encoder.yaml: 0 % success).
+# Measured for seed 0 (README, "Training PPO"): 4 frames 0 %, 8 frames 9 %, 16 frames 100 %.
 env_id: FreePistonStart-v0
 env_kwargs:
   observation: encoder
@@ -15,7 +15,7 @@ total_steps: 1000000
 seed: 0
 torch_threads: 1
 normalize: false        # observations are already scaled to about [-1, 1] by the env
-frame_stack: 4          # the last 4 positions (1 ms apart): enough to infer velocity and acceleration
+frame_stack: 16         # the last 16 positions, 16 ms: about 40 % of a stroke
 progress_bar: true
 checkpoint_every_steps: 250000
 ppo:
