@@ -1,6 +1,6 @@
 """Speed benchmarks, each against a peer measured in the same run (ratios travel, seconds don't).
 
-    python -m lg_env.bench --json bench.json              # everything (~10 min on 2 cores)
+    python -m lg_env.bench --json bench.json              # everything (~3 min on 2 cores)
     python -m lg_env.bench --only single --only vector    # parts only
     python -m lg_env.bench --quick --json /tmp/b.json     # a tiny smoke run
 
