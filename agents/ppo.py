@@ -10,8 +10,9 @@ copied into numpy when it is a plain Linear / Tanh / ReLU stack; the copy is che
 ``predict`` on random observations at load, and ``predict`` is used if they differ.
 A policy trained on the discrete action space (-I_max, 0, +I_max) is mapped onto the same
 fractions of the continuous one. A policy trained with ``frame_stack: k`` (train.py writes k into
-the zip) gets the last k observations, oldest first and zeros before the first, as in training. A missing, corrupt or mismatched file raises
-:class:`PolicyLoadError` saying which file and what to do.
+the zip) gets the last k observations, oldest first and zeros before the first, as in training.
+A missing, corrupt or mismatched file raises :class:`PolicyLoadError` saying which file and what
+to do.
 
 Uses: the observation only (whatever the policy was trained on). Never the info dict.
 """
