@@ -308,12 +308,13 @@ def build_agent_list(args) -> tuple[list[str], list[str]]:
     was asked for by name."""
     names = list(args.agents or DEFAULT_NAMES)
     notes = []
-    if "ppo" in names and not LEARNED["ppo"][1].is_file():
+    for name in [n for n in names if n in LEARNED and not LEARNED[n][1].is_file()]:
+        policy = LEARNED[name][1]
         if args.agents:
-            raise UsageError(f"agent 'ppo': the default policy {LEARNED['ppo'][1]} is missing "
+            raise UsageError(f"agent {name!r}: its policy {policy} is missing "
                              "(train one with `python train.py`, or pass --model PATH)")
-        names.remove("ppo")
-        notes.append(f"note: skipping agent 'ppo': the default policy {LEARNED['ppo'][1]} is "
+        names.remove(name)
+        notes.append(f"note: skipping agent {name!r}: its policy {policy} is "
                      "missing (not shipped yet; train one with `python train.py`)")
     return names, notes
 

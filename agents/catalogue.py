@@ -2,7 +2,8 @@
 
 Hand-designed starters get the nominal plant configuration and the drive's settings (commutation,
 control period) of the scenario: what the engineer who commissions the drive knows. The learned
-starter gets nothing but its policy file.
+starters get nothing but their policy files. The ``_encoder`` starters act on the position alone
+(the first observation value), as on a rig with nothing but the commutation encoder.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Callable
 
 from agents.bang_bang import BangBangStarter
 from agents.base import Starter
+from agents.encoder_observer import EncoderObserver, PositionOnly
 from agents.energy_shaping import EnergyShapingStarter
 from agents.ppo import DEFAULT_POLICY, PPOStarter
 from lg_env.config import PlantConfig
@@ -49,6 +51,10 @@ def _energy_shaping_without(**options) -> Factory:
     return lambda config, drive: _energy_shaping(config, drive, **options)
 
 
+def _energy_shaping_encoder(config: PlantConfig, drive: DriveSettings) -> Starter:
+    return EncoderObserver(_energy_shaping(config, drive), config, drive.control_period_s)
+
+
 # name -> (one-line description, factory). Forces are converted with the force constant
 # (F / 24.2 N/A), so "280 N" is 11.6 A of set point.
 HAND_DESIGNED: dict[str, tuple[str, Factory]] = {
@@ -63,6 +69,8 @@ HAND_DESIGNED: dict[str, tuple[str, Factory]] = {
     "bang_bang_34a_coast": ("full 34 A, 0 A once a turning point reached the window",
                             _bang_bang("coast")),
     "energy_shaping": ("energy balance per stroke: pump, then meter onto the window", _energy_shaping),
+    "energy_shaping_encoder": ("energy shaping on the encoder alone: velocity, current, "
+                               "pressures and turning points estimated", _energy_shaping_encoder),
 }
 # Ablations of the energy-shaping starter: each drops one of its parts. Known to evaluate.py
 # (``--agents``) but not in its default run.
@@ -75,7 +83,13 @@ ABLATIONS: dict[str, tuple[str, Factory]] = {
                                _energy_shaping_without(lag_compensation=False)),
 }
 HAND_DESIGNED.update(ABLATIONS)
-LEARNED = {"ppo": ("the shipped PPO policy, agents/policies/ppo_default.zip", DEFAULT_POLICY)}
+ENCODER_POLICY = DEFAULT_POLICY.with_name("ppo_encoder_stacked.zip")
+# name -> (description, policy file, observation it was trained on)
+LEARNED: dict[str, tuple[str, Path, str]] = {
+    "ppo": ("the shipped PPO policy, agents/policies/ppo_default.zip", DEFAULT_POLICY, "full"),
+    "ppo_encoder": ("PPO on the encoder alone (16 stacked positions), "
+                    "agents/policies/ppo_encoder_stacked.zip", ENCODER_POLICY, "encoder"),
+}
 ALL_NAMES: tuple[str, ...] = (*HAND_DESIGNED, *LEARNED)
 DEFAULT_NAMES: tuple[str, ...] = tuple(n for n in ALL_NAMES if n not in ABLATIONS)
 
@@ -93,7 +107,10 @@ def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | N
         starter.name = name
         return starter
     if name in LEARNED:
-        return PPOStarter(LEARNED[name][1], name=name)
+        _, path, observation = LEARNED[name]
+        if observation == "encoder":
+            return PositionOnly(PPOStarter(path, name=name, observation_size=1))
+        return PPOStarter(path, name=name)
     raise ValueError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
 
 

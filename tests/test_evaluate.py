@@ -75,7 +75,7 @@ def test_same_seed_same_table(capsys):
 
 
 def test_missing_default_policy_is_skipped_with_a_note(monkeypatch, capsys, tmp_path):
-    monkeypatch.setitem(evaluate.LEARNED, "ppo", ("test", tmp_path / "absent.zip"))
+    monkeypatch.setitem(evaluate.LEARNED, "ppo", ("test", tmp_path / "absent.zip", "full"))
     assert evaluate.main(["--scenarios", "nominal", "--episodes", "1", "--no-plots"]) == 0
     captured = capsys.readouterr()
     assert "skipping agent 'ppo'" in captured.err and "| ppo |" not in captured.out

@@ -223,6 +223,19 @@ def test_rl_zoo_config_has_the_same_hyperparameters() -> None:
             assert zoo[key] == value, key
 
 
+def test_shipped_encoder_policy_comes_from_its_config() -> None:
+    """agents/policies/ppo_encoder_stacked.zip (evaluate.py's ppo_encoder): a train.py run of
+    configs/train/ppo_encoder_stacked.yaml that validated at >= 95 %."""
+    from agents.catalogue import ENCODER_POLICY
+    record = json.loads(ENCODER_POLICY.with_suffix(".json").read_text())
+    cfg = train.load_config(ROOT / "configs" / "train" / "ppo_encoder_stacked.yaml", {})
+    for key in ("env_id", "env_kwargs", "n_envs", "vec_env", "total_steps", "seed", "ppo", "eval",
+                "normalize", "lr_schedule", "frame_stack"):
+        assert record["config"][key] == cfg[key], key
+    assert record["final_validation"]["success_rate"] >= 0.95
+    assert PPOStarter(ENCODER_POLICY, observation_size=1).frame_stack == cfg["frame_stack"]
+
+
 def test_shipped_policy_comes_from_the_default_config_and_starts_the_engine() -> None:
     """agents/policies/ppo_default.zip: its record is a train.py run of the shipped default
     config (only the run bookkeeping differs), and it starts the nominal plant, deterministically."""

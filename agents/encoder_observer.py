@@ -1,0 +1,128 @@
+"""Encoder-only sensing: a state observer that gives a hand-designed starter its full observation.
+
+The rig's one sure sensor is the position encoder the drive commutates with. ``EncoderObserver``
+wraps a starter that needs the full observation (x, v, i, p1, p2, last turning point) and
+rebuilds it every control period (dt) from the positions alone and the starter's own commands:
+
+    v_k  = (3 x_k - 4 x_(k-1) + x_(k-2)) / (2 dt)          second-order backward difference
+    i_k  = i_(k-1) + (u_(k-1) - i_(k-1)) (1 - exp(-dt / tau_i))
+                                                          the current loop's first-order model,
+                                                          driven by the last set point u
+    p_j  = p_a (m_j / (rho_a V_j(x)))^k  while cylinder j is closed, else p_a
+                                                          with the trapped mass m_j of ambient
+                                                          gas: rho_a V_j(x) at the first
+                                                          observation (the env starts at rest,
+                                                          leakage equalised), rho_a V_j(x_port)
+                                                          after each port closing; no blow-by
+    turning point: when v changes sign, the vertex of the parabola through the last three x.
+
+The current model ignores bridge saturation (the 150 V bus keeps the loop unsaturated below the
+~132 V back-EMF of a start) and the pressure model ignores blow-by, which on the slow first
+strokes leaves the real pressure well below the estimate; these errors are what the wrapped
+starter's online identification and landing adaptation are for. The turning point is seen one
+control period late at times (the velocity's sign changes after it).
+
+``PositionOnly`` wraps a policy trained on the encoder-only observation so that it can run on
+the full one: it passes on the first value only.
+
+Uses: obs[0] only (x / tdc_amplitude, the first value of both the full and the encoder
+observation) and its own past commands. Never the info dict.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from agents.base import PRESSURE_SCALE_PA, VELOCITY_SCALE_M_S, Starter
+from agents.stroke_model import StrokeModel
+from lg_env.config import PlantConfig
+
+
+class EncoderObserver:
+    """A full-observation starter run on the encoder position alone (see the module docstring)."""
+
+    def __init__(self, starter: Starter, config: PlantConfig, control_period_s: float = 1e-3,
+                 name: str | None = None) -> None:
+        if not 0.0 < control_period_s <= 0.02:
+            raise ValueError(f"control_period_s must be in (0, 0.02] s, got {control_period_s}")
+        self.starter = starter
+        self.name = name or f"{starter.name}_encoder"
+        si = config.si
+        self.x_scale_m, self.i_max = si["tdc_amplitude"], si["current_limit"]
+        self.dt = control_period_s
+        self.lag = 1.0 - math.exp(-control_period_s / si["current_loop_time_constant"])
+        self.gas = StrokeModel(config)          # geometry, port position, polytropic law
+        self.reset()
+
+    def reset(self) -> None:
+        self.starter.reset()
+        self._x: list[float] = []               # the last three positions, m, oldest first
+        self._v_last = 0.0                      # the last non-zero velocity estimate, m/s
+        self._i = 0.0                           # current estimate, A
+        self._u = 0.0                           # last set point, A
+        self._tp = 0.0                          # last turning point, m (0 before the first)
+        self._m: dict[int, float | None] = {+1: None, -1: None}   # trapped gas, kg (None: open)
+        self.estimate = np.zeros(6)             # the rebuilt observation, SI (for tests/plots)
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        x = float(np.asarray(obs).reshape(-1)[0]) * self.x_scale_m
+        self._x = (self._x + [x])[-3:]
+        v = self._velocity()
+        if v * self._v_last < 0.0:
+            self._tp = self._vertex()
+        if v != 0.0:
+            self._v_last = v
+        self._i += (self._u - self._i) * self.lag
+        first = len(self._x) == 1
+        p1, p2 = self._pressure(x, +1, first), self._pressure(x, -1, first)
+        self.estimate = np.array([x, v, self._i, p1, p2, self._tp])
+        full = np.array([x / self.x_scale_m, v / VELOCITY_SCALE_M_S, self._i / self.i_max,
+                         p1 / PRESSURE_SCALE_PA, p2 / PRESSURE_SCALE_PA, self._tp / self.x_scale_m],
+                        dtype=np.float32)
+        action = self.starter.act(full, None)
+        self._u = float(np.asarray(action).reshape(-1)[0]) * self.i_max
+        return action
+
+    def _velocity(self) -> float:
+        x, h = self._x, self.dt
+        if len(x) == 3:
+            return (3.0 * x[2] - 4.0 * x[1] + x[0]) / (2.0 * h)
+        if len(x) == 2:
+            return (x[1] - x[0]) / h
+        return 0.0
+
+    def _vertex(self) -> float:
+        """Extremum of the parabola through the last three positions (the middle one if the
+        vertex falls outside them: the samples are not around a turning point)."""
+        a, b, c = self._x
+        curvature = a - 2.0 * b + c
+        if curvature == 0.0:
+            return b
+        s = 0.5 * (a - c) / curvature          # vertex, in steps from the middle sample
+        return b - 0.25 * (a - c) * s if abs(s) <= 1.0 else b
+
+    def _pressure(self, x: float, side: int, first: bool) -> float:
+        g = self.gas
+        if not g.is_closed(x, side):
+            self._m[side] = None
+            return g.p_a
+        if self._m[side] is None:   # closed since the start, or the port has just closed
+            self._m[side] = g.rho_a * g.volume(x if first else side * g.x_port, side)
+        return g.p_a * (self._m[side] / (g.rho_a * g.volume(x, side))) ** g.k
+
+
+class PositionOnly:
+    """A starter that sees the first observation value only (an encoder-only policy)."""
+
+    def __init__(self, starter: Starter, name: str | None = None) -> None:
+        self.starter = starter
+        self.name = name or starter.name
+
+    def reset(self) -> None:
+        self.starter.reset()
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        return self.starter.act(np.asarray(obs, dtype=np.float32).reshape(-1)[:1], None)
