@@ -120,6 +120,7 @@ class PositionOnly:
     def __init__(self, starter: Starter, name: str | None = None) -> None:
         self.starter = starter
         self.name = name or starter.name
+        self.path = getattr(starter, "path", None)   # the policy file, for evaluate.py's record
 
     def reset(self) -> None:
         self.starter.reset()

@@ -157,3 +157,18 @@ def test_missing_matplotlib_is_reported_before_the_run(monkeypatch, capsys):
     assert "matplotlib" in err and "--no-plots" in err and "\n" not in err
     assert evaluate.main(["--agents", "energy_shaping", "--episodes", "1", "--scenarios",
                           "nominal", "--no-plots"]) == 0
+
+
+def test_every_named_agent_runs_and_is_recorded(tmp_path):
+    """All of the catalogue (ablations and encoder-only starters too) through the whole command,
+    JSON record included; learned starters name their policy file and its hash."""
+    from agents.catalogue import ALL_NAMES, LEARNED
+    out = tmp_path / "all.json"
+    assert evaluate.main(["--agents", *ALL_NAMES, "--scenarios", "nominal", "--episodes", "1",
+                          "--no-plots", "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert [r["agent"] for r in record["results"]] == list(ALL_NAMES)
+    assert set(record["agents"]) == set(ALL_NAMES)
+    for name in LEARNED:
+        assert record["policies"][name]["path"] == str(LEARNED[name][1])
+        assert len(record["policies"][name]["sha256"]) == 64
