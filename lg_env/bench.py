@@ -25,6 +25,7 @@ too), with the peer measured interleaved with ours. PPO runs are timed once each
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib.util
 import json
 import os
@@ -153,36 +154,36 @@ def bench_vector(args) -> dict[str, Any]:
     return {"repeats": args.repeats, "results": rows}
 
 
-def ppo_setup(path: Path, quick: bool) -> dict[str, Any]:
-    """What train.py builds from a training config: env id and kwargs, n_envs, PPO kwargs (the
-    linear learning-rate schedule included). Read from the config file itself, so that the
-    benchmark cannot drift from what training runs. --quick shrinks the rollout to a smoke test
-    (n_envs / 8 envs, at least 2; 2048 / 64 = 32 frames per rollout) keeping the layout's shape."""
-    from lg_env.config import read_yaml
-    cfg = read_yaml(path, "training config")
-    kwargs = dict(cfg["ppo"])
-    n_envs = int(cfg["n_envs"])
+@functools.lru_cache(maxsize=1)
+def train_script():
+    """The repository's train.py as a module: the PPO runs are built by its own load_config,
+    make_training_env and make_model, so the benchmark measures exactly what training runs."""
+    import importlib.util as util
+    path = TRAIN_CONFIGS.parents[1] / "train.py"
+    if not path.is_file():
+        raise ValueError(f"the ppo part needs the repository checkout: {path} not found")
+    spec = util.spec_from_file_location("train", path)
+    module = util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def ppo_setup(train, path: Path, seed: int, quick: bool) -> dict[str, Any]:
+    """The resolved training config (train.py's load_config) with the bench's seed; "config" is
+    its path. --quick shrinks the rollout to a smoke test (n_envs / 8 envs, at least 2;
+    2048 / 64 = 32 frames per rollout) keeping the layout's shape."""
+    cfg = train.load_config(path, {"seed": seed})
     if quick:
-        rollout = n_envs * kwargs["n_steps"]
-        n_envs = max(2, n_envs // 8)
-        kwargs["n_steps"] = max(1, rollout // 64 // n_envs)
-        kwargs["batch_size"] = min(kwargs["batch_size"], n_envs * kwargs["n_steps"])
+        ppo = cfg["ppo"]
+        rollout = cfg["n_envs"] * ppo["n_steps"]
+        cfg["n_envs"] = max(2, cfg["n_envs"] // 8)
+        ppo["n_steps"] = max(1, rollout // 64 // cfg["n_envs"])
+        ppo["batch_size"] = min(ppo["batch_size"], cfg["n_envs"] * ppo["n_steps"])
     try:
         shown = str(path.resolve().relative_to(TRAIN_CONFIGS.parents[1]))
     except ValueError:      # a config outside the repository: its full path
         shown = str(path.resolve())
-    setup = {"config": shown, "env_id": cfg["env_id"],
-             "env_kwargs": cfg.get("env_kwargs", {}), "n_envs": n_envs,
-             "lr_schedule": cfg.get("lr_schedule", "constant"), "ppo": kwargs}
-    return setup
-
-
-def ppo_kwargs(setup: dict[str, Any]) -> dict[str, Any]:
-    kwargs = dict(setup["ppo"])
-    if setup["lr_schedule"] == "linear":    # as train.py: decays to 0 over the run
-        lr0 = float(kwargs["learning_rate"])
-        kwargs["learning_rate"] = lambda progress_remaining: progress_remaining * lr0
-    return kwargs
+    return {"config": shown, **cfg}
 
 
 def gradient_steps(model) -> int:
@@ -193,14 +194,9 @@ def gradient_steps(model) -> int:
 
 def bench_ppo(args) -> dict[str, Any]:
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from lg_env.envs.sb3_vec import make_sb3_vec_env
-
-    torch.set_num_threads(1)     # as train.py's configs (torch_threads: 1)
+    train = train_script()
 
     class PhaseTimer(BaseCallback):
         """Wall time inside collect_rollouts (env steps + policy inference) vs the rest."""
@@ -221,33 +217,25 @@ def bench_ppo(args) -> dict[str, Any]:
             self.episodes += int(np.sum(self.locals["dones"]))
             return True
 
-    default = ppo_setup(args.ppo_config, args.quick)
-    wide = ppo_setup(args.ppo_wide_config, args.quick)
+    default = ppo_setup(train, args.ppo_config, args.seed, args.quick)
+    wide = ppo_setup(train, args.ppo_wide_config, args.seed, args.quick)
+    torch.set_num_threads(default["torch_threads"])
     # "wide, same updates": the wide layout's envs with the default's rollout size, minibatch,
     # epochs and learning rate, so the same gradient steps per frame: what batching alone gives.
-    same = {**default, "n_envs": wide["n_envs"],
+    same = {**default, "n_envs": wide["n_envs"], "vec_env": "batched",
             "ppo": {**default["ppo"], "n_steps": max(1, default["n_envs"] * default["ppo"]["n_steps"]
                                                      // wide["n_envs"])}}
-    pendulum = {**default, "env_id": "Pendulum-v1", "env_kwargs": {}}
-
-    def batched(setup):
-        return lambda: make_sb3_vec_env(setup["env_id"], setup["n_envs"], seed=args.seed,
-                                        **setup["env_kwargs"])
-
-    def dummy(setup):
-        return lambda: make_vec_env(setup["env_id"], n_envs=setup["n_envs"], seed=args.seed,
-                                    env_kwargs=setup["env_kwargs"], vec_env_cls=DummyVecEnv)
-
-    makers = {"freepiston_batched": (batched(default), default),
-              "freepiston_dummy": (dummy(default), default),
-              "pendulum_dummy": (dummy(pendulum), pendulum),
-              "freepiston_batched_wide_same_updates": (batched(same), same),
-              "freepiston_batched_wide": (batched(wide), wide)}
+    setups = {"freepiston_batched": {**default, "vec_env": "batched"},
+              "freepiston_dummy": {**default, "vec_env": "dummy"},
+              "pendulum_dummy": {**default, "vec_env": "dummy", "env_id": "Pendulum-v1",
+                                 "env_kwargs": {}},
+              "freepiston_batched_wide_same_updates": same,
+              "freepiston_batched_wide": {**wide, "vec_env": "batched"}}
     runs, models = {}, {}
-    for name, (make, setup) in makers.items():
-        warm = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **ppo_kwargs(setup))
+    for name, setup in setups.items():
+        warm = train.make_model(setup, train.make_training_env(setup), None)
         warm.learn(setup["ppo"]["n_steps"] * warm.n_envs)   # warm-up: numba, torch kernels
-        model = PPO("MlpPolicy", make(), seed=args.seed, device="cpu", **ppo_kwargs(setup))
+        model = train.make_model(setup, train.make_training_env(setup), None)
         timer = PhaseTimer()
         t0, c0 = time.perf_counter(), time.process_time()
         model.learn(args.ppo_steps, callback=timer)
@@ -421,9 +409,6 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if min(args.num_envs) < 1:
         raise ValueError(f"--num-envs must all be >= 1, got {args.num_envs}")
-    for flag, path in (("--ppo-config", args.ppo_config), ("--ppo-wide-config", args.ppo_wide_config)):
-        if not path.is_file():
-            raise ValueError(f"{flag}: training config not found: {path}")
     return args
 
 
@@ -439,6 +424,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: the ppo part needs {' and '.join(missing)}: pip install torch==2.13.0 "
               '-e ".[train]", or run --only single --only vector', file=sys.stderr)
         return 2
+    if "ppo" in parts:               # a bad training config, too, before minutes of benchmark
+        for flag, path in (("--ppo-config", args.ppo_config),
+                           ("--ppo-wide-config", args.ppo_wide_config)):
+            try:
+                train_script().load_config(path, {})
+            except ValueError as e:
+                print(f"error: {flag} {path}: {e}", file=sys.stderr)
+                return 2
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     result: dict[str, Any] = {"machine": machine_info(), "versions": versions(),
                               "seed": args.seed, "config": config,
