@@ -111,7 +111,7 @@ class EncoderObserver:
             return g.p_a
         if self._m[side] is None:   # closed since the start, or the port has just closed
             self._m[side] = g.rho_a * g.volume(x if first else side * g.x_port, side)
-        return g.p_a * (self._m[side] / (g.rho_a * g.volume(x, side))) ** g.k
+        return g.pressure(self._m[side], x, side)
 
 
 class PositionOnly:

@@ -76,6 +76,12 @@ class StrokeModel:
             return self.rho_a * (pressure_pa / self.p_a) ** (1.0 / self.k) * self.volume(x, side)
         return self.rho_a * self.volume(side * self.x_port, side)
 
+    def pressure(self, m: float, x: float, side: int) -> float:
+        """Pressure of a cylinder holding m at position x, Pa: polytropic if closed, else p_a."""
+        if not self.is_closed(x, side):
+            return self.p_a
+        return self.p_a * (m / (self.rho_a * self.volume(x, side))) ** self.k
+
     def gas_energy(self, m: float, x: float, side: int) -> float:
         """U = p V / (k - 1) + p_a V of a closed cylinder holding m at position x, J."""
         vol = self.volume(x, side)
@@ -162,9 +168,7 @@ class StrokeModel:
 
     def force_without_friction(self, x: float, m1: float, m2: float, current_a: float) -> float:
         """Gas (both cylinders) + cogging + motor force on the translator, N."""
-        p1 = self.p_a * (m1 / (self.rho_a * self.volume(x, +1))) ** self.k if self.is_closed(x, +1) else self.p_a
-        p2 = self.p_a * (m2 / (self.rho_a * self.volume(x, -1))) ** self.k if self.is_closed(x, -1) else self.p_a
-        f = self.area * (p2 - p1) + current_a * self.force_constant(x)
+        f = self.area * (self.pressure(m2, x, -1) - self.pressure(m1, x, +1)) + current_a * self.force_constant(x)
         return f - self.cog_peak * math.sin(2.0 * math.pi * x / self.cog_period)
 
     def acceleration(self, x: float, v: float, m1: float, m2: float, current_a: float) -> float:
