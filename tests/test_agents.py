@@ -146,9 +146,9 @@ def test_encoder_starters_see_only_the_position(nominal):
     they give the same actions, to the bit (same seed)."""
     from agents.catalogue import ENCODER_POLICY
     full, enc = gym.make("FreePistonStart-v0"), gym.make("FreePistonStart-v0", observation="encoder")
-    starters = [lambda: make_starter("energy_shaping_encoder", nominal, DriveSettings())]
-    if ENCODER_POLICY.is_file():
-        starters.append(lambda: make_starter("ppo_encoder", None, None))
+    assert ENCODER_POLICY.is_file()     # shipped with the package
+    starters = [lambda: make_starter("energy_shaping_encoder", nominal, DriveSettings()),
+                lambda: make_starter("ppo_encoder", None, None)]
     for make in starters:
         _, a_full, _ = rollout(full, make(), seed=4, max_steps=300)
         _, a_enc, _ = rollout(enc, make(), seed=4, max_steps=300)
@@ -177,6 +177,9 @@ def test_encoder_observer_tracks_the_plant(nominal):
         if terminated or truncated:
             break
     assert info["is_success"]
+    print(f"observer, seed 0: velocity error median {np.median(dv):.4f} m/s, max {max(dv):.3f}; "
+          f"pressure error median {np.median(dp):.3f}, 95th pct {np.percentile(dp, 95):.3f}; "
+          f"turning point error median {np.median(dtp):.4f} mm")
     # Measured (seeds 0-2): velocity error median 0.016-0.019 m/s, max 0.20-0.21 m/s (peak
     # 5.3 m/s); pressure error over the compressed samples median 4.2-4.3 %, 95th percentile
     # 19-22 % (blow-by, which the model leaves out); turning points median 0.005 mm. The bounds
