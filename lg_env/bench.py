@@ -42,6 +42,7 @@ import gymnasium as gym
 import numpy as np
 
 import lg_env  # noqa: F401  (registers the environments)
+from lg_env.plant import layout as L
 
 PARTS = ("single", "vector", "ppo")
 # PPO runs read their hyperparameters from the training configs (default: the repository's).
@@ -101,6 +102,19 @@ def time_vector(make: Callable[[], Any], n_iters: int,
     return run
 
 
+def rk4_steps_per_step(n: int, n_iters: int, seed: int) -> float:
+    """Mean RK4 steps per sub-env step of the batched env over the timer's pre-sampled actions
+    (same seed): the integrator's work per control period, 4 RHS evaluations each."""
+    envs = gym.make_vec("FreePistonStart-v0", num_envs=n)
+    envs.reset(seed=seed)
+    envs.action_space.seed(seed)
+    total = 0.0
+    for a in [envs.action_space.sample() for _ in range(n_iters)]:
+        envs.step(a)
+        total += float(envs.unwrapped.S[:, L.S_RK4].sum())
+    return total / (n_iters * n)
+
+
 def interleaved(timers: dict[str, Callable[[], tuple[float, float]]],
                 repeats: int) -> dict[str, dict]:
     """Repeat every timer `repeats` times, alternating between them (shared load hits all)."""
@@ -145,11 +159,17 @@ def bench_vector(args) -> dict[str, Any]:
         r = interleaved(timers, args.repeats)
         fp, cp, sy, par = (r[k]["best"] for k in ("freepiston", "cartpole", "freepiston_sync",
                                                   "freepiston_parallel"))
+        rk4 = rk4_steps_per_step(n, iters, args.seed)
         rows.append({"num_envs": n, "freepiston_steps_per_s": fp, "cartpole_steps_per_s": cp,
                      "ratio": fp / cp, "freepiston_sync_steps_per_s": sy,
                      "batched_over_sync": fp / sy, "freepiston_parallel_steps_per_s": par,
                      "parallel_ratio": par / cp, "iterations": iters,
-                     "sync_iterations": sync_iters, "detail": r})
+                     "sync_iterations": sync_iters,
+                     # the cost model behind the ratio: what one RK4 step costs us, and what it
+                     # would have to cost to match CartPole's sub-env step time at this N
+                     "rk4_steps_per_step": rk4, "ns_per_rk4_step": 1e9 / fp / rk4,
+                     "cartpole_ns_per_step": 1e9 / cp, "rk4_budget_ns_at_cartpole": 1e9 / cp / rk4,
+                     "detail": r})
         print(f"  vector N={n}: done", file=sys.stderr)
     return {"repeats": args.repeats, "results": rows}
 
@@ -179,11 +199,16 @@ def ppo_setup(train, path: Path, seed: int, quick: bool) -> dict[str, Any]:
         cfg["n_envs"] = max(2, cfg["n_envs"] // 8)
         ppo["n_steps"] = max(1, rollout // 64 // cfg["n_envs"])
         ppo["batch_size"] = min(ppo["batch_size"], cfg["n_envs"] * ppo["n_steps"])
+    return {"config": shown_path(path), **cfg}
+
+
+def shown_path(path: Path) -> str:
+    """A path as recorded in result files: relative to the repository if inside it (results
+    then compare across checkouts), else in full."""
     try:
-        shown = str(path.resolve().relative_to(TRAIN_CONFIGS.parents[1]))
-    except ValueError:      # a config outside the repository: its full path
-        shown = str(path.resolve())
-    return {"config": shown, **cfg}
+        return str(path.resolve().relative_to(TRAIN_CONFIGS.parents[1]))
+    except ValueError:
+        return str(path.resolve())
 
 
 def gradient_steps(model) -> int:
@@ -360,6 +385,13 @@ def print_report(result: dict[str, Any]) -> None:
                   f"{r['cartpole_steps_per_s']:>13,.0f}  {r['ratio']:>6.3f}  "
                   f"{r['freepiston_sync_steps_per_s']:>11,.0f}  {r['batched_over_sync']:>12.1f}  "
                   f"{r['freepiston_parallel_steps_per_s']:>13,.0f}  {r['parallel_ratio']:>6.3f}")
+        print(f"\n {'N':>5}  {'RK4 steps/step':>14}  {'ns per RK4 step':>15}  "
+              f"{'CartPole ns/step':>16}  {'RK4 budget ns':>13}   (budget: CartPole's step time / "
+              "RK4 steps)")
+        for r in result["vector"]["results"]:
+            print(f" {r['num_envs']:>5}  {r['rk4_steps_per_step']:>14.2f}  "
+                  f"{r['ns_per_rk4_step']:>15.1f}  {r['cartpole_ns_per_step']:>16.1f}  "
+                  f"{r['rk4_budget_ns_at_cartpole']:>13.1f}")
     if "ppo" in result:
         p = result["ppo"]
         print(f"\n PPO, {p['total_timesteps']:,} frames, seed {result['seed']} "
@@ -432,7 +464,7 @@ def main(argv: list[str] | None = None) -> int:
             except ValueError as e:
                 print(f"error: {flag} {path}: {e}", file=sys.stderr)
                 return 2
-    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+    config = {k: (shown_path(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     result: dict[str, Any] = {"machine": machine_info(), "versions": versions(),
                               "seed": args.seed, "config": config,
                               "timing": "best (max) of repeats after warm-up; median in detail; "

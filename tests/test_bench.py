@@ -30,6 +30,9 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
         assert r["ratio"] == r["freepiston_steps_per_s"] / r["cartpole_steps_per_s"]
         assert r["freepiston_sync_steps_per_s"] > 0
         assert r["parallel_ratio"] == r["freepiston_parallel_steps_per_s"] / r["cartpole_steps_per_s"]
+        # 5 RK4 substeps per 1 ms control period, more where events split them (no autoresets
+        # in the tiny run: an episode lasts up to 2 s)
+        assert r["rk4_steps_per_step"] > 5.0
     ppo = result["ppo"]
     assert set(ppo["runs"]) == {"freepiston_batched", "freepiston_dummy", "pendulum_dummy",
                                 "freepiston_batched_wide_same_updates", "freepiston_batched_wide"}
@@ -39,6 +42,7 @@ def test_quick_bench_writes_all_keys(tmp_path, capsys):
                                           "freepiston_batched_wide"))
     # The runs use the training configs' hyperparameters (shrunk by --quick, shape kept).
     assert base["config"] == "configs/train/ppo.yaml"
+    assert result["config"]["ppo_config"] == "configs/train/ppo.yaml"   # not this checkout's path
     assert wide["config"] == "configs/train/ppo_wide.yaml"
     assert wide["n_envs"] > base["n_envs"] and wide["batch_size"] >= base["batch_size"]
     # "same updates": the wide layout, the default's rollout size and update settings.

@@ -144,6 +144,24 @@ def test_batch_equals_single(cfg):
     assert np.array_equal(S, singles, equal_nan=True)
 
 
+def test_rk4_counter_counts_the_integrators_work(cfg):
+    """S_RK4 (the benchmark's cost counter): one RK4 step per substep without events, and at
+    least two more for each located event (the candidate that found it, the step up to it)."""
+    from lg_env.plant.commutation import sector_index
+    plant = Plant(cfg)
+    plant.step(0.0, 1e-3)                     # at rest, held by stiction: no events
+    assert plant.S[L.S_RK4] == 5
+    crossings = 0
+    for _ in range(100):
+        x0 = plant.S[L.S_X]
+        plant.step(34.0 if plant.velocity_m_s >= 0.0 else -34.0, 1e-3)
+        assert plant.S[L.S_RK4] >= 5
+        if sector_index(x0, plant.P) != sector_index(plant.S[L.S_X], plant.P):
+            crossings += 1
+            assert plant.S[L.S_RK4] >= 7
+    assert crossings > 10
+
+
 def test_deterministic(cfg):
     a, b = Plant(cfg), Plant(cfg)
     ra = _run_bang_bang(a, 34.0, 1.0, 200)

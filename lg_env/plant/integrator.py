@@ -247,6 +247,7 @@ def substep(S, P, command: float, h: float) -> None:
         if S[L.S_HEAD] > 0.5:
             break
         y = _rk4(S, P, command, remaining)
+        S[L.S_RK4] += 1.0
         s, kind = _first_event(S, P, command, remaining, y[0], y[1], y[2], y[3], y[4],
                                allow_unstick)
         # A stall holds the translator for the rest of this substep (it would otherwise
@@ -259,6 +260,7 @@ def substep(S, P, command: float, h: float) -> None:
             hs = s * remaining
             if hs > 0.0:
                 _commit(S, P, command, _rk4(S, P, command, hs), hs)
+                S[L.S_RK4] += 1.0
             _apply_event(S, P, command, kind)
             remaining -= hs
         _sync_open_cylinders(S, P)
@@ -270,6 +272,7 @@ def substep(S, P, command: float, h: float) -> None:
         # always advances, and count it (tests assert the count stays 0).
         _commit(S, P, command, _rk4(S, P, command, remaining), remaining)
         _sync_open_cylinders(S, P)
+        S[L.S_RK4] += 1.0
         S[L.S_UNRESOLVED] += 1.0
 
 
@@ -277,6 +280,7 @@ def substep(S, P, command: float, h: float) -> None:
 def advance(S, P, command: float, n_substeps: int) -> None:
     """Advance one plant by n_substeps substeps at a constant command; peaks cover this call."""
     S[L.S_PEAK_I] = abs(S[L.S_I])
+    S[L.S_RK4] = 0.0
     S[L.S_PEAK_P1] = 0.0
     S[L.S_PEAK_P2] = 0.0
     _track_pressure_peaks(S, P)
