@@ -102,10 +102,10 @@ def time_vector(make: Callable[[], Any], n_iters: int,
     return run
 
 
-def rk4_steps_per_step(n: int, n_iters: int, seed: int) -> float:
+def rk4_steps_per_step(n: int, n_iters: int, seed: int, **env_kwargs: Any) -> float:
     """Mean RK4 steps per sub-env step of the batched env over the timer's pre-sampled actions
     (same seed): the integrator's work per control period, 4 RHS evaluations each."""
-    envs = gym.make_vec("FreePistonStart-v0", num_envs=n)
+    envs = gym.make_vec("FreePistonStart-v0", num_envs=n, **env_kwargs)
     envs.reset(seed=seed)
     envs.action_space.seed(seed)
     total = 0.0
