@@ -401,6 +401,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(measure_rhs(args._rhs_only, args.repeats, args.seed)))
         return 0
 
+    from lg_env.bench import machine_info, versions
+    machine = machine_info() | {"host_cpu": llvm.get_host_cpu_name()}     # load at the start
     n = args.num_envs
     errs = elementary_errors(np.random.default_rng(args.seed).uniform(-1.0, 1.0, 200_000))
     rhs = {"default_width": measure_rhs(n, args.repeats, args.seed)}
@@ -415,17 +417,15 @@ def main(argv: list[str] | None = None) -> int:
         r["floor_ns_one_core"] = r["rk4_steps_per_step"] * 4.0 * fastest
         r["best_ratio_one_core"] = cartpole / r["floor_ns_one_core"]
         r["best_ratio_all_cores"] = cartpole / (r["floor_ns_one_core"] / cores)
-    from lg_env.bench import machine_info, versions
     result = {
         "num_envs": n, "seed": args.seed, "cores": cores,
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
-        "machine": machine_info() | {"host_cpu": llvm.get_host_cpu_name()},
+        "machine": machine | {"load_average_end": os.getloadavg()},
         "versions": versions() | {"llvmlite": metadata.version("llvmlite")},
         "elementary_max_rel_error": {"exp": errs[0], "log": errs[1], "sin": errs[2]},
         "cartpole_ns_per_step": cartpole, "fastest_rhs_ns": fastest, "rhs": rhs,
         "substep": substeps,
     }
-    result["machine"]["load_average_end"] = os.getloadavg()
     print_report(result)
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
