@@ -312,18 +312,12 @@ def measure_rhs(n: int, repeats: int, seed: int) -> dict:
 
 # --- the environment-level measurements -------------------------------------------------------
 def cartpole_ns_per_step(n: int, iters: int, repeats: int, seed: int) -> float:
+    """Best ns per sub-env step of CartPole-v1's vector env: the bench's own timer."""
     import gymnasium as gym
-    envs = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
-    envs.reset(seed=seed)
-    envs.action_space.seed(seed)
-    actions = [envs.action_space.sample() for _ in range(iters)]
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for a in actions:
-            envs.step(a)
-        best = min(best, (time.perf_counter() - t0) / (iters * n) * 1e9)
-    return best
+    from lg_env.bench import time_vector
+    run = time_vector(lambda: gym.make_vec("CartPole-v1", num_envs=n,
+                                           vectorization_mode="vector_entry_point"), iters, seed)
+    return 1e9 / max(run()[0] for _ in range(repeats))
 
 
 def substep_rows(n: int, iters: int, seed: int) -> list[dict]:
@@ -389,6 +383,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force-width", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--_rhs-only", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    for flag, value in (("--num-envs", args.num_envs), ("--repeats", args.repeats)):
+        if not 1 <= value <= 65536:
+            ap.error(f"{flag} must be an integer in [1, 65536], got {value}")
     import llvmlite.binding as llvm
     # Before anything compiles: the RHS loop reads 4 arrays and writes 8 rows of one, more
     # run-time alias checks than LLVM's default budget allows (the loop would stay scalar).

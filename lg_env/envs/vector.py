@@ -89,7 +89,7 @@ step_batch_parallel = njit(cache=False, error_model="numpy", parallel=True)(_ste
 
 
 @njit(cache=False, error_model="numpy")
-def write_info(S, P, outcome, rows, M) -> None:
+def write_info_rows(S, P, outcome, rows, M) -> None:
     """Info column of every selected sub-env (after a reset: outcome RUNNING, no reward)."""
     for e in range(S.shape[0]):
         if rows[e]:
@@ -191,7 +191,7 @@ class FreePistonStartVectorEnv(VectorEnv):
         self._autoreset[mask] = False
         self._outcome[mask] = K.RUNNING
         M = np.zeros((K.N_INFO, n))
-        write_info(self.S, self.P, self._outcome, mask, M)
+        write_info_rows(self.S, self.P, self._outcome, mask, M)
         return self._obs.copy(), self._info_dict(M, self._outcome.copy(), mask)
 
     def step(self, actions):
@@ -316,7 +316,7 @@ class FreePistonStartVectorEnv(VectorEnv):
         for i in np.flatnonzero(rows):
             self._reset_row(int(i), None, None)
         self._outcome[rows] = K.RUNNING
-        write_info(self.S, self.P, self._outcome, rows, M)
+        write_info_rows(self.S, self.P, self._outcome, rows, M)
 
     def _raw_actions(self, actions: Any) -> np.ndarray:
         """Batched actions -> float64 array of N (checked and clipped in step_batch)."""

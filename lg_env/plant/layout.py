@@ -72,7 +72,7 @@ S_PEAK_P2 = 18     # peak cylinder-2 pressure during the last advance() call, Pa
 S_P1 = 19          # cylinder-1 pressure at the end of the last advance() call, Pa
 S_P2 = 20          # cylinder-2 pressure at the end of the last advance() call, Pa
 S_UNRESOLVED = 21  # substeps whose events could not all be resolved (diagnostic, should stay 0)
-S_RK4 = 22         # RK4 steps taken in the last advance() call (cost diagnostic: 4 RHS evaluations each)
+S_RK4 = 22         # RK4 steps in the last advance() call (cost diagnostic; 4 RHS evaluations each)
 N_STATE = 23
 
 
