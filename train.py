@@ -15,6 +15,9 @@ the deterministic policy on a held-out, fixed set of reset seeds of the nominal 
     record.json                       config, seed, package versions, evaluations, wall time
 
 Overrides: --config FILE --seed N --total-steps N --n-envs N --run-name NAME --out DIR.
+Sweeps: ``--seeds 0 1 2 ... [--workers N] [--address HOST:PORT]`` runs one run per seed as Ray
+tasks into OUT/NAME/seed<N>/ and writes OUT/NAME/summary.json, summary.md and
+learning_curves.png (lg_env.sweep; README, "Sweeps on Ray").
 A bad config (unknown key, wrong type, missing file, invalid env argument) prints one line and
 exits with code 2.
 """
@@ -256,8 +259,9 @@ class SuccessEval(BaseCallback):
     rate and median time to start to TensorBoard, and save the best policy so far."""
 
     def __init__(self, venv, seeds: list[int], every_steps: int, deterministic: bool,
-                 save_best, frame_stack: int = 1) -> None:
+                 save_best, frame_stack: int = 1, t_launch: float = T_LAUNCH) -> None:
         super().__init__()
+        self.t_launch = t_launch
         self.venv, self.seeds, self.every_steps = venv, seeds, every_steps
         self.frame_stack = frame_stack
         self.deterministic, self.save_best = deterministic, save_best
@@ -288,7 +292,7 @@ class SuccessEval(BaseCallback):
                          "median_start_s": res["median_start_s"]}
             self.save_best()
         self.last = res
-        wall = round(time.perf_counter() - T_LAUNCH, 1)
+        wall = round(time.perf_counter() - self.t_launch, 1)
         self.history.append({"step": self.num_timesteps, "wall_s": wall,
                              **{k: v for k, v in res.items() if k != "episodes"}})
         start = "-" if res["median_start_s"] is None else f"{res['median_start_s'] * 1e3:.0f} ms"
@@ -297,7 +301,7 @@ class SuccessEval(BaseCallback):
         return res
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
     parser.add_argument("--seed", type=int)
@@ -306,28 +310,46 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--run-name")
     parser.add_argument("--out", type=Path, default=Path("runs"))
     parser.add_argument("--no-progress-bar", action="store_true")
-    args = parser.parse_args(argv)
+    sweep = parser.add_argument_group("sweeps on Ray (README, \"Sweeps on Ray\"; extra: sweep)")
+    sweep.add_argument("--seeds", type=int, nargs="+", metavar="N",
+                       help="one run per seed as Ray tasks, into OUT/NAME/seed<N>/, with "
+                       "OUT/NAME/summary.json and summary.md")
+    sweep.add_argument("--workers", type=int, metavar="N",
+                       help="runs at a time (default: every CPU of the machine or cluster)")
+    sweep.add_argument("--address", metavar="HOST:PORT",
+                       help="a running Ray cluster (default: $RAY_ADDRESS, else an embedded "
+                       "local one)")
+    sweep.add_argument("--resume", action="store_true",
+                       help="keep the finished runs of an existing sweep, rerun the others")
+    sweep.add_argument("--overwrite", action="store_true",
+                       help="delete an existing OUT/NAME/ first")
+    return parser.parse_args(argv)
 
-    # 1. Config, environments and model: any error here is the config's, reported in one line.
-    try:
-        cfg = load_config(args.config, {"seed": args.seed, "total_steps": args.total_steps,
-                                        "n_envs": args.n_envs})
-        if args.no_progress_bar:
-            cfg["progress_bar"] = False
-        name = args.run_name or (f"ppo_seed{cfg['seed']}_"
-                                 + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S"))
-        run_dir = args.out / name
-        if (run_dir / "record.json").exists():
-            raise ConfigError(f"{run_dir} already holds a finished run; pick another --run-name")
-        torch.set_num_threads(cfg["torch_threads"])
-        ev = cfg["eval"]
-        val_seeds = list(range(ev["seed_start"], ev["seed_start"] + ev["n_episodes"]))
+
+SETUP_ERRORS = (ConfigError, ValueError, TypeError, AssertionError, gym.error.Error)
+
+
+def default_run_name(seed: int) -> str:
+    return f"ppo_seed{seed}_" + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+
+
+def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
+              cpu_launch: float = 0.0) -> dict[str, Any]:
+    """One training run of a validated config into run_dir; returns its record (also written
+    to run_dir/record.json). ``t_launch`` / ``cpu_launch``: the wall clock and process CPU time
+    the run's totals count from. Setup errors (env arguments, PPO arguments) raise before
+    anything is written, as ConfigError."""
+    if (run_dir / "record.json").exists():
+        raise ConfigError(f"{run_dir} already holds a finished run; pick another --run-name")
+    torch.set_num_threads(cfg["torch_threads"])
+    ev = cfg["eval"]
+    val_seeds = list(range(ev["seed_start"], ev["seed_start"] + ev["n_episodes"]))
+    try:     # an error here is the config's (env or PPO arguments)
         eval_venv = make_eval_env(ev["env_id"], ev["env_kwargs"], min(ev["n_episodes"], 100))
         env = make_training_env(cfg)
         model = make_model(cfg, env, run_dir / "tb")
-    except (ConfigError, ValueError, TypeError, AssertionError, gym.error.Error) as err:
-        print(f"train.py: error: {err}", file=sys.stderr)
-        return 2
+    except SETUP_ERRORS as err:
+        raise ConfigError(str(err)) from err
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     load_at_start = list(os.getloadavg())
@@ -338,7 +360,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # 2. Train, validating every eval.every_steps steps and checkpointing.
     evaluator = SuccessEval(eval_venv, val_seeds, ev["every_steps"], ev["deterministic"],
-                            lambda: save_policy("best_model"), cfg["frame_stack"])
+                            lambda: save_policy("best_model"), cfg["frame_stack"], t_launch)
     checkpoints = CheckpointCallback(max(cfg["checkpoint_every_steps"] // cfg["n_envs"], 1),
                                      str(run_dir / "checkpoints"), name_prefix="ppo",
                                      save_vecnormalize=bool(cfg["normalize"]))
@@ -352,7 +374,7 @@ def main(argv: list[str] | None = None) -> int:
     if not evaluator.history or evaluator.history[-1]["step"] != model.num_timesteps:
         evaluator.run()
     final = evaluator.last
-    total_wall = time.perf_counter() - T_LAUNCH
+    total_wall = time.perf_counter() - t_launch
     best = {k: v for k, v in evaluator.best.items() if k != "key"}
     record = {
         "run_name": name, "algo": "PPO", "seed": cfg["seed"], "config": cfg,
@@ -360,7 +382,8 @@ def main(argv: list[str] | None = None) -> int:
         "code_commit": git_commit("lg_env", "agents", "configs", "train.py"),
         "timesteps": int(model.num_timesteps),
         "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall, 1)},
-        "cpu_s": {"learn": round(learn_cpu, 1), "total_process": round(time.process_time(), 1)},
+        "cpu_s": {"learn": round(learn_cpu, 1),
+                  "total_process": round(time.process_time() - cpu_launch, 1)},
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                     "load_avg_start": load_at_start, "load_avg_end": list(os.getloadavg())},
         "validation": {"seeds": final["seeds"], "deterministic": ev["deterministic"],
@@ -374,9 +397,37 @@ def main(argv: list[str] | None = None) -> int:
     start = "-" if final["median_start_s"] is None else f"{final['median_start_s'] * 1e3:.0f} ms"
     print(f"{name}: {model.num_timesteps} steps, learn {learn_wall:.0f} s, total {total_wall:.0f} s "
           f"wall; final validation success {final['success_rate']:.0%}, median start {start}; "
-          f"best {best['success_rate']:.0%} at step {best['step']} -> {run_dir}")
-    return 0
+          f"best {best['success_rate']:.0%} at step {best['step']} -> {run_dir}", flush=True)
+    return record
 
+
+def sweep_run(cfg: dict[str, Any], run_dir: str, name: str) -> dict[str, Any]:
+    """One run of a sweep, in a Ray worker (lg_env.sweep): the same as ``train.py`` alone with
+    this seed, its totals counted from the task's start."""
+    return train_run(cfg, Path(run_dir), name, time.perf_counter(), time.process_time())
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.seeds is not None:
+        from lg_env.sweep import main as sweep_main   # Ray is imported only for a sweep
+        return sweep_main(args, Path(__file__).resolve())
+    for flag in ("workers", "address"):
+        if getattr(args, flag) is not None:
+            print(f"train.py: error: --{flag} needs --seeds (a sweep)", file=sys.stderr)
+            return 2
+    # 1. Config, environments and model: any error here is the config's, reported in one line.
+    try:
+        cfg = load_config(args.config, {"seed": args.seed, "total_steps": args.total_steps,
+                                        "n_envs": args.n_envs})
+        if args.no_progress_bar:
+            cfg["progress_bar"] = False
+        name = args.run_name or default_run_name(cfg["seed"])
+        train_run(cfg, args.out / name, name, T_LAUNCH)
+    except ConfigError as err:
+        print(f"train.py: error: {err}", file=sys.stderr)
+        return 2
+    return 0
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -34,3 +34,37 @@ def configure() -> None:
     for old in folder.parent.glob("numba-*"):       # caches of earlier source states
         if old != folder:
             shutil.rmtree(old, ignore_errors=True)
+
+
+def cache_folder() -> Path:
+    """The folder numba reads and writes the compiled core in, in this process."""
+    return Path(numba.config.CACHE_DIR or PACKAGE / "__pycache__")
+
+
+def warm() -> dict[str, object]:
+    """Compile (first time on a machine) or load from the cache every compiled function a
+    training or evaluation run calls: the single and the batched step and the oracle's replay.
+    Returns what it cost: seconds, the cache folder and whether it held compiled code before."""
+    import time
+
+    import gymnasium as gym
+    import numpy as np
+
+    import lg_env  # noqa: F401  (registers the environments)
+
+    folder = cache_folder()
+    had_cache = any(folder.rglob("*.nbi")) if folder.is_dir() else False
+    t0 = time.perf_counter()
+    env = gym.make("FreePistonStart-v0")
+    env.reset(seed=0)
+    env.step(np.zeros(1, dtype=np.float32))
+    venv = gym.make_vec("FreePistonStart-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 1), dtype=np.float32))
+    from lg_env.optimal import rollout
+    from lg_env.optimal.episode import make_episode
+
+    ep = make_episode("FreePistonStart-v0", 0)
+    rollout.replay(ep.S0, ep.P, ep.T, ep.n_substeps, np.zeros(1), np.zeros(rollout.N_STATS))
+    return {"seconds": round(time.perf_counter() - t0, 3), "cache_dir": str(folder),
+            "had_cache": had_cache, "pid": os.getpid()}

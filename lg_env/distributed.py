@@ -1,0 +1,171 @@
+"""Fanning work out over Ray: a local embedded cluster or a running one, the compiled core
+warmed on every node first, tasks run at most ``workers`` at a time, failures kept per task.
+
+Used by ``train.py --seeds`` (lg_env.sweep), ``evaluate.py --workers`` and ``lg_env.tune``.
+Ray is an optional dependency (the ``sweep`` extra); without it :func:`connect` raises
+:class:`RayUnavailable` with the install command.
+
+Connecting: ``address`` (``--address HOST:PORT``), else ``$RAY_ADDRESS``, else an embedded
+local cluster of ``workers`` CPUs (default: every core) started in this process and stopped
+with it. A process that already called ``ray.init`` (a test module, a notebook) keeps its
+cluster.
+
+numba: the compiled core's cache lives next to the installed package
+(lg_env/__pycache__/numba-<source hash>, lg_env.compiled_cache), so each machine with its own
+install has its own cache. :func:`warm_every_node` runs :func:`lg_env.compiled_cache.warm` once
+on every alive node, one task per node, and waits for all of them before any work is
+submitted: each machine compiles once, and no two workers race to write the same cache.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Callable, Sequence
+
+INSTALL_HINT = 'pip install -e ".[sweep]"'
+
+
+class RayUnavailable(RuntimeError):
+    """Ray is not installed, or the cluster cannot be reached: one line for the user."""
+
+
+@dataclass(frozen=True)
+class Cluster:
+    address: str | None        # None: the embedded local cluster
+    workers: int               # tasks run at a time
+    nodes: int
+    cpus: float
+    connect_s: float           # time to start or join the cluster
+
+
+def import_ray() -> ModuleType:
+    try:
+        import ray
+    except ImportError:
+        raise RayUnavailable(f"Ray is not installed; sweeps need the sweep extra: "
+                             f"{INSTALL_HINT}") from None
+    return ray
+
+
+def connect(address: str | None = None, workers: int | None = None) -> Cluster:
+    """Start or join a Ray cluster; ``workers`` defaults to its CPU count."""
+    ray = import_ray()
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    t0 = time.perf_counter()
+    if not ray.is_initialized():
+        try:
+            if address:
+                ray.init(address=address, log_to_driver=True)
+            else:
+                ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
+                         log_to_driver=True)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            where = address or "a local cluster"
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise RayUnavailable(f"cannot start or join Ray at {where}: {first}") from None
+    nodes = [n for n in ray.nodes() if n.get("Alive")]
+    cpus = float(ray.cluster_resources().get("CPU", 0))
+    return Cluster(address, workers or max(int(cpus), 1), len(nodes), cpus,
+                   round(time.perf_counter() - t0, 3))
+
+
+def _warm() -> dict[str, Any]:
+    """Runs in a worker: import the package and warm its compiled core; times both."""
+    t0 = time.perf_counter()
+    from lg_env import compiled_cache
+    imported = time.perf_counter() - t0
+    return {**compiled_cache.warm(), "import_s": round(imported, 3),
+            "node": os.uname().nodename}
+
+
+def warm_every_node() -> list[dict[str, Any]]:
+    """One warming task pinned to each alive node, all finished before this returns."""
+    ray = import_ray()
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    task = ray.remote(num_cpus=1, max_retries=0)(_warm)
+    pending = [task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(
+        n["NodeID"], soft=False)).remote() for n in ray.nodes() if n.get("Alive")]
+    return ray.get(pending)
+
+
+@dataclass
+class TaskOutcome:
+    index: int                 # position in the submitted list
+    value: Any = None          # the function's return value, if it returned
+    error: str | None = None   # one line: what went wrong, if it did not
+    wall_s: float = 0.0        # from submission to result (queueing included)
+
+
+def describe_failure(err: BaseException) -> str:
+    """One line for a failed task: the task's own exception, or how its worker died."""
+    ray = import_ray()
+    if isinstance(err, ray.exceptions.RayTaskError):
+        cause = err.cause if getattr(err, "cause", None) is not None else err
+        text = str(cause).strip().splitlines()
+        return f"{type(cause).__name__}: {text[-1] if text else ''}".rstrip(": ")
+    if isinstance(err, (ray.exceptions.WorkerCrashedError, ray.exceptions.ActorDiedError)):
+        return "worker died (killed, out of memory or crashed) before the task finished"
+    text = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
+              on_result: Callable[[TaskOutcome], None] | None = None) -> list[TaskOutcome]:
+    """fn(*a) for each a in args as Ray tasks of one CPU each, at most ``workers`` in flight;
+    results in the order of ``args``. A task that raises or whose worker dies gets its error
+    and the others go on; no retries (a retried run would start over in a half-written
+    folder)."""
+    ray = import_ray()
+    remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+    outcomes: list[TaskOutcome | None] = [None] * len(args)
+    queue = list(enumerate(args))
+    in_flight: dict[Any, tuple[int, float]] = {}
+    while queue or in_flight:
+        while queue and len(in_flight) < max(workers, 1):
+            index, a = queue.pop(0)
+            in_flight[remote.remote(*a)] = (index, time.perf_counter())
+        done, _ = ray.wait(list(in_flight), num_returns=1)
+        for ref in done:
+            index, t_submit = in_flight.pop(ref)
+            outcome = TaskOutcome(index)
+            try:
+                outcome.value = ray.get(ref)
+            except Exception as err:  # noqa: BLE001  (every failure is the task's to report)
+                outcome.error = describe_failure(err)
+            outcome.wall_s = round(time.perf_counter() - t_submit, 3)
+            outcomes[index] = outcome
+            if on_result is not None:
+                on_result(outcome)
+    return [o for o in outcomes if o is not None]
+
+
+# Scripts (train.py, evaluate.py) loaded by path in a worker, once per worker process.
+_SCRIPTS: dict[str, ModuleType] = {}
+
+
+def load_script(path: str | Path) -> ModuleType:
+    """The module of a script file (train.py, evaluate.py are not part of the installed package):
+    the driver passes its path, which names the same checkout on every node."""
+    key = str(Path(path).resolve())
+    if key not in _SCRIPTS:
+        name = f"_script_{Path(key).stem}"
+        spec = importlib.util.spec_from_file_location(name, key)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot load {key}")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        _SCRIPTS[key] = module
+    return _SCRIPTS[key]
+
+
+def call_script(path: str, function: str, *args: Any) -> Any:
+    """Runs in a worker: ``function(*args)`` from the script at ``path``."""
+    return getattr(load_script(path), function)(*args)

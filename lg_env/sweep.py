@@ -1,0 +1,272 @@
+"""Seed sweeps of train.py on Ray: ``python train.py --seeds 0 1 2 3 [--workers N]``.
+
+One training run per seed, each a Ray task (lg_env.distributed) running train.py's own
+``train_run`` with the seed set: the run folder OUT/NAME/seed<N>/ is what
+``python train.py --seed N --out OUT/NAME --run-name seed<N>`` writes, with the same weights
+and the same validations. The sweep adds, in OUT/NAME/:
+
+    summary.json        "runs": per seed its status (ok / kept / failed), error, run_dir,
+                        final and best validation, steps, wall time; "aggregates": across the
+                        seeds that finished, the interquartile mean of the final validation's
+                        success rate, median start and task return with 95 % bootstrap
+                        intervals (lg_env.optimal.scores, scipy.stats); "sweep": how it ran
+    summary.md          the same as tables
+    learning_curves.png validation success and median start against steps: the median over
+                        seeds, the interquartile band, each seed thin
+
+summary.json is rewritten after every finished run, so a sweep stopped half-way can be picked
+up with ``--resume`` (finished runs kept, unfinished ones started again from scratch).
+An existing OUT/NAME/ is refused without ``--resume`` or ``--overwrite``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from lg_env.distributed import (Cluster, RayUnavailable, TaskOutcome, call_script, connect,
+                                load_script, run_tasks, warm_every_node)
+from lg_env.optimal.scores import iqm_ci95
+from lg_env.run_record import run_record
+
+PROG = "train.py"
+# Final-validation numbers aggregated across seeds: summary key -> record key.
+AGGREGATED = {"final_success_rate": "success_rate", "final_median_start_s": "median_start_s",
+              "final_mean_task_return": "mean_task_return"}
+
+
+class SweepUsageError(ValueError):
+    """A bad sweep argument or an existing sweep folder: one line, exit code 2."""
+
+
+def seed_dir_name(seed: int) -> str:
+    return f"seed{seed}"
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    if args.seed is not None:
+        raise SweepUsageError("--seed and --seeds exclude each other; list every seed in --seeds")
+    if len(set(args.seeds)) != len(args.seeds):
+        raise SweepUsageError(f"--seeds must be distinct, got {' '.join(map(str, args.seeds))}")
+    if min(args.seeds) < 0:
+        raise SweepUsageError(f"--seeds must be >= 0, got {min(args.seeds)}")
+    if args.workers is not None and args.workers < 1:
+        raise SweepUsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.resume and args.overwrite:
+        raise SweepUsageError("--resume and --overwrite exclude each other")
+
+
+def prepare_folder(sweep_dir: Path, resume: bool, overwrite: bool) -> None:
+    """Refuses an existing sweep folder unless asked; --overwrite deletes it."""
+    if sweep_dir.exists() and any(sweep_dir.iterdir()):
+        if overwrite:
+            shutil.rmtree(sweep_dir)
+        elif not resume:
+            raise SweepUsageError(f"{sweep_dir} already exists; pass --resume (keep its finished "
+                                  "runs, rerun the others) or --overwrite (delete it), or pick "
+                                  "another --run-name")
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+
+
+def kept_record(run_dir: Path, cfg: dict[str, Any]) -> dict[str, Any] | None:
+    """A finished run of the same config to keep on --resume; an unfinished one is removed (it
+    starts again); a finished run of another config is an error."""
+    record_file = run_dir / "record.json"
+    if not record_file.is_file():
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        return None
+    record = json.loads(record_file.read_text())
+    ignore = {"progress_bar"}
+    if {k: v for k, v in record["config"].items() if k not in ignore} != \
+            {k: v for k, v in cfg.items() if k not in ignore}:
+        raise SweepUsageError(f"{run_dir} was trained with another config; --resume needs the "
+                              "same --config and overrides (or pass --overwrite)")
+    return record
+
+
+def run_entry(seed: int, run_dir: Path, status: str, record: dict[str, Any] | None,
+              error: str | None = None, task_wall_s: float | None = None) -> dict[str, Any]:
+    entry: dict[str, Any] = {"seed": seed, "run_dir": str(run_dir), "status": status,
+                             "error": error}
+    if record is not None:
+        entry |= {"final_validation": record["final_validation"],
+                  "best_validation": record["best_validation"],
+                  "timesteps": record["timesteps"], "wall_s": record["wall_s"],
+                  "eval_history": [{k: h[k] for k in ("step", "success_rate", "median_start_s",
+                                                      "mean_task_return")}
+                                   for h in record["eval_history"]]}
+    if task_wall_s is not None:
+        entry["task_wall_s"] = task_wall_s
+    return entry
+
+
+def aggregates(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """IQM and 95 % bootstrap interval over the finished runs (None values left out)."""
+    finished = [r for r in runs if r.get("final_validation")]
+    out: dict[str, Any] = {"runs_finished": len(finished), "runs_failed":
+                           sum(r["status"] == "failed" for r in runs)}
+    for name, key in AGGREGATED.items():
+        values = [r["final_validation"][key] for r in finished
+                  if r["final_validation"][key] is not None]
+        point, ci = iqm_ci95(values) if values else (None, None)
+        out[name] = {"iqm": point, "ci95": ci, "n": len(values),
+                     "values": values}
+    return out
+
+
+def markdown_summary(summary: dict[str, Any]) -> str:
+    sweep = summary["sweep"]
+    lines = [f"# Sweep {sweep['name']}", "",
+             f"`{' '.join(sweep['command'])}`: {len(summary['runs'])} runs of {sweep['config']}, "
+             f"{sweep['workers']} at a time on {sweep['nodes']} node(s); "
+             f"wall {sweep.get('wall_s', '-')} s.", "",
+             "| seed | status | final success | final median start (s) | best success (step) "
+             "| steps | learn wall (s) | error |", "|---|---|---|---|---|---|---|---|"]
+    for r in summary["runs"]:
+        fv, bv = r.get("final_validation"), r.get("best_validation")
+        success = "-" if not fv else f"{fv['success_rate']:.0%}"
+        start = "-" if not fv or fv["median_start_s"] is None else f"{fv['median_start_s']:.3f}"
+        best = "-" if not bv else f"{bv['success_rate']:.0%} ({bv['step']})"
+        learn = r["wall_s"]["learn"] if r.get("wall_s") else "-"
+        lines.append(f"| {r['seed']} | {r['status']} | {success} | {start} | {best} "
+                     f"| {r.get('timesteps', '-')} | {learn} | {r['error'] or '-'} |")
+    agg = summary["aggregates"]
+    lines += ["", f"Across the {agg['runs_finished']} finished runs (interquartile mean, 95 % "
+              "bootstrap interval; lg_env.optimal.scores):", "",
+              "| final validation | IQM | 95 % CI | runs |", "|---|---|---|---|"]
+    for name in AGGREGATED:
+        a = agg[name]
+        ci = "-" if a["ci95"] is None else f"[{a['ci95'][0]:.3f}, {a['ci95'][1]:.3f}]"
+        point = "-" if a["iqm"] is None else f"{a['iqm']:.3f}"
+        lines.append(f"| {name.removeprefix('final_')} | {point} | {ci} | {a['n']} |")
+    lines += ["", "Learning curves: learning_curves.png (median over seeds, interquartile band)."]
+    return "\n".join(lines) + "\n"
+
+
+def plot_learning_curves(runs: list[dict[str, Any]], path: Path) -> Path | None:
+    """Validation success and median start against steps, across seeds."""
+    curves = [r["eval_history"] for r in runs if r.get("eval_history")]
+    if not curves:
+        return None
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = sorted(set.intersection(*[{h["step"] for h in c} for c in curves]))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
+    for ax, key, label in ((axes[0], "success_rate", "validation success rate"),
+                           (axes[1], "median_start_s", "validation median start (s)")):
+        table = np.array([[next(h[key] for h in c if h["step"] == s) for s in steps]
+                          for c in curves], dtype=float)   # None -> nan
+        for row in table:
+            ax.plot(steps, row, lw=0.6, color="tab:blue", alpha=0.35)
+        if steps and not np.all(np.isnan(table)):
+            import warnings
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)   # steps where no seed started
+                lo, mid, hi = np.nanpercentile(table, [25, 50, 75], axis=0)
+            ax.fill_between(steps, lo, hi, color="tab:blue", alpha=0.2,
+                            label="interquartile range over seeds")
+            ax.plot(steps, mid, color="tab:blue", lw=1.8, label=f"median of {len(curves)} seeds")
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[0].legend(fontsize=8, loc="lower right")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_summary(sweep_dir: Path, summary: dict[str, Any]) -> None:
+    summary["aggregates"] = aggregates(summary["runs"])
+    (sweep_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    (sweep_dir / "summary.md").write_text(markdown_summary(summary))
+
+
+def run_sweep(args: argparse.Namespace, train_script: Path,
+              say: Callable[[str], None] = lambda m: print(m, flush=True)) -> dict[str, Any]:
+    """The sweep of args.seeds; returns the summary (also written to OUT/NAME/)."""
+    check_arguments(args)
+    train = load_script(train_script)
+    try:
+        configs = {seed: train.load_config(args.config, {
+            "seed": seed, "total_steps": args.total_steps, "n_envs": args.n_envs})
+            for seed in args.seeds}
+    except train.ConfigError as err:
+        raise SweepUsageError(str(err)) from None
+    for cfg in configs.values():
+        cfg["progress_bar"] = False          # several runs share the terminal
+    name = args.run_name or ("ppo_sweep_" + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S"))
+    sweep_dir = args.out / name
+    prepare_folder(sweep_dir, args.resume, args.overwrite)
+    kept = {seed: kept_record(sweep_dir / seed_dir_name(seed), cfg)
+            for seed, cfg in configs.items()}
+
+    t0 = time.perf_counter()
+    cluster: Cluster = connect(args.address, args.workers)
+    warm = warm_every_node()
+    warm_s = ", ".join(f"{w['seconds']:.1f} s" for w in warm)
+    say(f"{PROG}: sweep {name}: {len(args.seeds)} seeds, {cluster.workers} at a time on "
+        f"{cluster.nodes} node(s) ({cluster.cpus:.0f} CPUs); compiled core ready on every node "
+        f"({warm_s})")
+    summary: dict[str, Any] = {
+        "sweep": run_record(name=name, command=[PROG, *sys.argv[1:]], config=str(args.config),
+                            seeds=args.seeds, workers=cluster.workers, nodes=cluster.nodes,
+                            cluster_cpus=cluster.cpus, address=cluster.address,
+                            connect_s=cluster.connect_s, numba_warm=warm),
+        "runs": [run_entry(seed, sweep_dir / seed_dir_name(seed), "kept", record)
+                 if record is not None else
+                 run_entry(seed, sweep_dir / seed_dir_name(seed), "pending", None)
+                 for seed, record in kept.items()],
+    }
+    write_summary(sweep_dir, summary)
+    todo = [seed for seed in args.seeds if kept[seed] is None]
+
+    def finished(outcome: TaskOutcome) -> None:
+        seed = todo[outcome.index]
+        run_dir = sweep_dir / seed_dir_name(seed)
+        entry = (run_entry(seed, run_dir, "ok", outcome.value, task_wall_s=outcome.wall_s)
+                 if outcome.error is None else
+                 run_entry(seed, run_dir, "failed", None, outcome.error, outcome.wall_s))
+        summary["runs"][args.seeds.index(seed)] = entry
+        write_summary(sweep_dir, summary)
+        say(f"{PROG}: seed {seed}: {entry['status']}"
+            + (f" ({outcome.error})" if outcome.error else
+               f", final validation success {entry['final_validation']['success_rate']:.0%}"))
+
+    run_tasks(call_script, [(str(train_script), "sweep_run", configs[seed],
+                             str(sweep_dir / seed_dir_name(seed)), seed_dir_name(seed))
+                            for seed in todo], cluster.workers, finished)
+    summary["sweep"]["wall_s"] = round(time.perf_counter() - t0, 1)
+    write_summary(sweep_dir, summary)
+    plot_learning_curves(summary["runs"], sweep_dir / "learning_curves.png")
+    return summary
+
+
+def main(args: argparse.Namespace, train_script: Path) -> int:
+    """train.py --seeds: 0 if every run finished, 1 if some failed (see summary.json), 2 for a
+    bad argument."""
+    try:
+        summary = run_sweep(args, train_script)
+    except (SweepUsageError, RayUnavailable) as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return 2
+    agg = summary["aggregates"]
+    sweep_dir = Path(summary["runs"][0]["run_dir"]).parent
+    rate = agg["final_success_rate"]
+    ci = "" if rate["ci95"] is None else f" [{rate['ci95'][0]:.2f}, {rate['ci95'][1]:.2f}]"
+    iqm = "-" if rate["iqm"] is None else f"{rate['iqm']:.3f}"
+    print(f"{PROG}: sweep done: {agg['runs_finished']} finished, {agg['runs_failed']} failed; "
+          f"final validation success IQM {iqm}{ci}; wall {summary['sweep']['wall_s']} s "
+          f"-> {sweep_dir}/summary.md")
+    return 0 if agg["runs_failed"] == 0 else 1
