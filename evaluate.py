@@ -104,7 +104,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--plots", type=Path, default=Path("out"), metavar="DIR",
                    help="directory for the PNG plots (default out/)")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="split the agent x scenario x episode work over N Ray workers (default 1: "
+                   "serial, no Ray; the same table either way)")
+    p.add_argument("--address", metavar="HOST:PORT",
+                   help="run the workers on this Ray cluster (default: $RAY_ADDRESS, else an "
+                   "embedded local one)")
     args = p.parse_args(argv)
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if not 1 <= args.episodes <= 100_000:
         raise UsageError(f"--episodes must be in [1, 100000], got {args.episodes}")
     if args.seed < 0:
@@ -347,6 +355,56 @@ def optimal_row(env: gym.Env, scenario: str, seeds: list[int], refs: dict[int, d
     return summarise("optimal", scenario, episodes, t_opt, privileged=True, seed=base_seed)
 
 
+# --- Ray workers (--workers N > 1; lg_env.distributed) ---------------------------------------
+_WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model) -> (env, starter), per worker
+
+
+def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_seed: int | None,
+                       seeds: list[int]) -> list[tuple[dict, list | None]]:
+    """In a Ray worker: what the serial loop of main() gives for these seeds of one agent and
+    scenario (the same env and starter reused across episodes), as (episode fields, trace of
+    the trace_seed episode or None)."""
+    key = (env_id, agent, model)
+    if key not in _WORKER_CELLS:
+        env = gym.make(env_id)
+        u = env.unwrapped
+        if model is not None or agent in LEARNED:
+            import torch
+            torch.set_num_threads(1)
+            starter = make_model_starter(model) if model is not None else make_starter(
+                agent, None, None)
+        else:
+            drive = DriveSettings(u.commutation, u.control_period_s,
+                                  (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3))
+            starter = make_starter(agent, u.base_config, drive)
+        _WORKER_CELLS[key] = (env, starter)
+    env, starter = _WORKER_CELLS[key]
+    out = []
+    for seed in seeds:
+        trace = [] if seed == trace_seed else None
+        out.append((asdict(run_episode(env, starter, seed, trace)), trace))
+    return out
+
+
+def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
+                        agent_names: list[str], learned: list) -> dict[tuple[str, str], list]:
+    """(scenario, agent name) -> [(Episode, trace or None)] for every starter, computed on Ray
+    workers in chunks of episodes (lg_env.distributed)."""
+    from lg_env import distributed
+
+    cluster = distributed.connect(args.address, args.workers)
+    distributed.warm_every_node()
+    specs = ([(n, n, None) for n in agent_names if n in HAND_DESIGNED]
+             + [(n, n, None) for n in agent_names if n in LEARNED]
+             + [(m.name, None, str(m.path)) for m in learned[len(learned) - len(args.model):]])
+    jobs = {(sc, name): ((SCENARIOS[sc][0], agent, model, seeds[sc][0] if sc == "nominal" else None),
+                         seeds[sc]) for sc in scenarios for name, agent, model in specs}
+    done = distributed.map_script_chunks(Path(__file__).resolve(), "run_episodes_chunk", jobs,
+                                         cluster.workers)
+    return {key: [(Episode(**fields), trace) for fields, trace in rows]
+            for key, rows in done.items()}
+
+
 # --- main ----------------------------------------------------------------------------------------
 def build_agent_list(args) -> tuple[list[str], list[str]]:
     """Names to evaluate and notes to print. A missing default PPO policy is skipped unless it
@@ -390,6 +448,8 @@ def main(argv: list[str] | None = None) -> int:
     rows, traces, policies, window = [], {}, {}, (34.0, 35.5)
     references = References()
     try:
+        on_workers = (episodes_on_workers(args, scenarios, seeds, agent_names, learned)
+                      if args.workers > 1 or args.address else None)
         for sc in scenarios:
             env = gym.make(SCENARIOS[sc][0])
             u = env.unwrapped
@@ -409,14 +469,18 @@ def main(argv: list[str] | None = None) -> int:
                 episodes = []
                 for k, seed in enumerate(seeds[sc]):
                     trace = [] if (sc == "nominal" and k == 0) else None
-                    episodes.append(run_episode(env, agent, seed, trace))
+                    if on_workers is None:
+                        episodes.append(run_episode(env, agent, seed, trace))
+                    else:
+                        episode, trace = on_workers[(sc, agent.name)][k]
+                        episodes.append(episode)
                     if trace is not None:
                         traces[agent.name] = np.array(trace)
                 rows.append(summarise(agent.name, sc, episodes, t_opt, seed=args.seed))
                 print(f"  {agent.name:22s} {sc:12s} {rows[-1]['successes']:4d}/{len(episodes)} "
                       f"started  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
             env.close()
-    except (PolicyLoadError, ValueError, MissingOptimiser) as err:
+    except (PolicyLoadError, ValueError, MissingOptimiser, RuntimeError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
 

@@ -169,3 +169,31 @@ def load_script(path: str | Path) -> ModuleType:
 def call_script(path: str, function: str, *args: Any) -> Any:
     """Runs in a worker: ``function(*args)`` from the script at ``path``."""
     return getattr(load_script(path), function)(*args)
+
+
+def chunk_sizes(n_jobs: int, items_per_job: int, workers: int, tasks_per_worker: int = 64) -> int:
+    """Items per task so that there are about ``tasks_per_worker`` tasks per worker (load balance
+    against per-task overhead), at most a whole job per task."""
+    total = n_jobs * items_per_job
+    return max(1, min(items_per_job, -(-total // max(workers * tasks_per_worker, 1))))
+
+
+def map_script_chunks(script: str | Path, function: str, jobs: dict[Any, tuple[tuple, list]],
+                      workers: int) -> dict[Any, list]:
+    """For each job key -> (arguments, items): ``function(*arguments, chunk)`` from ``script`` over
+    consecutive chunks of the items, as Ray tasks; per key the concatenated results, in item
+    order. Any failed chunk raises RuntimeError naming the job (a table with holes is no
+    table)."""
+    if not jobs:
+        return {}
+    size = chunk_sizes(len(jobs), max(len(items) for _, items in jobs.values()), workers)
+    plan = [(key, first) for key, (_, items) in jobs.items() for first in range(0, len(items), size)]
+    outcomes = run_tasks(call_script, [(str(script), function, *jobs[key][0],
+                                        jobs[key][1][first:first + size]) for key, first in plan],
+                         workers)
+    results: dict[Any, list] = {key: [] for key in jobs}
+    for (key, _), outcome in zip(plan, outcomes):
+        if outcome.error is not None:
+            raise RuntimeError(f"{key}: {outcome.error}")
+        results[key].extend(outcome.value)
+    return results

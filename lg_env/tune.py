@@ -1,0 +1,203 @@
+"""Hyperparameter search for train.py with Ray Tune and its Optuna searcher (TPE):
+
+    python -m lg_env.tune --trials 20 --total-steps 200000 --workers 2 --run-name tune1
+    python -m lg_env.tune --address HEAD:6379 --trials 100 --out /shared/runs ...   # a cluster
+
+Each trial is one train.py run (``train_run``, the same code as ``python train.py``) of
+``--config`` with the trial's values of the keys in ``--space`` (configs/tune/ppo_space.yaml:
+config key -> distribution), into OUT/NAME/runs/<trial id>/. Its objective is the final
+validation's ``objective`` = success rate - 0.1 x median start in seconds (among equal success
+rates the faster starter wins; 0 % success scores 0 - 0.1 x the 2 s limit). Ray Tune keeps the
+experiment in OUT/NAME/ (``Tuner.restore`` picks it up); the search loop is Ray Tune's and the
+sampler Optuna's, nothing of ours. OUT/NAME/trials.json lists every trial (values, objective,
+run folder, error) and the best; on a cluster OUT must be a path every node sees (NFS).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from lg_env.config import read_yaml
+from lg_env.distributed import RayUnavailable, connect, import_ray, load_script, warm_every_node
+from lg_env.run_record import run_record
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_SPACE = ROOT / "configs" / "tune" / "ppo_space.yaml"
+DEFAULT_CONFIG = ROOT / "configs" / "train" / "ppo.yaml"
+TRAIN_SCRIPT = ROOT / "train.py"
+DISTRIBUTIONS = ("loguniform", "uniform", "randint", "choice")
+START_PENALTY_PER_S = 0.1
+
+
+class TuneUsageError(ValueError):
+    """One line, exit code 2."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    def error(self, message: str):
+        raise TuneUsageError(message)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = OneLineParser(prog="python -m lg_env.tune", description=__doc__.splitlines()[0])
+    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    p.add_argument("--space", type=Path, default=DEFAULT_SPACE)
+    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--total-steps", type=int, help="training steps per trial (default: config's)")
+    p.add_argument("--seed", type=int, help="training seed of every trial (default: config's)")
+    p.add_argument("--workers", type=int, help="trials at a time (default: every CPU)")
+    p.add_argument("--address", metavar="HOST:PORT")
+    p.add_argument("--out", type=Path, default=Path("runs"))
+    p.add_argument("--run-name", default=None)
+    p.add_argument("--train-script", type=Path, default=TRAIN_SCRIPT, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    for flag in ("trials", "workers", "total_steps"):
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            raise TuneUsageError(f"--{flag.replace('_', '-')} must be >= 1, got {value}")
+    if not args.train_script.is_file():
+        raise TuneUsageError(f"train.py not found at {args.train_script} (run from a checkout)")
+    return args
+
+
+def read_space(path: Path) -> dict[str, tuple[str, list]]:
+    """config key -> (distribution, arguments), checked."""
+    try:
+        raw = read_yaml(path, "search space")
+    except ValueError as err:
+        raise TuneUsageError(str(err)) from None
+    if not isinstance(raw, dict) or not raw:
+        raise TuneUsageError(f"{path} must map config keys to distributions")
+    space = {}
+    for key, spec in raw.items():
+        if not (isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in DISTRIBUTIONS
+                and isinstance(next(iter(spec.values())), list)):
+            raise TuneUsageError(f"{path}: {key}: give one of {', '.join(DISTRIBUTIONS)} "
+                                 f"with a list, e.g. {{uniform: [0.1, 0.3]}}; got {spec!r}")
+        (kind, values), = spec.items()
+        space[key] = (kind, values)
+    return space
+
+
+def tune_space(space: dict[str, tuple[str, list]]) -> dict[str, Any]:
+    from ray import tune
+    make = {"loguniform": tune.loguniform, "uniform": tune.uniform, "randint": tune.randint,
+            "choice": lambda *v: tune.choice(list(v))}
+    return {key: make[kind](*values) for key, (kind, values) in space.items()}
+
+
+def with_values(cfg: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+    """cfg with "section.key" -> value set (numbers as plain Python types)."""
+    out = copy.deepcopy(cfg)
+    for dotted, value in values.items():
+        *sections, key = dotted.split(".")
+        where = out
+        for section in sections:
+            where = where.setdefault(section, {})
+        where[key] = value.item() if hasattr(value, "item") else value
+    return out
+
+
+def objective(final_validation: dict[str, Any], time_limit_s: float = 2.0) -> float:
+    start = final_validation["median_start_s"]
+    return final_validation["success_rate"] - START_PENALTY_PER_S * (
+        time_limit_s if start is None else start)
+
+
+def run_trial(values: dict[str, Any], base: dict[str, Any], train_script: str,
+              runs_dir: str) -> None:
+    """A Ray Tune function trainable: one train.py run with these values; reports once."""
+    from ray import tune
+
+    train = load_script(train_script)
+    cfg = with_values(base, values)
+    train.check_section(cfg, train.SCHEMA, "")
+    trial_id = tune.get_context().get_trial_id()
+    record = train.sweep_run(cfg, str(Path(runs_dir) / trial_id), trial_id)
+    final = record["final_validation"]
+    tune.report({"objective": objective(final), "success_rate": final["success_rate"],
+                 "median_start_s": final["median_start_s"], "run_dir":
+                 str(Path(runs_dir) / trial_id), "timesteps": record["timesteps"]})
+
+
+def search(args: argparse.Namespace) -> dict[str, Any]:
+    space = read_space(args.space)
+    train = load_script(args.train_script)
+    try:
+        base = train.load_config(args.config, {"total_steps": args.total_steps, "seed": args.seed})
+        for key in space:   # every searched key must be one train.py knows
+            section = train.SCHEMA
+            for part in key.split("."):
+                if not isinstance(section, dict) or part not in section:
+                    raise train.ConfigError(f"{args.space}: unknown config key '{key}'")
+                section = section[part]
+    except train.ConfigError as err:
+        raise TuneUsageError(str(err)) from None
+    base["progress_bar"] = False
+    name = args.run_name or "tune_" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    out = args.out.resolve()
+    if (out / name).exists():
+        raise TuneUsageError(f"{out / name} already exists; pick another --run-name")
+    runs_dir = out / name / "runs"
+
+    import_ray()
+    from ray import tune
+    from ray.tune.search.optuna import OptunaSearch
+
+    t0 = time.perf_counter()
+    cluster = connect(args.address, args.workers)
+    warm = warm_every_node()
+    trainable = tune.with_resources(
+        tune.with_parameters(run_trial, base=base, train_script=str(args.train_script.resolve()),
+                             runs_dir=str(runs_dir)), {"cpu": 1})
+    tuner = tune.Tuner(
+        trainable, param_space=tune_space(space),
+        tune_config=tune.TuneConfig(search_alg=OptunaSearch(metric="objective", mode="max",
+                                                            seed=base["seed"]),
+                                    num_samples=args.trials,
+                                    max_concurrent_trials=cluster.workers),
+        run_config=tune.RunConfig(storage_path=str(out), name=name, verbose=1))
+    grid = tuner.fit()
+    trials = []
+    for result in grid:
+        m = result.metrics or {}
+        trials.append({"trial_id": m.get("trial_id") or Path(result.path).name,
+                       "values": {k: result.config[k] for k in space},
+                       "objective": m.get("objective"), "success_rate": m.get("success_rate"),
+                       "median_start_s": m.get("median_start_s"), "run_dir": m.get("run_dir"),
+                       "error": None if result.error is None else
+                       str(result.error).strip().splitlines()[-1]})
+    finished = [t for t in trials if t["objective"] is not None]
+    best = max(finished, key=lambda t: t["objective"]) if finished else None
+    summary = run_record(command=["python", "-m", "lg_env.tune", *sys.argv[1:]],
+                         config=str(args.config), space={k: {kind: v} for k, (kind, v)
+                                                         in space.items()},
+                         trials_requested=args.trials, workers=cluster.workers,
+                         nodes=cluster.nodes, numba_warm=warm,
+                         wall_s=round(time.perf_counter() - t0, 1), trials=trials, best=best)
+    (out / name / "trials.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        summary = search(parse_args(argv))
+    except (TuneUsageError, RayUnavailable) as err:
+        print(f"lg_env.tune: error: {err}", file=sys.stderr)
+        return 2
+    best = summary["best"]
+    failed = sum(t["error"] is not None for t in summary["trials"])
+    print(f"lg_env.tune: {len(summary['trials'])} trials ({failed} failed); best: "
+          + ("none" if best is None else f"objective {best['objective']:.3f} with {best['values']}"
+             f" -> {best['run_dir']}"))
+    return 0 if best is not None else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,224 @@
+"""Sweeps on Ray, in the embedded local mode: train.py --seeds (a run in a sweep is the same run
+alone), failures kept per run, the sweep folder guarded, evaluate.py --workers (the same rows as
+serial), the compiled core warmed per node, and a two-trial Ray Tune + Optuna search. One
+ray.init for the module, 2 CPUs, tiny budgets."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ray = pytest.importorskip("ray")
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("optuna")
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import evaluate  # noqa: E402
+import train  # noqa: E402
+from agents.policy_file import read_state_dict  # noqa: E402
+from lg_env import compiled_cache, distributed, tune as lg_tune  # noqa: E402
+
+TINY = {
+    "env_id": "FreePistonStart-v0",
+    "env_kwargs": {"shaping": 1.0, "time_limit_s": 0.3},
+    "n_envs": 4, "total_steps": 1024, "seed": 0, "progress_bar": False,
+    "checkpoint_every_steps": 1024,
+    "ppo": {"n_steps": 128, "batch_size": 256, "n_epochs": 2},
+    "eval": {"every_steps": 512, "n_episodes": 4, "seed_start": 500},
+}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def tiny_config(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("cfg") / "tiny.yaml"
+    path.write_text(yaml.safe_dump(TINY))
+    return path
+
+
+@pytest.fixture(scope="module")
+def sweep(tiny_config, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sweep")
+    assert train.main(["--config", str(tiny_config), "--seeds", "3", "4", "--workers", "2",
+                       "--out", str(out), "--run-name", "s"]) == 0
+    return out / "s"
+
+
+def comparable(record: dict) -> dict:
+    """A run record without what depends on the clock, the machine or the run's name."""
+    history = [{k: v for k, v in h.items() if k != "wall_s"} for h in record["eval_history"]]
+    return {"config": record["config"], "timesteps": record["timesteps"],
+            "final_validation_episodes": record["final_validation_episodes"],
+            "eval_history": history, "best_validation": record["best_validation"]}
+
+
+def test_a_run_in_a_sweep_is_the_same_run_alone(sweep: Path, tiny_config, tmp_path) -> None:
+    assert train.main(["--config", str(tiny_config), "--seed", "3", "--no-progress-bar",
+                       "--out", str(tmp_path), "--run-name", "seed3"]) == 0
+    alone, swept = tmp_path / "seed3", sweep / "seed3"
+    for name in ("final_model.zip", "best_model.zip"):
+        a, b = read_state_dict(alone / name), read_state_dict(swept / name)
+        assert a.keys() == b.keys()
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{name} {key}")
+    record_alone = json.loads((alone / "record.json").read_text())
+    record_swept = json.loads((swept / "record.json").read_text())
+    assert comparable(record_alone) == comparable(record_swept)
+    assert (alone / "config.yaml").read_text() == (swept / "config.yaml").read_text()
+
+
+def test_summary_has_every_run_aggregates_and_plot(sweep: Path) -> None:
+    summary = json.loads((sweep / "summary.json").read_text())
+    assert [r["seed"] for r in summary["runs"]] == [3, 4]
+    for run in summary["runs"]:
+        record = json.loads((Path(run["run_dir"]) / "record.json").read_text())
+        assert run["status"] == "ok" and run["error"] is None
+        assert run["final_validation"] == record["final_validation"]
+        assert [h["step"] for h in run["eval_history"]] == [512, 1024]
+    agg = summary["aggregates"]
+    rates = [r["final_validation"]["success_rate"] for r in summary["runs"]]
+    assert agg["runs_finished"] == 2 and agg["runs_failed"] == 0
+    assert agg["final_success_rate"]["values"] == rates
+    low, high = agg["final_success_rate"]["ci95"]
+    assert low <= agg["final_success_rate"]["iqm"] <= high
+    assert summary["sweep"]["workers"] == 2 and summary["sweep"]["versions"]["numba"]
+    assert "| 3 | ok |" in (sweep / "summary.md").read_text()
+    assert (sweep / "learning_curves.png").stat().st_size > 1000
+
+
+def test_existing_sweep_is_refused_and_resume_keeps_finished_runs(sweep: Path, tiny_config,
+                                                                  capsys) -> None:
+    argv = ["--config", str(tiny_config), "--seeds", "3", "4", "--out", str(sweep.parent),
+            "--run-name", sweep.name]
+    before = (sweep / "seed3" / "record.json").read_text()
+    assert train.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--resume" in err and "--overwrite" in err
+    assert train.main(argv + ["--resume"]) == 0      # nothing to rerun: both are kept
+    summary = json.loads((sweep / "summary.json").read_text())
+    assert [r["status"] for r in summary["runs"]] == ["kept", "kept"]
+    assert (sweep / "seed3" / "record.json").read_text() == before
+    changed = ["--total-steps", "512"]
+    assert train.main(argv + ["--resume"] + changed) == 2
+    assert "another config" in capsys.readouterr().err
+
+
+FLAKY_TRAIN = """
+import os, sys
+sys.path.insert(0, {root!r})
+from train import load_config, ConfigError, sweep_run as real_run
+
+def sweep_run(cfg, run_dir, name):
+    if cfg["seed"] == 5:
+        os._exit(1)                                   # the worker dies
+    if cfg["seed"] == 6:
+        cfg = dict(cfg, env_kwargs={{"shaping": -1.0}})   # a config the env refuses
+    return real_run(cfg, run_dir, name)
+"""
+
+
+def test_a_failed_run_is_reported_and_the_others_kept(tiny_config, tmp_path) -> None:
+    script = tmp_path / "flaky_train.py"
+    script.write_text(FLAKY_TRAIN.format(root=str(ROOT)))
+    args = train.parse_args(["--config", str(tiny_config), "--seeds", "3", "5", "6",
+                             "--workers", "2", "--out", str(tmp_path), "--run-name", "f"])
+    from lg_env.sweep import main as sweep_main
+    assert sweep_main(args, script) == 1
+    summary = json.loads((tmp_path / "f" / "summary.json").read_text())
+    by_seed = {r["seed"]: r for r in summary["runs"]}
+    assert by_seed[3]["status"] == "ok" and (tmp_path / "f" / "seed3" / "record.json").is_file()
+    assert by_seed[5]["status"] == "failed" and "worker died" in by_seed[5]["error"]
+    assert by_seed[6]["status"] == "failed" and "ConfigError" in by_seed[6]["error"]
+    assert "shaping" in by_seed[6]["error"]
+    assert summary["aggregates"]["runs_finished"] == 1
+    assert summary["aggregates"]["runs_failed"] == 2
+    assert "worker died" in (tmp_path / "f" / "summary.md").read_text()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--seeds", "1", "1"], "--seeds must be distinct"),
+    (["--seeds", "1", "--workers", "0"], "--workers must be >= 1"),
+    (["--seeds", "1", "--seed", "2"], "--seed and --seeds"),
+    (["--seeds", "1", "--resume", "--overwrite"], "--resume and --overwrite"),
+    (["--workers", "2"], "--workers needs --seeds"),
+])
+def test_bad_sweep_arguments_are_one_line_and_exit_2(argv, message, tmp_path, capsys) -> None:
+    assert train.main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_evaluate_on_workers_gives_the_serial_rows(tmp_path) -> None:
+    """Chunks of one episode spread over both workers (4 cells x 5 episodes): the same rows,
+    per-episode results and traces' first episode as the serial loop."""
+    common = ["--agents", "energy_shaping", "ppo", "--scenarios", "nominal", "randomized",
+              "--episodes", "5", "--no-plots"]
+    assert evaluate.main(common + ["--json", str(tmp_path / "serial.json")]) == 0
+    assert evaluate.main(common + ["--workers", "2", "--json", str(tmp_path / "ray.json")]) == 0
+    serial = json.loads((tmp_path / "serial.json").read_text())
+    parallel = json.loads((tmp_path / "ray.json").read_text())
+    assert serial["results"] == parallel["results"]
+    assert serial["seeds"] == parallel["seeds"]
+
+
+def test_evaluate_rejects_bad_workers_in_one_line(capsys) -> None:
+    assert evaluate.main(["--workers", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "evaluate.py: error: --workers must be >= 1, got 0"
+
+
+def test_compiled_core_is_warm_on_every_node_before_work() -> None:
+    warm = distributed.warm_every_node()
+    assert len(warm) == len([n for n in ray.nodes() if n["Alive"]]) == 1
+    assert warm[0]["had_cache"] is True          # the module's first sweep compiled it
+    assert warm[0]["cache_dir"] == str(compiled_cache.cache_folder())
+
+
+def test_failed_tasks_keep_their_error_and_order(tmp_path) -> None:
+    script = tmp_path / "tasks.py"
+    script.write_text("import os\ndef f(x):\n    if x == 1:\n        raise ValueError('bad x')\n"
+                      "    if x == 2:\n        os._exit(3)\n    return x * 10\n")
+    outcomes = distributed.run_tasks(distributed.call_script,
+                                     [(str(script), "f", x) for x in range(4)], workers=2)
+    assert [o.value for o in outcomes] == [0, None, None, 30]
+    assert outcomes[1].error == "ValueError: bad x"
+    assert outcomes[2].error.startswith("worker died")
+
+
+def test_two_trial_search_with_ray_tune_and_optuna(tiny_config, tmp_path) -> None:
+    space = tmp_path / "space.yaml"
+    space.write_text("ppo.learning_rate: {loguniform: [1.0e-4, 1.0e-3]}\n"
+                     "ppo.n_epochs: {choice: [1, 2]}\n")
+    assert lg_tune.main(["--config", str(tiny_config), "--space", str(space), "--trials", "2",
+                         "--workers", "2", "--out", str(tmp_path), "--run-name", "t"]) == 0
+    result = json.loads((tmp_path / "t" / "trials.json").read_text())
+    assert len(result["trials"]) == 2
+    for trial in result["trials"]:
+        assert trial["error"] is None
+        assert 1e-4 <= trial["values"]["ppo.learning_rate"] <= 1e-3
+        record = json.loads((Path(trial["run_dir"]) / "record.json").read_text())
+        assert record["config"]["ppo"]["n_epochs"] == trial["values"]["ppo.n_epochs"]
+        assert trial["objective"] == pytest.approx(lg_tune.objective(record["final_validation"]))
+    assert result["best"]["objective"] == max(t["objective"] for t in result["trials"])
+
+
+def test_bad_search_space_is_one_line(tmp_path, capsys) -> None:
+    space = tmp_path / "space.yaml"
+    space.write_text("ppo.learnig_rate: {uniform: [0.1, 0.2]}\n")
+    assert lg_tune.main(["--space", str(space), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "unknown config key 'ppo.learnig_rate'" in err
