@@ -75,13 +75,22 @@ def connect(address: str | None = None, workers: int | None = None) -> Cluster:
                    round(time.perf_counter() - t0, 3))
 
 
+def process_age_s() -> float | None:
+    """Seconds since this process started (Linux /proc; None elsewhere)."""
+    try:
+        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+    return round(uptime - ticks / os.sysconf("SC_CLK_TCK"), 3)
+
+
 def _warm() -> dict[str, Any]:
-    """Runs in a worker: import the package and warm its compiled core; times both."""
-    t0 = time.perf_counter()
+    """Runs in a worker: warm the compiled core; what it cost, and the worker's age after it
+    (for a fresh worker: its whole start-up, interpreter, Ray, imports and numba)."""
     from lg_env import compiled_cache
-    imported = time.perf_counter() - t0
-    return {**compiled_cache.warm(), "import_s": round(imported, 3),
-            "node": os.uname().nodename}
+    return {**compiled_cache.warm(), "node": os.uname().nodename,
+            "worker_age_s": process_age_s()}
 
 
 def warm_every_node() -> list[dict[str, Any]]:

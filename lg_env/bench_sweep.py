@@ -1,0 +1,192 @@
+"""Benchmark of the Ray sweeps, each against the same work done serially in the same run:
+
+    python -m lg_env.bench_sweep --json docs/results/bench_sweep.json
+    python -m lg_env.bench_sweep --only startup --json /tmp/b.json     # a part only
+
+sweep     a seed sweep of configs/train/ppo.yaml (--seeds, --total-steps: the full 1M steps is
+          ~10 min a run, so the default is 60k) as ``train.py --seeds ... --workers W`` against
+          the same runs one after another, each its own ``train.py --seed N`` process (as by
+          hand). Runs per hour of each, and their ratio (target >= 1.8 at 4 seeds, 2 workers).
+evaluate  ``evaluate.py --workers W`` against ``--workers 1`` (serial, no Ray) on the default run
+          (every starter, scenario, 100 episodes; --eval-episodes for fewer), wall times and
+          their ratio (target >= 1.7 at 2 workers), and whether the rows are equal.
+startup   what a worker costs before it works: the compiled core compiled cold (an empty numba
+          cache) and loaded warm, in a fresh process; a fresh Ray cluster's start; and in each of
+          W fresh workers the package import and the compiled core's cache load.
+
+Each part runs its commands as subprocesses of this checkout's train.py / evaluate.py, one after
+the other (never both at once). Wall times depend on what else the machine runs: the load average
+is recorded at the start and end of every part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from lg_env.run_record import run_record
+
+ROOT = Path(__file__).resolve().parent.parent
+PARTS = ("startup", "evaluate", "sweep")
+PYTHON = sys.executable
+
+
+def timed(cmd: list[str], env: dict[str, str] | None = None) -> dict[str, Any]:
+    """Run a command from the checkout; wall time, exit code, the load average around it."""
+    load0 = os.getloadavg()
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True,
+                          env={**os.environ, **(env or {})})
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}: {proc.stderr[-1500:]}")
+    return {"command": [Path(c).name if c == PYTHON else c for c in cmd],
+            "wall_s": round(wall, 2), "load_avg_before": load0, "load_avg_after": os.getloadavg()}
+
+
+def bench_sweep(seeds: list[int], total_steps: int, workers: int, out: Path) -> dict[str, Any]:
+    common = ["--total-steps", str(total_steps), "--out", str(out)]
+    serial = [timed([PYTHON, "train.py", "--seed", str(s), "--run-name", f"serial_seed{s}",
+                     "--no-progress-bar", *common]) for s in seeds]
+    swept = timed([PYTHON, "train.py", "--seeds", *map(str, seeds), "--workers", str(workers),
+                   "--run-name", "sweep", *common])
+    serial_wall = sum(r["wall_s"] for r in serial)
+    summary = json.loads((out / "sweep" / "summary.json").read_text())
+    same = all(json.loads((out / f"serial_seed{s}" / "record.json").read_text())
+               ["final_validation_episodes"] ==
+               json.loads((out / "sweep" / f"seed{s}" / "record.json").read_text())
+               ["final_validation_episodes"] for s in seeds)
+    return {"config": "configs/train/ppo.yaml", "seeds": seeds, "total_steps": total_steps,
+            "workers": workers, "serial_runs": serial, "sweep": swept,
+            "serial_wall_s": round(serial_wall, 2),
+            "runs_per_hour_serial": round(3600 * len(seeds) / serial_wall, 1),
+            "runs_per_hour_sweep": round(3600 * len(seeds) / swept["wall_s"], 1),
+            "speedup": round(serial_wall / swept["wall_s"], 3), "target": 1.8,
+            "same_validation_episodes_as_serial": same,
+            "sweep_numba_warm": summary["sweep"]["numba_warm"],
+            "sweep_run_learn_s": [r["wall_s"]["learn"] for r in summary["runs"]]}
+
+
+def bench_evaluate(workers: int, episodes: int | None, out: Path) -> dict[str, Any]:
+    extra = [] if episodes is None else ["--episodes", str(episodes)]
+    runs = {}
+    for w in (1, workers):
+        runs[w] = timed([PYTHON, "evaluate.py", "--workers", str(w), *extra, "--json",
+                         str(out / f"eval_w{w}.json"), "--plots", str(out / f"plots_w{w}")])
+    rows = [json.loads((out / f"eval_w{w}.json").read_text())["results"] for w in (1, workers)]
+    return {"episodes": episodes or 100, "workers": workers, "serial": runs[1],
+            "parallel": runs[workers], "speedup": round(runs[1]["wall_s"] /
+                                                        runs[workers]["wall_s"], 3),
+            "target": 1.7, "rows_equal": rows[0] == rows[1]}
+
+
+WARM = ("import json, time; t = time.perf_counter(); from lg_env import compiled_cache; "
+        "i = time.perf_counter() - t; print(json.dumps({**compiled_cache.warm(), 'import_s': i}))")
+WORKERS = """
+import json, sys, time
+t0 = time.perf_counter()
+import ray
+ray.init(num_cpus={workers}, include_dashboard=False, log_to_driver=False)
+t_init = time.perf_counter() - t0
+from lg_env import distributed
+task = ray.remote(num_cpus=1)(distributed._warm)
+t1 = time.perf_counter()
+first = ray.get([task.remote() for _ in range({workers})])
+t_first = time.perf_counter() - t1
+t2 = time.perf_counter()
+again = ray.get([task.remote() for _ in range({workers})])
+print(json.dumps({{"ray_init_s": t_init, "fresh_workers_wall_s": t_first, "fresh": first,
+                  "reused_workers_wall_s": time.perf_counter() - t2, "reused": again}}))
+"""
+
+
+def python_json(code: str, cache: Path | None = None) -> dict[str, Any]:
+    env = {**os.environ, **({} if cache is None else {"NUMBA_CACHE_DIR": str(cache)})}
+    return json.loads(subprocess.run([PYTHON, "-c", code], cwd=ROOT, capture_output=True,
+                                     text=True, check=True, env=env).stdout)
+
+
+def bench_startup(workers: int) -> dict[str, Any]:
+    """Cold compile and warm load in a fresh process; then W fresh Ray workers with the cache
+    warmed first (as the sweeps do), and W fresh workers on a cold cache without warming (each
+    compiles for itself: what warming saves)."""
+    cache = Path(tempfile.mkdtemp(prefix="numba-cold-"))
+    try:
+        cold = python_json(WARM, cache)
+        warm = python_json(WARM, cache)
+        shutil.rmtree(cache)
+        cache.mkdir()
+        unwarmed = python_json(WORKERS.format(workers=workers), cache)
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
+    python_json(WARM)                    # the package's own cache, as warm_every_node leaves it
+    warmed = python_json(WORKERS.format(workers=workers))
+    return {"compile_cold_s": cold["seconds"], "cache_load_warm_s": warm["seconds"],
+            "import_lg_env_s": round(warm["import_s"], 3), "workers": workers,
+            "fresh_workers_warmed_cache": warmed,
+            "fresh_workers_cold_cache_unwarmed": unwarmed,
+            "worker_startup_s": [w["worker_age_s"] for w in warmed["fresh"]]}
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m lg_env.bench_sweep",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, help="write the results to this JSON file")
+    ap.add_argument("--only", action="append", choices=PARTS, help="run this part (repeatable)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
+    ap.add_argument("--total-steps", type=int, default=60_000,
+                    help="training steps per run of the sweep part (default 60000; the config's "
+                    "1M is ~10 min a run)")
+    ap.add_argument("--eval-episodes", type=int, help="episodes per cell (default: evaluate.py's)")
+    ap.add_argument("--out", type=Path, help="scratch folder (default: a temporary one)")
+    args = ap.parse_args(argv)
+    if args.workers < 2:
+        ap.error(f"--workers must be >= 2 (the peer is serial), got {args.workers}")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    parts = args.only or list(PARTS)
+    scratch = args.out or Path(tempfile.mkdtemp(prefix="bench_sweep-"))
+    results: dict[str, Any] = {}
+    for part in PARTS:
+        if part not in parts:
+            continue
+        t0 = time.perf_counter()
+        where = scratch / part
+        if where.exists():
+            shutil.rmtree(where)
+        where.mkdir(parents=True)
+        if part == "startup":
+            results[part] = bench_startup(args.workers)
+        elif part == "evaluate":
+            results[part] = bench_evaluate(args.workers, args.eval_episodes, where)
+        else:
+            results[part] = bench_sweep(args.seeds, args.total_steps, args.workers, where)
+        print(f"{part}: {json.dumps({k: v for k, v in results[part].items() if not isinstance(v, (list, dict))})}"
+              f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+    record = run_record(command=["python", "-m", "lg_env.bench_sweep",
+                                 *(sys.argv[1:] if argv is None else argv)],
+                        seeds=args.seeds, total_steps=args.total_steps, workers=args.workers,
+                        results=results)
+    record["machine"]["load_average_end"] = os.getloadavg()
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(record, indent=1))
+    if args.out is None:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
