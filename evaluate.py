@@ -104,14 +104,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--plots", type=Path, default=Path("out"), metavar="DIR",
                    help="directory for the PNG plots (default out/)")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
-    p.add_argument("--workers", type=int, default=1, metavar="N",
-                   help="split the agent x scenario x episode work over N Ray workers (default 1: "
-                   "serial, no Ray; the same table either way)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="split the agent x scenario x episode work over N Ray workers (default: "
+                   "serial, no Ray; with --address every CPU of the cluster); the same table")
     p.add_argument("--address", metavar="HOST:PORT",
-                   help="run the workers on this Ray cluster (default: $RAY_ADDRESS, else an "
-                   "embedded local one)")
+                   help="run the workers on this Ray cluster (with --workers alone: "
+                   "$RAY_ADDRESS if set, else an embedded local cluster)")
     args = p.parse_args(argv)
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if not 1 <= args.episodes <= 100_000:
         raise UsageError(f"--episodes must be in [1, 100000], got {args.episodes}")
@@ -397,8 +397,9 @@ def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
     specs = ([(n, n, None) for n in agent_names if n in HAND_DESIGNED]
              + [(n, n, None) for n in agent_names if n in LEARNED]
              + [(m.name, None, str(m.path)) for m in learned[len(learned) - len(args.model):]])
-    jobs = {(sc, name): ((SCENARIOS[sc][0], agent, model, seeds[sc][0] if sc == "nominal" else None),
-                         seeds[sc]) for sc in scenarios for name, agent, model in specs}
+    trace_seed = {sc: seeds[sc][0] if sc == "nominal" else None for sc in scenarios}
+    jobs = {(sc, name): ((SCENARIOS[sc][0], agent, model, trace_seed[sc]), seeds[sc])
+            for sc in scenarios for name, agent, model in specs}
     done = distributed.map_script_chunks(Path(__file__).resolve(), "run_episodes_chunk", jobs,
                                          cluster.workers)
     return {key: [(Episode(**fields), trace) for fields, trace in rows]
@@ -449,7 +450,7 @@ def main(argv: list[str] | None = None) -> int:
     references = References()
     try:
         on_workers = (episodes_on_workers(args, scenarios, seeds, agent_names, learned)
-                      if args.workers > 1 or args.address else None)
+                      if (args.workers or 1) > 1 or args.address else None)
         for sc in scenarios:
             env = gym.make(SCENARIOS[sc][0])
             u = env.unwrapped

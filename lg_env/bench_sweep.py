@@ -173,8 +173,8 @@ def main(argv: list[str] | None = None) -> int:
             results[part] = bench_evaluate(args.workers, args.eval_episodes, where)
         else:
             results[part] = bench_sweep(args.seeds, args.total_steps, args.workers, where)
-        print(f"{part}: {json.dumps({k: v for k, v in results[part].items() if not isinstance(v, (list, dict))})}"
-              f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+        headline = {k: v for k, v in results[part].items() if not isinstance(v, (list, dict))}
+        print(f"{part}: {json.dumps(headline)} ({time.perf_counter() - t0:.0f} s)", flush=True)
     record = run_record(command=["python", "-m", "lg_env.bench_sweep",
                                  *(sys.argv[1:] if argv is None else argv)],
                         seeds=args.seeds, total_steps=args.total_steps, workers=args.workers,

@@ -4,6 +4,10 @@ numba's on-disk cache checks only the timestamp of the file that defines a funct
 caller compiled against an edited callee in another module (the integrator calls the drive,
 the task calls the integrator) would be served stale. Naming the cache folder by a hash of every
 ``lg_env`` source file makes any edit start a fresh cache. A user's own NUMBA_CACHE_DIR wins.
+
+The folder is lg_env/__pycache__/numba-<hash>, or $FREEPISTONSTART_NUMBA_CACHE_ROOT/numba-<hash>
+if that is set: lg_env.distributed sets it to a local temporary folder for the workers of a
+Ray cluster, so that a checkout shared between machines does not share one cache between them.
 """
 
 from __future__ import annotations
@@ -26,10 +30,14 @@ def source_hash() -> str:
     return h.hexdigest()[:16]
 
 
+CACHE_ROOT_VARIABLE = "FREEPISTONSTART_NUMBA_CACHE_ROOT"
+
+
 def configure() -> None:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    folder = PACKAGE / "__pycache__" / f"numba-{source_hash()}"
+    root = Path(os.environ.get(CACHE_ROOT_VARIABLE) or PACKAGE / "__pycache__")
+    folder = root / f"numba-{source_hash()}"
     numba.config.CACHE_DIR = str(folder)
     for old in folder.parent.glob("numba-*"):       # caches of earlier source states
         if old != folder:

@@ -10,11 +10,15 @@ local cluster of ``workers`` CPUs (default: every core) started in this process 
 with it. A process that already called ``ray.init`` (a test module, a notebook) keeps its
 cluster.
 
-numba: the compiled core's cache lives next to the installed package
-(lg_env/__pycache__/numba-<source hash>, lg_env.compiled_cache), so each machine with its own
-install has its own cache. :func:`warm_every_node` runs :func:`lg_env.compiled_cache.warm` once
-on every alive node, one task per node, and waits for all of them before any work is
-submitted: each machine compiles once, and no two workers race to write the same cache.
+numba: the compiled core's cache is a folder per source hash (lg_env.compiled_cache). In the
+embedded local cluster the workers share the driver's (lg_env/__pycache__/numba-<hash>); on a
+cluster every node's workers use a node-local one, $TMPDIR/freepistonstart-numba/numba-<hash>
+(set through the job's runtime_env, FREEPISTONSTART_NUMBA_CACHE_ROOT), so that a checkout on a
+shared filesystem does not share a cache between machines. :func:`warm_every_node` runs
+:func:`lg_env.compiled_cache.warm` once on every alive node, one task per node, and waits for
+all of them before any work is submitted: each machine compiles once, and no two workers race
+to write the same cache (measured by lg_env.bench_sweep: without it, every fresh worker on a
+cold cache compiled for itself).
 """
 
 from __future__ import annotations
@@ -22,11 +26,14 @@ from __future__ import annotations
 import importlib.util
 import os
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable, Sequence
+
+from lg_env.compiled_cache import CACHE_ROOT_VARIABLE
 
 INSTALL_HINT = 'pip install -e ".[sweep]"'
 
@@ -42,6 +49,13 @@ class Cluster:
     nodes: int
     cpus: float
     connect_s: float           # time to start or join the cluster
+
+
+def node_local_cache_root() -> str:
+    """Where a cluster's workers keep the compiled core: a local temporary folder (the same path
+    on every node, each its own disk)."""
+    return os.environ.get(CACHE_ROOT_VARIABLE) or str(Path(tempfile.gettempdir())
+                                                      / "freepistonstart-numba")
 
 
 def import_ray() -> ModuleType:
@@ -61,7 +75,9 @@ def connect(address: str | None = None, workers: int | None = None) -> Cluster:
     if not ray.is_initialized():
         try:
             if address:
-                ray.init(address=address, log_to_driver=True)
+                node_local = {CACHE_ROOT_VARIABLE: node_local_cache_root()}
+                ray.init(address=address, log_to_driver=True,
+                         runtime_env={"env_vars": node_local})
             else:
                 ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
                          log_to_driver=True)
@@ -196,7 +212,8 @@ def map_script_chunks(script: str | Path, function: str, jobs: dict[Any, tuple[t
     if not jobs:
         return {}
     size = chunk_sizes(len(jobs), max(len(items) for _, items in jobs.values()), workers)
-    plan = [(key, first) for key, (_, items) in jobs.items() for first in range(0, len(items), size)]
+    plan = [(key, first) for key, (_, items) in jobs.items()
+            for first in range(0, len(items), size)]
     outcomes = run_tasks(call_script, [(str(script), function, *jobs[key][0],
                                         jobs[key][1][first:first + size]) for key, first in plan],
                          workers)
