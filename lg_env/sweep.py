@@ -26,6 +26,7 @@ import json
 import shutil
 import sys
 import time
+import warnings
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
@@ -170,13 +171,14 @@ def plot_learning_curves(runs: list[dict[str, Any]], path: Path) -> Path | None:
         for row in table:
             ax.plot(steps, row, lw=0.6, color="tab:blue", alpha=0.35)
         if steps and not np.all(np.isnan(table)):
-            import warnings
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)   # steps where no seed started
                 lo, mid, hi = np.nanpercentile(table, [25, 50, 75], axis=0)
             ax.fill_between(steps, lo, hi, color="tab:blue", alpha=0.2,
                             label="interquartile range over seeds")
             ax.plot(steps, mid, color="tab:blue", lw=1.8, label=f"median of {len(curves)} seeds")
+        else:
+            ax.text(0.5, 0.5, "no validation start yet", transform=ax.transAxes, ha="center")
         ax.set_xlabel("environment steps")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
