@@ -356,7 +356,7 @@ def optimal_row(env: gym.Env, scenario: str, seeds: list[int], refs: dict[int, d
 
 
 # --- Ray workers (--workers N > 1; lg_env.distributed) ---------------------------------------
-_WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model) -> (env, starter), per worker
+_WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model, mtime) -> (env, starter)
 
 
 def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_seed: int | None,
@@ -364,8 +364,8 @@ def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_
     """In a Ray worker: what the serial loop of main() gives for these seeds of one agent and
     scenario (the same env and starter reused across episodes), as (episode fields, trace of
     the trace_seed episode or None)."""
-    key = (env_id, agent, model)
-    if key not in _WORKER_CELLS:
+    key = (env_id, agent, model, None if model is None else Path(model).stat().st_mtime_ns)
+    if key not in _WORKER_CELLS:         # (a policy file rewritten in place is loaded again)
         env = gym.make(env_id)
         u = env.unwrapped
         if model is not None or agent in LEARNED:

@@ -91,7 +91,8 @@ def bench_evaluate(workers: int, episodes: int | None, out: Path) -> dict[str, A
 WARM = ("import json, time; t = time.perf_counter(); from lg_env import compiled_cache; "
         "i = time.perf_counter() - t; print(json.dumps({**compiled_cache.warm(), 'import_s': i}))")
 WORKERS = """
-import json, sys, time
+import json, os, sys, time
+os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 t0 = time.perf_counter()
 import ray
 ray.init(num_cpus={workers}, include_dashboard=False, log_to_driver=False)

@@ -69,6 +69,7 @@ def import_ray() -> ModuleType:
 
 def connect(address: str | None = None, workers: int | None = None) -> Cluster:
     """Start or join a Ray cluster; ``workers`` defaults to its CPU count."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")   # no reports home unless asked
     ray = import_ray()
     address = address or os.environ.get("RAY_ADDRESS") or None
     t0 = time.perf_counter()
