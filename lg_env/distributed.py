@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import socket
 import sys
 import tempfile
 import time
@@ -67,6 +68,20 @@ def import_ray() -> ModuleType:
     return ray
 
 
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A HOST:PORT (or ray://HOST:PORT) that nothing listens on fails here in seconds, not in
+    Ray's minutes of retries. "auto" and other forms are left to Ray."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as err:
+        raise RayUnavailable(f"no Ray cluster at {address} ({err.strerror or err}); start one "
+                             "with `ray start --head`, or leave out --address for a local "
+                             "one") from None
+
+
 def connect(address: str | None = None, workers: int | None = None) -> Cluster:
     """Start or join a Ray cluster; ``workers`` defaults to its CPU count."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")   # no reports home unless asked
@@ -74,6 +89,8 @@ def connect(address: str | None = None, workers: int | None = None) -> Cluster:
     address = address or os.environ.get("RAY_ADDRESS") or None
     t0 = time.perf_counter()
     if not ray.is_initialized():
+        if address:
+            check_reachable(address)
         try:
             if address:
                 node_local = {CACHE_ROOT_VARIABLE: node_local_cache_root()}

@@ -65,33 +65,45 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise SweepUsageError("--resume and --overwrite exclude each other")
 
 
-def prepare_folder(sweep_dir: Path, resume: bool, overwrite: bool) -> None:
-    """Refuses an existing sweep folder unless asked; --overwrite deletes it."""
-    if sweep_dir.exists() and any(sweep_dir.iterdir()):
-        if overwrite:
-            shutil.rmtree(sweep_dir)
-        elif not resume:
-            raise SweepUsageError(f"{sweep_dir} already exists; pass --resume (keep its finished "
-                                  "runs, rerun the others) or --overwrite (delete it), or pick "
-                                  "another --run-name")
+def check_folder(sweep_dir: Path, resume: bool, overwrite: bool) -> None:
+    """Refuses an existing sweep folder unless --resume or --overwrite is given."""
+    if sweep_dir.exists() and any(sweep_dir.iterdir()) and not (resume or overwrite):
+        raise SweepUsageError(f"{sweep_dir} already exists; pass --resume (keep its finished "
+                              "runs, rerun the others) or --overwrite (delete it), or pick "
+                              "another --run-name")
+
+
+def prepare_folder(sweep_dir: Path, overwrite: bool) -> None:
+    """After check_folder and once Ray is up: --overwrite deletes the old folder."""
+    if overwrite and sweep_dir.exists():
+        shutil.rmtree(sweep_dir)
     sweep_dir.mkdir(parents=True, exist_ok=True)
 
 
-def kept_record(run_dir: Path, cfg: dict[str, Any]) -> dict[str, Any] | None:
-    """A finished run of the same config to keep on --resume; an unfinished one is removed (it
-    starts again); a finished run of another config is an error."""
-    record_file = run_dir / "record.json"
-    if not record_file.is_file():
-        if run_dir.exists():
-            shutil.rmtree(run_dir)
-        return None
-    record = json.loads(record_file.read_text())
+def check_kept_configs(sweep_dir: Path, configs: dict[int, dict[str, Any]]) -> None:
+    """--resume: a finished run trained with another config than this sweep's is an error."""
     ignore = {"progress_bar"}
-    if {k: v for k, v in record["config"].items() if k not in ignore} != \
-            {k: v for k, v in cfg.items() if k not in ignore}:
-        raise SweepUsageError(f"{run_dir} was trained with another config; --resume needs the "
-                              "same --config and overrides (or pass --overwrite)")
-    return record
+    for seed, cfg in configs.items():
+        record_file = sweep_dir / seed_dir_name(seed) / "record.json"
+        if not record_file.is_file():
+            continue
+        kept_cfg = json.loads(record_file.read_text())["config"]
+        if ({k: v for k, v in kept_cfg.items() if k not in ignore}
+                != {k: v for k, v in cfg.items() if k not in ignore}):
+            raise SweepUsageError(f"{record_file.parent} was trained with another config; "
+                                  "--resume needs the same --config and overrides (or pass "
+                                  "--overwrite)")
+
+
+def kept_record(run_dir: Path) -> dict[str, Any] | None:
+    """The record of a finished run to keep; an unfinished run's folder is removed (the run
+    starts again from scratch)."""
+    record_file = run_dir / "record.json"
+    if record_file.is_file():
+        return json.loads(record_file.read_text())
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    return None
 
 
 def run_entry(seed: int, run_dir: Path, status: str, record: dict[str, Any] | None,
@@ -210,12 +222,14 @@ def run_sweep(args: argparse.Namespace, train_script: Path,
         cfg["progress_bar"] = False          # several runs share the terminal
     name = args.run_name or ("ppo_sweep_" + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S"))
     sweep_dir = args.out / name
-    prepare_folder(sweep_dir, args.resume, args.overwrite)
-    kept = {seed: kept_record(sweep_dir / seed_dir_name(seed), cfg)
-            for seed, cfg in configs.items()}
+    check_folder(sweep_dir, args.resume, args.overwrite)
+    if args.resume:
+        check_kept_configs(sweep_dir, configs)
 
     t0 = time.perf_counter()
     cluster: Cluster = connect(args.address, args.workers)
+    prepare_folder(sweep_dir, args.overwrite)
+    kept = {seed: kept_record(sweep_dir / seed_dir_name(seed)) for seed in configs}
     warm = warm_every_node()
     warm_s = ", ".join(f"{w['seconds']:.1f} s" for w in warm)
     say(f"{PROG}: sweep {name}: {len(args.seeds)} seeds, {cluster.workers} at a time on "

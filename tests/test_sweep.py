@@ -224,3 +224,12 @@ def test_bad_search_space_is_one_line(tmp_path, capsys) -> None:
     assert lg_tune.main(["--space", str(space), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "unknown config key 'ppo.learnig_rate'" in err
+
+
+def test_an_address_nothing_listens_on_fails_fast_in_one_line() -> None:
+    import socket
+    with socket.socket() as s:           # a port that was free a moment ago
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(distributed.RayUnavailable, match=f"no Ray cluster at 127.0.0.1:{port}"):
+        distributed.check_reachable(f"127.0.0.1:{port}", timeout_s=2.0)
