@@ -103,7 +103,7 @@ def connect(address: str | None = None, workers: int | None = None) -> Cluster:
             where = address or "a local cluster"
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise RayUnavailable(f"cannot start or join Ray at {where}: {first}") from None
-    nodes = [n for n in ray.nodes() if n.get("Alive")]
+    nodes = worker_nodes(ray)
     cpus = float(ray.cluster_resources().get("CPU", 0))
     return Cluster(address, workers or max(int(cpus), 1), len(nodes), cpus,
                    round(time.perf_counter() - t0, 3))
@@ -128,14 +128,22 @@ def _warm() -> dict[str, Any]:
 
 
 def warm_every_node() -> list[dict[str, Any]]:
-    """One warming task pinned to each alive node, all finished before this returns."""
+    """One warming task pinned to each node that runs tasks, all finished before this
+    returns."""
     ray = import_ray()
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
     task = ray.remote(num_cpus=1, max_retries=0)(_warm)
     pending = [task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(
-        n["NodeID"], soft=False)).remote() for n in ray.nodes() if n.get("Alive")]
+        n["NodeID"], soft=False)).remote() for n in worker_nodes(ray)]
     return ray.get(pending)
+
+
+def worker_nodes(ray: ModuleType) -> list[dict[str, Any]]:
+    """The alive nodes that can run a task of one CPU (a head started with --num-cpus=0 runs
+    none, and a task pinned to it would wait for ever)."""
+    return [n for n in ray.nodes()
+            if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) >= 1]
 
 
 @dataclass

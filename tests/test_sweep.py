@@ -184,10 +184,11 @@ def test_evaluate_rejects_bad_workers_in_one_line(capsys) -> None:
 
 
 def test_compiled_core_is_warm_on_every_node_before_work() -> None:
+    distributed.warm_every_node()                # compiles, unless done before
     warm = distributed.warm_every_node()
-    assert len(warm) == len([n for n in ray.nodes() if n["Alive"]]) == 1
-    assert warm[0]["had_cache"] is True          # the module's first sweep compiled it
-    assert warm[0]["cache_dir"] == str(compiled_cache.cache_folder())
+    assert len(warm) == len(distributed.worker_nodes(ray)) == 1
+    assert warm[0]["had_cache"] is True
+    assert warm[0]["cache_dir"] == str(compiled_cache.cache_folder())   # the driver's own
 
 
 def test_failed_tasks_keep_their_error_and_order(tmp_path) -> None:
