@@ -387,9 +387,9 @@ def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_
 
 
 def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
-                        agent_names: list[str], learned: list) -> dict[tuple[str, str], list]:
-    """(scenario, agent name) -> [(Episode, trace or None)] for every starter, computed on Ray
-    workers in chunks of episodes (lg_env.distributed)."""
+                        agent_names: list[str], learned: list):
+    """Every starter's episodes started on Ray workers in chunks (lg_env.distributed);
+    ``.results((scenario, agent name))`` waits for one cell: [(episode fields, trace or None)]."""
     from lg_env import distributed
 
     cluster = distributed.connect(args.address, args.workers)
@@ -400,10 +400,8 @@ def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
     trace_seed = {sc: seeds[sc][0] if sc == "nominal" else None for sc in scenarios}
     jobs = {(sc, name): ((SCENARIOS[sc][0], agent, model, trace_seed[sc]), seeds[sc])
             for sc in scenarios for name, agent, model in specs}
-    done = distributed.map_script_chunks(Path(__file__).resolve(), "run_episodes_chunk", jobs,
-                                         cluster.workers)
-    return {key: [(Episode(**fields), trace) for fields, trace in rows]
-            for key, rows in done.items()}
+    return distributed.ScriptChunks(Path(__file__).resolve(), "run_episodes_chunk", jobs,
+                                    cluster.workers)
 
 
 # --- main ----------------------------------------------------------------------------------------
@@ -467,14 +465,15 @@ def main(argv: list[str] | None = None) -> int:
                     policies[agent.name] = {"path": str(agent.path), "sha256": hashlib.sha256(
                         agent.path.read_bytes()).hexdigest()}
                 t0 = time.perf_counter()
+                cell = None if on_workers is None else on_workers.results((sc, agent.name))
                 episodes = []
                 for k, seed in enumerate(seeds[sc]):
                     trace = [] if (sc == "nominal" and k == 0) else None
-                    if on_workers is None:
+                    if cell is None:
                         episodes.append(run_episode(env, agent, seed, trace))
                     else:
-                        episode, trace = on_workers[(sc, agent.name)][k]
-                        episodes.append(episode)
+                        fields, trace = cell[k]
+                        episodes.append(Episode(**fields))
                     if trace is not None:
                         traces[agent.name] = np.array(trace)
                 rows.append(summarise(agent.name, sc, episodes, t_opt, seed=args.seed))

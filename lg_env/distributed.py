@@ -28,6 +28,7 @@ import os
 import socket
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -229,23 +230,51 @@ def chunk_sizes(n_jobs: int, items_per_job: int, workers: int, tasks_per_worker:
     return max(1, min(items_per_job, -(-total // max(workers * tasks_per_worker, 1))))
 
 
-def map_script_chunks(script: str | Path, function: str, jobs: dict[Any, tuple[tuple, list]],
-                      workers: int) -> dict[Any, list]:
-    """For each job key -> (arguments, items): ``function(*arguments, chunk)`` from ``script`` over
-    consecutive chunks of the items, as Ray tasks; per key the concatenated results, in item
-    order. Any failed chunk raises RuntimeError naming the job (a table with holes is no
-    table)."""
-    if not jobs:
-        return {}
-    size = chunk_sizes(len(jobs), max(len(items) for _, items in jobs.values()), workers)
-    plan = [(key, first) for key, (_, items) in jobs.items()
-            for first in range(0, len(items), size)]
-    outcomes = run_tasks(call_script, [(str(script), function, *jobs[key][0],
-                                        jobs[key][1][first:first + size]) for key, first in plan],
-                         workers)
-    results: dict[Any, list] = {key: [] for key in jobs}
-    for (key, _), outcome in zip(plan, outcomes):
-        if outcome.error is not None:
-            raise RuntimeError(f"{key}: {outcome.error}")
-        results[key].extend(outcome.value)
-    return results
+class ScriptChunks:
+    """For each job key -> (arguments, items): ``function(*arguments, chunk)`` from ``script``
+    over consecutive chunks of the items, as Ray tasks at most ``workers`` at a time, submitted
+    in job order from a background thread as soon as this is made; :meth:`results` waits for one
+    job's chunks only, so the caller can work through finished jobs while the rest run."""
+
+    def __init__(self, script: str | Path, function: str, jobs: dict[Any, tuple[tuple, list]],
+                 workers: int) -> None:
+        size = chunk_sizes(len(jobs), max((len(i) for _, i in jobs.values()), default=1),
+                           workers)
+        self._plan = [(key, first) for key, (_, items) in jobs.items()
+                      for first in range(0, len(items), size)]
+        self._outcomes: dict[int, TaskOutcome] = {}
+        self._failure: BaseException | None = None
+        self._ready = threading.Condition()
+        args = [(str(script), function, *jobs[key][0], jobs[key][1][first:first + size])
+                for key, first in self._plan]
+        self._thread = threading.Thread(target=self._run, args=(args, workers), daemon=True)
+        self._thread.start()
+
+    def _run(self, args: list[tuple], workers: int) -> None:
+        try:
+            run_tasks(call_script, args, workers, self._store)
+        except BaseException as err:  # noqa: BLE001  (handed to the waiting caller)
+            with self._ready:
+                self._failure = err
+                self._ready.notify_all()
+
+    def _store(self, outcome: TaskOutcome) -> None:
+        with self._ready:
+            self._outcomes[outcome.index] = outcome
+            self._ready.notify_all()
+
+    def results(self, key: Any) -> list:
+        """The job's results in item order; RuntimeError naming the job if a chunk failed (a
+        table with holes is no table)."""
+        indices = [i for i, (k, _) in enumerate(self._plan) if k == key]
+        with self._ready:
+            self._ready.wait_for(lambda: self._failure is not None
+                                 or all(i in self._outcomes for i in indices))
+            if self._failure is not None:
+                raise RuntimeError(f"Ray failed: {self._failure}") from self._failure
+        out: list = []
+        for i in indices:
+            if self._outcomes[i].error is not None:
+                raise RuntimeError(f"{key}: {self._outcomes[i].error}")
+            out.extend(self._outcomes[i].value)
+        return out
