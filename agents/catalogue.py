@@ -81,6 +81,9 @@ ABLATIONS: dict[str, tuple[str, Factory]] = {
                                          _energy_shaping_without(identify=False)),
     "energy_shaping_no_lead": ("energy shaping without the reversal lead for the current lag",
                                _energy_shaping_without(lag_compensation=False)),
+    "energy_shaping_ideal_drive": ("energy shaping planning with an ideal current source (no "
+                                   "force map of the drive at speed)",
+                                   _energy_shaping_without(drive_map=False)),
 }
 HAND_DESIGNED.update(ABLATIONS)
 ENCODER_POLICY = DEFAULT_POLICY.with_name("ppo_encoder_stacked.zip")

@@ -25,6 +25,11 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    turning point (|v| / deceleration) is below lead = dt + tau_i ln 20, the starter already
    commands the current planned for the next stroke, from the predicted turning point at rest.
 
+6. The drive's force at speed: the stroke model plans with the drive's force map (mean force at
+   constant speed per set point, lg_env.force_speed.force_map, computed once per plant data
+   and commutation), so a push at 5 m/s is credited with the half of its force it really gives.
+   ``drive_map=False`` plans with the ideal current source (README, "Ablations").
+
 Uses: the observation only (x, v, i, p1, p2, last turning point); the nominal ``PlantConfig``
 (mass and friction as first guesses, geometry, cogging, force constant, pole pitch, current
 limit, current-loop time constant); the drive's commutation and control period (settings the
@@ -42,6 +47,17 @@ from agents.base import ObservationDecoder, current_action
 from agents.identification import MassFrictionEstimator
 from agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig, load_plant_config
+from lg_env.force_speed import force_map
+
+_FORCE_MAPS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def drive_force_map(config: PlantConfig, commutation: str):
+    """The drive's force map for this plant data and commutation (computed once, ~0.5 s)."""
+    key = (tuple(sorted(config.values.items())), commutation)
+    if key not in _FORCE_MAPS:
+        _FORCE_MAPS[key] = force_map(config, commutation)
+    return _FORCE_MAPS[key]
 
 
 class EnergyShapingStarter:
@@ -52,7 +68,8 @@ class EnergyShapingStarter:
                  aim_fraction: float = 0.5, landing_gain: float = 0.5,
                  push_first: bool = True, brake_reserve: float = 0.7,
                  identify: bool = True, lag_compensation: bool = True,
-                 lead_s: float | None = None, name: str = "energy_shaping") -> None:
+                 lead_s: float | None = None, drive_map: bool = True,
+                 name: str = "energy_shaping") -> None:
         for field, value in (("aim_fraction", aim_fraction), ("landing_gain", landing_gain),
                              ("brake_reserve", brake_reserve)):
             if not 0.0 <= value <= 1.0:
@@ -66,7 +83,8 @@ class EnergyShapingStarter:
             raise ValueError(f"window_mm must be (low, high) with 0 < low < high, got {window_mm}")
         self.name = name
         self.config = config if config is not None else load_plant_config()
-        self.model = StrokeModel(self.config, commutation)
+        self.model = StrokeModel(self.config, commutation,
+                                 drive_force_map(self.config, commutation) if drive_map else None)
         self.decode = ObservationDecoder(self.config)
         si = self.config.si
         self.i_max = si["current_limit"]

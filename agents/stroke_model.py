@@ -21,6 +21,21 @@ during the travel stops doing work there (its remaining energy is lost in blow-d
 turning point is where K reaches zero. K is linear in u, so the current that puts the turning
 point at a chosen x* is u = -K_0(x*) / W(x0, x*), K_0 being K at u = 0.
 
+The drive's force at speed. Above about 3 m/s a six-step drive cannot give the force its
+set point asks for: every commutation's incoming phase current builds up against the back-EMF
+on what is left of the bus (lg_env/force_speed.py, README "The drive at speed"). With a force
+map (``force_map``: mean force at constant speed over the standstill force, per set point and
+speed, as a drive test bench measures it), the motor's work becomes
+
+    W = u sum_s W_s(x0, x) eta(u / I_max, v_s)
+
+over segments s of the travel, v_s the speed at the segment's middle from the balance with
+eta = 1 (a first guess of the speed profile; the map is smooth in v), and the current that
+lands on x* is found by a fixed-point iteration on u. Braking loses little at speed (the
+back-EMF helps the current build up), pushing loses most: 34 A at 5 m/s gives 47 % of its
+standstill force. The turning-point search (used close to a reversal, where the speed is low)
+keeps eta = 1.
+
 What this model leaves out (blow-by during the rest of the stroke, the current loop's lag,
 parameter spread) the starter corrects by feedback: it re-plans every control period.
 """
@@ -28,6 +43,9 @@ parameter spread) the starter corrects by feedback: it re-plans every control pe
 from __future__ import annotations
 
 import math
+from typing import Callable
+
+import numpy as np
 
 from lg_env.config import PlantConfig
 
@@ -40,11 +58,15 @@ _COMMUTATION = {"six_step": (1.0, _SECTOR / 2.0), "square_wave": (1.5 / math.sqr
 class StrokeModel:
     """Energy balance of the translator between two turning points (SI units throughout)."""
 
-    def __init__(self, config: PlantConfig, commutation: str = "six_step") -> None:
+    def __init__(self, config: PlantConfig, commutation: str = "six_step",
+                 force_map: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         if commutation not in _COMMUTATION:
             raise ValueError(f"commutation must be one of {sorted(_COMMUTATION)}, "
                              f"got {commutation!r}")
         si = config.si
+        self.i_max = si["current_limit"]
+        self._force_ratio: Callable[[float, float], float] | None = (
+            None if force_map is None else _interpolator(*force_map))
         self.mass = si["translator_mass"]
         self.area = math.pi / 4.0 * si["bore"] ** 2
         self.x_tdc = si["tdc_amplitude"]
@@ -137,11 +159,38 @@ class StrokeModel:
         k -= self._gas_work_stored(m2, x0, x, -1, self.is_closed(x0, -1))
         return k
 
+    def motor_work(self, x0: float, v0: float, m1: float, m2: float, x: float,
+                   current_a: float) -> float:
+        """Work of a constant current along the motion over x0 -> x, with the force map, J."""
+        ideal = current_a * self.motor_work_per_ampere(x0, x)
+        if self._force_ratio is None or current_a == 0.0:
+            return ideal
+        n = min(12, max(2, math.ceil(abs(x - x0) / 5e-3)))
+        edges = np.linspace(x0, x, n + 1)
+        work = 0.0
+        for a, b in zip(edges[:-1], edges[1:]):
+            k_mid = self.kinetic_energy_left(x0, v0, m1, m2, 0.5 * (a + b), current_a)
+            v_mid = math.sqrt(2.0 * max(k_mid, 0.0) / self.mass)
+            work += (current_a * self.motor_work_per_ampere(a, b)
+                     * self._force_ratio(current_a / self.i_max, v_mid))
+        return work
+
     def current_to_turn_at(self, x0: float, v0: float, m1: float, m2: float,
                            x_target: float) -> float:
         """Constant current along the motion that makes K(x_target) = 0, A (unclipped)."""
         k0 = self.kinetic_energy_left(x0, v0, m1, m2, x_target, 0.0)
-        return -k0 / max(self.motor_work_per_ampere(x0, x_target), 1e-9)
+        per_ampere = max(self.motor_work_per_ampere(x0, x_target), 1e-9)
+        u = -k0 / per_ampere
+        if self._force_ratio is not None:
+            # K(x*) = k0 + W(u) = 0 with W(u) = u w(u): iterate u = -k0 / w(u). The map is
+            # evaluated at the clipped current (the drive never gives more than the limit).
+            for _ in range(3):
+                uc = min(max(u, -self.i_max), self.i_max)
+                if uc == 0.0:
+                    break
+                w = self.motor_work(x0, v0, m1, m2, x_target, uc) / uc
+                u = -k0 / max(w, 1e-3 * per_ampere)
+        return u
 
     def turning_point(self, x0: float, v0: float, m1: float, m2: float, direction: int,
                       current_a: float = 0.0, resolution_m: float = 1e-5) -> float:
@@ -176,3 +225,20 @@ class StrokeModel:
         f = self.force_without_friction(x, m1, m2, current_a)
         f -= math.copysign(self.friction, v) if v != 0.0 else 0.0
         return f / self.mass
+
+
+def _interpolator(fractions: np.ndarray, speeds: np.ndarray, ratio: np.ndarray
+                  ) -> Callable[[float, float], float]:
+    """eta(set point / limit, speed): bilinear in the speed and the signed set point, clamped to
+    the map's edges (set points smaller than the map's smallest take its smallest row)."""
+    fractions, speeds, ratio = (np.asarray(a, dtype=float) for a in (fractions, speeds, ratio))
+
+    def eta(fraction: float, speed: float) -> float:
+        f = min(max(fraction, fractions[0]), fractions[-1])
+        if f < 0.0:
+            f = min(f, fractions[fractions < 0.0].max())
+        else:
+            f = max(f, fractions[fractions > 0.0].min())
+        column = [float(np.interp(abs(speed), speeds, row)) for row in ratio]
+        return float(np.interp(f, fractions, column))
+    return eta

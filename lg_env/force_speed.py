@@ -49,28 +49,34 @@ def _run_at_speed(S, P, command, n_run_in, n_measure):
     return forces, peak
 
 
-def drive_params(config: PlantConfig, commutation: str, feed_forward: bool) -> np.ndarray:
+def drive_params(config: PlantConfig, commutation: str, feed_forward: bool,
+                 sample_s: float = SAMPLE_S) -> np.ndarray:
     """Packed parameters for a constant-speed run (fine substep, prescribed motion)."""
-    P = pack(config.replace(substep=SAMPLE_S * 1e6), "current", commutation, feed_forward)
+    P = pack(config.replace(substep=sample_s * 1e6), "current", commutation, feed_forward)
     P[L.P_PRESCRIBED] = 1.0
     return P
 
 
 def force_at_speed(config: PlantConfig, speed_m_s: float, commutation: str = "six_step",
-                   feed_forward: bool = True) -> dict[str, float]:
-    """Mean force (N), ripple (N) and peak phase current (A) at a constant speed > 0."""
+                   feed_forward: bool = True, current_a: float | None = None,
+                   sample_s: float = SAMPLE_S) -> dict[str, float]:
+    """Mean force (N), ripple (N) and peak phase current (A) at a constant speed > 0.
+
+    ``current_a``: the set point along the motion (negative: braking), default the limit.
+    """
     if not speed_m_s > 0.0:
         raise ValueError(f"speed_m_s must be > 0, got {speed_m_s}")
-    P = drive_params(config, commutation, feed_forward)
+    P = drive_params(config, commutation, feed_forward, sample_s)
+    command = float(P[L.P_IMAX]) if current_a is None else float(current_a)
     S = np.zeros(L.N_STATE)
     reset_state(S, P, 0.0)
     S[L.S_V], S[L.S_STUCK], S[L.S_DIR] = speed_m_s, 0.0, 1.0
     period = 2.0 * P[L.P_POLE] / speed_m_s                  # one electrical period, s
-    n_period = max(int(round(period / SAMPLE_S)), 60)
-    n_run_in = max(2 * n_period, int(10 * P[L.P_TAU_I] / SAMPLE_S))
-    _run_at_speed(S, P, float(P[L.P_IMAX]), n_run_in, 0)
+    n_period = max(int(round(period / sample_s)), 60)
+    n_run_in = max(2 * n_period, int(10 * P[L.P_TAU_I] / sample_s))
+    _run_at_speed(S, P, command, n_run_in, 0)
     x0, w0 = S[L.S_X], S[L.S_WMOT]
-    forces, peak = _run_at_speed(S, P, float(P[L.P_IMAX]), 0, n_period)
+    forces, peak = _run_at_speed(S, P, command, 0, n_period)
     mean = (S[L.S_WMOT] - w0) / (S[L.S_X] - x0)
     return {"mean_force_n": float(mean), "ripple_n": float(forces.max() - forces.min()),
             "min_force_n": float(forces.min()), "max_force_n": float(forces.max()),
@@ -85,6 +91,36 @@ def averaged_force(config: PlantConfig, speed_m_s: float, commutation: str = "si
     r_eq = pattern_norm(int(P[L.P_COMM])) * P[L.P_R]
     i = np.minimum(P[L.P_IMAX], (P[L.P_VBUS] - k * speed_m_s) / r_eq)
     return float(np.mean(k * i))
+
+
+# The force map the energy-shaping starter plans with (agents/stroke_model.py): set points as
+# fractions of the limit along the motion (negative: braking), and speeds; 10-us samples are
+# within 0.5 % of the 2-us curve (tests/test_drive.py) at a fifth of the cost.
+MAP_FRACTIONS = (-1.0, -0.5, -0.25, 0.25, 0.5, 1.0)
+MAP_SPEEDS_M_S = tuple(np.round(np.arange(0.5, 7.0001, 0.5), 2))
+MAP_SAMPLE_S = 1e-5
+
+
+def force_map(config: PlantConfig, commutation: str = "six_step", feed_forward: bool = True
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(fractions, speeds m/s, ratio[fraction, speed]): mean force at constant speed over the
+    same set point's force at standstill (the sector-averaged force constant times the current).
+
+    What a drive test bench gives the engineer; ratio 1 would be the ideal current source.
+    Speed 0 is included with ratio 1.
+    """
+    P = pack(config, "current", commutation, feed_forward)
+    x = np.linspace(0.0, 2.0 * P[L.P_POLE], 6001)[:-1]
+    k_mean = float(np.mean([force_constant(xi, P) for xi in x]))
+    i_max = float(P[L.P_IMAX])
+    speeds = np.array((0.0,) + MAP_SPEEDS_M_S)
+    ratio = np.ones((len(MAP_FRACTIONS), len(speeds)))
+    for a, frac in enumerate(MAP_FRACTIONS):
+        for b, speed in enumerate(MAP_SPEEDS_M_S, start=1):
+            f = force_at_speed(config, float(speed), commutation, feed_forward, frac * i_max,
+                               MAP_SAMPLE_S)["mean_force_n"]
+            ratio[a, b] = f / (frac * i_max * k_mean)
+    return np.array(MAP_FRACTIONS), speeds, ratio
 
 
 def curve(config: PlantConfig, feed_forward: bool = True,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -276,6 +278,35 @@ def test_stroke_model_force_constant_and_motor_work_match_the_drive(commutation,
         grid = np.linspace(a, b, 20001)
         numeric = abs(np.trapezoid([model.force_constant(x) for x in grid], grid))
         assert model.motor_work_per_ampere(a, b) == pytest.approx(numeric, rel=1e-6)
+
+
+def test_force_map_is_the_drive_force_at_speed_and_the_model_plans_with_it(nominal):
+    """The stroke model's force map is the drive's mean force at constant speed (pushing at
+    34 A and 5 m/s: under half the standstill force, braking: almost all of it); with it the
+    model credits a fast push with less work than the ideal current source, a slow one with the
+    same, and its planned current lands on the aim by its own balance (K(x*) = 0)."""
+    from lg_env.force_speed import force_at_speed, force_map
+    fractions, speeds, ratio = force_map(nominal)
+    ideal = StrokeModel(nominal)
+    mapped = StrokeModel(nominal, force_map=(fractions, speeds, ratio))
+    k_mean = nominal.si["force_constant"] * 3.0 / math.pi        # mean of cos over +-30 deg
+    for frac, speed in ((1.0, 5.0), (-1.0, 5.0), (0.5, 4.0)):
+        f = force_at_speed(nominal, speed, current_a=frac * 34.0)["mean_force_n"]
+        eta = mapped._force_ratio(frac, speed)
+        assert eta == pytest.approx(f / (frac * 34.0 * k_mean), rel=2e-3)
+    assert mapped._force_ratio(1.0, 5.0) < 0.5 < 0.9 < mapped._force_ratio(-1.0, 5.0)
+    m = ideal.rho_a * ideal.volume(ideal.x_port, +1)              # ambient gas at the port
+    fast = (-0.02, 5.0, m, m, 0.03)                              # x0, v0, m1, m2, x
+    slow = (-0.02, 0.3, m, m, -0.015)
+    assert mapped.motor_work(*fast, 34.0) < 0.8 * ideal.motor_work(*fast, 34.0)
+    assert mapped.motor_work(*slow, 34.0) == pytest.approx(ideal.motor_work(*slow, 34.0),
+                                                           rel=1e-2)
+    x0, v0, m1, m2 = -0.02, 3.0, m, m
+    u = mapped.current_to_turn_at(x0, v0, m1, m2, 0.03475)
+    assert 0.0 < u < 34.0 and u > ideal.current_to_turn_at(x0, v0, m1, m2, 0.03475)
+    k_left = (mapped.kinetic_energy_left(x0, v0, m1, m2, 0.03475, 0.0)
+              + mapped.motor_work(x0, v0, m1, m2, 0.03475, u))
+    assert abs(k_left) < 0.02 * 0.5 * mapped.mass * v0 ** 2
 
 
 def test_identification_finds_mass_and_friction_of_an_off_nominal_plant(nominal):
