@@ -180,6 +180,49 @@ def test_over_compression_by_continuous_full_current():
     assert info["cost"] >= 1.0
 
 
+def _just_before_a_turning_point(env, v0_m_s=5.0, lead_substeps=5):
+    """Reset to mid-stroke at v0 (0 A), then coast to lead_substeps substeps before the first
+    turning point (found on a copy of the state)."""
+    from lg_env.plant import layout as L
+    from lg_env.plant.integrator import advance
+    u = env.unwrapped
+    env.reset(seed=0, options={"x0_mm": 0.0})
+    u.S[L.S_V], u.S[L.S_STUCK] = v0_m_s, 0.0
+    probe, n = u.S.copy(), 0
+    while probe[L.S_TP_COUNT] == 0:
+        advance(probe, u.P, 0.0, 1)
+        n += 1
+    for _ in range(n - lead_substeps):
+        advance(u.S, u.P, 0.0, 1)
+
+
+def test_an_over_compression_followed_by_a_turning_point_in_the_window_in_one_period():
+    """A 20-ms control period can hold two turning points. The first one past the window ends
+    the episode as an over-compression even when the second, later in the same period, lands
+    in the window (classifying only the last two turning points of the period missed it)."""
+    from lg_env.plant import layout as L
+    from lg_env.plant.integrator import advance
+    # The plant's own turning points in one 20-ms period pushed at -34 A from 1 ms before the
+    # first one: it turns past +37 mm, then the push brings it round to about -36.4 mm.
+    probe = gym.make("FreePistonStart-v0", control_period_ms=20.0)
+    _just_before_a_turning_point(probe)
+    S, P = probe.unwrapped.S, probe.unwrapped.P
+    tps = []
+    for _ in range(100):
+        count = S[L.S_TP_COUNT]
+        advance(S, P, -34.0, 1)
+        if S[L.S_TP_COUNT] > count:
+            tps.append(abs(S[L.S_TP_LAST]) * 1e3)
+    first, second = tps
+    window = (second - 0.2, 0.5 * (first + second))     # second inside, first past the top
+    env = gym.make("FreePistonStart-v0", control_period_ms=20.0, tdc_window_mm=window)
+    _just_before_a_turning_point(env)
+    _, _, terminated, _, info = env.step(np.array([-1.0], np.float32))
+    assert info["turning_points"] == 2
+    assert abs(info["last_turning_point_mm"]) == pytest.approx(second, abs=1e-9)
+    assert terminated and info["failure"] == "over_compression"
+
+
 def test_head_strike_when_the_head_is_close():
     env = gym.make("FreePistonStart-v0", plant={"head_gap": 1.5})   # head at 36.0 mm
     info = bang_bang(env)[-1]

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.plant import layout as L
-from lg_env.plant.integrator import advance, mechanical_energy
+from lg_env.plant.integrator import begin_period, end_period, mechanical_energy, substep
 
 # --- task settings array ------------------------------------------------------------------------
 (T_WIN_LO, T_WIN_HI, T_TIME_LIMIT, T_TIME_PENALTY, T_SUCCESS_BONUS, T_FAILURE_PENALTY, T_SHAPING,
@@ -86,24 +86,59 @@ def observe(S, P, T, obs) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def classify(S, T, tp_count_before: float) -> int:
-    """Outcome after a step, from the plant's flags and its turning points."""
+def turning_point_outcome(S, T, tp_count_before: float) -> int:
+    """SUCCESS, OVER_COMPRESSION or RUNNING from the turning points since tp_count_before.
+
+    Called after every substep: a control period of up to 20 ms can hold two turning points,
+    and the first decisive one counts (an over-compression is not undone by the next turning
+    point landing in the window). A substep (at most 1 ms) holds at most one turning point at
+    this plant's half-periods of 1-25 ms; should it hold two, the earlier one is checked too.
+    """
+    new = S[L.S_TP_COUNT] - tp_count_before
+    if new <= 0.0:
+        return RUNNING
+    last, prev = S[L.S_TP_LAST], S[L.S_TP_PREV]
+    if abs(last) > T[T_WIN_HI] or (new >= 2.0 and abs(prev) > T[T_WIN_HI]):
+        return OVER_COMPRESSION
+    if (T[T_WIN_LO] <= abs(last) and T[T_WIN_LO] <= abs(prev) <= T[T_WIN_HI]
+            and last * prev < 0.0):
+        return SUCCESS
+    return RUNNING
+
+
+@njit(cache=True, error_model="numpy")
+def classify(S, T, turning_outcome: int) -> int:
+    """Outcome after a step: the plant's flags, the period's turning-point outcome, the clock."""
     if S[L.S_HEAD] > 0.5:
         return HEAD_STRIKE
     if S[L.S_TRIPPED] > 0.5:
         return OVERCURRENT_TRIP
-    if S[L.S_TP_COUNT] > tp_count_before:
-        last, prev = S[L.S_TP_LAST], S[L.S_TP_PREV]
-        if abs(last) > T[T_WIN_HI]:
-            return OVER_COMPRESSION
-        # Several turning points in one step are impossible at the 1-25 ms half-periods of this
-        # plant for control periods up to a few ms; the last two are the ones that count.
-        if (T[T_WIN_LO] <= abs(last) and T[T_WIN_LO] <= abs(prev) <= T[T_WIN_HI]
-                and last * prev < 0.0):
-            return SUCCESS
+    if turning_outcome != RUNNING:
+        return turning_outcome
     if S[L.S_T] >= T[T_TIME_LIMIT] - 1e-12:
         return TRUNCATED
     return RUNNING
+
+
+@njit(cache=True, error_model="numpy")
+def advance_watching_turning_points(S, P, command: float, n_substeps: int, T) -> int:
+    """integrator.advance, with the turning points classified after every substep.
+
+    Returns the first decisive turning-point outcome of the period (RUNNING if none); the
+    period is always completed, so the step's timing does not depend on where it fell.
+    """
+    begin_period(S, P)
+    h = P[L.P_H]
+    outcome = RUNNING
+    for _ in range(n_substeps):
+        if S[L.S_HEAD] > 0.5:      # a head strike ends the simulation: the state stays there
+            break
+        tp0 = S[L.S_TP_COUNT]
+        substep(S, P, command, h)
+        if outcome == RUNNING:
+            outcome = turning_point_outcome(S, T, tp0)
+    end_period(S, P)
+    return outcome
 
 
 @njit(cache=True, error_model="numpy")
@@ -114,9 +149,8 @@ def task_step(S, P, T, action: float, n_substeps: int, obs):
     """
     phi0 = potential(S, P, T) if T[T_SHAPING] != 0.0 else 0.0
     t0 = S[L.S_T]
-    tp0 = S[L.S_TP_COUNT]
-    advance(S, P, action * T[T_CMD_SCALE], n_substeps)
-    outcome = classify(S, T, tp0)
+    turning = advance_watching_turning_points(S, P, action * T[T_CMD_SCALE], n_substeps, T)
+    outcome = classify(S, T, turning)
     r = -T[T_TIME_PENALTY] * (S[L.S_T] - t0)
     if outcome == SUCCESS:
         r += T[T_SUCCESS_BONUS]

@@ -438,17 +438,29 @@ def substep(S, P, command: float, h: float) -> None:
 @njit(cache=True, error_model="numpy")
 def advance(S, P, command: float, n_substeps: int) -> None:
     """Advance one plant by n_substeps substeps at a constant command; peaks cover this call."""
+    begin_period(S, P)
+    h = P[L.P_H]
+    for _ in range(n_substeps):
+        if S[L.S_HEAD] > 0.5:      # a head strike ends the simulation: the state stays there
+            break
+        substep(S, P, command, h)
+    end_period(S, P)
+
+
+@njit(cache=True, error_model="numpy")
+def begin_period(S, P) -> None:
+    """Start the per-call peaks (current, pressures, RK4 count) of a control period."""
     S[L.S_PEAK_I] = abs(S[L.S_I]) if int(P[L.P_MODE]) == L.DRIVE_FORCE else _max_abs_current(
         S[L.S_IA], S[L.S_IB], S[L.S_IC])
     S[L.S_RK4] = 0.0
     S[L.S_PEAK_P1] = 0.0
     S[L.S_PEAK_P2] = 0.0
     _track_pressure_peaks(S, P)
-    h = P[L.P_H]
-    for _ in range(n_substeps):
-        if S[L.S_HEAD] > 0.5:      # a head strike ends the simulation: the state stays there
-            break
-        substep(S, P, command, h)
+
+
+@njit(cache=True, error_model="numpy")
+def end_period(S, P) -> None:
+    """Close a control period: the pressure peaks and the measured pressures."""
     S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
 
 
