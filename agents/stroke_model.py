@@ -42,6 +42,7 @@ parameter spread) the starter corrects by feedback: it re-plans every control pe
 
 from __future__ import annotations
 
+import bisect
 import math
 from typing import Callable
 
@@ -159,21 +160,29 @@ class StrokeModel:
         k -= self._gas_work_stored(m2, x0, x, -1, self.is_closed(x0, -1))
         return k
 
+    def _segments(self, x0: float, v0: float, m1: float, m2: float, x: float,
+                  current_a: float) -> list[tuple[float, float]]:
+        """(work per ampere J/A, speed at the middle m/s) of segments of the travel x0 -> x,
+        the speeds from the balance at this current with the ideal source."""
+        n = min(8, max(2, math.ceil(abs(x - x0) / 6e-3)))
+        edges = np.linspace(x0, x, n + 1).tolist()
+        out = []
+        for a, b in zip(edges[:-1], edges[1:]):
+            k_mid = self.kinetic_energy_left(x0, v0, m1, m2, 0.5 * (a + b), current_a)
+            out.append((self.motor_work_per_ampere(a, b),
+                        math.sqrt(2.0 * max(k_mid, 0.0) / self.mass)))
+        return out
+
+    def _mapped_work(self, segments: list[tuple[float, float]], current_a: float) -> float:
+        eta, f = self._force_ratio, current_a / self.i_max
+        return current_a * sum(w * eta(f, v) for w, v in segments)
+
     def motor_work(self, x0: float, v0: float, m1: float, m2: float, x: float,
                    current_a: float) -> float:
         """Work of a constant current along the motion over x0 -> x, with the force map, J."""
-        ideal = current_a * self.motor_work_per_ampere(x0, x)
         if self._force_ratio is None or current_a == 0.0:
-            return ideal
-        n = min(12, max(2, math.ceil(abs(x - x0) / 5e-3)))
-        edges = np.linspace(x0, x, n + 1)
-        work = 0.0
-        for a, b in zip(edges[:-1], edges[1:]):
-            k_mid = self.kinetic_energy_left(x0, v0, m1, m2, 0.5 * (a + b), current_a)
-            v_mid = math.sqrt(2.0 * max(k_mid, 0.0) / self.mass)
-            work += (current_a * self.motor_work_per_ampere(a, b)
-                     * self._force_ratio(current_a / self.i_max, v_mid))
-        return work
+            return current_a * self.motor_work_per_ampere(x0, x)
+        return self._mapped_work(self._segments(x0, v0, m1, m2, x, current_a), current_a)
 
     def current_to_turn_at(self, x0: float, v0: float, m1: float, m2: float,
                            x_target: float) -> float:
@@ -230,15 +239,24 @@ class StrokeModel:
 def _interpolator(fractions: np.ndarray, speeds: np.ndarray, ratio: np.ndarray
                   ) -> Callable[[float, float], float]:
     """eta(set point / limit, speed): bilinear in the speed and the signed set point, clamped to
-    the map's edges (set points smaller than the map's smallest take its smallest row)."""
-    fractions, speeds, ratio = (np.asarray(a, dtype=float) for a in (fractions, speeds, ratio))
+    the map's edges (set points smaller than the map's smallest take its smallest row). Plain
+    Python on lists: called tens of thousands of times per episode batch, on scalars."""
+    fr = [float(f) for f in fractions]
+    sp = [float(v) for v in speeds]
+    table = [[float(r) for r in row] for row in np.asarray(ratio)]
+    smallest_neg = max(f for f in fr if f < 0.0)
+    smallest_pos = min(f for f in fr if f > 0.0)
+
+    def bracket(grid: list[float], value: float) -> tuple[int, float]:
+        value = min(max(value, grid[0]), grid[-1])
+        j = min(max(bisect.bisect_right(grid, value) - 1, 0), len(grid) - 2)
+        return j, (value - grid[j]) / (grid[j + 1] - grid[j])
 
     def eta(fraction: float, speed: float) -> float:
-        f = min(max(fraction, fractions[0]), fractions[-1])
-        if f < 0.0:
-            f = min(f, fractions[fractions < 0.0].max())
-        else:
-            f = max(f, fractions[fractions > 0.0].min())
-        column = [float(np.interp(abs(speed), speeds, row)) for row in ratio]
-        return float(np.interp(f, fractions, column))
+        f = min(fraction, smallest_neg) if fraction < 0.0 else max(fraction, smallest_pos)
+        a, wa = bracket(fr, f)
+        b, wb = bracket(sp, abs(speed))
+        lo = table[a][b] + wb * (table[a][b + 1] - table[a][b])
+        hi = table[a + 1][b] + wb * (table[a + 1][b + 1] - table[a + 1][b])
+        return lo + wa * (hi - lo)
     return eta
