@@ -1,0 +1,169 @@
+"""DAgger: a neural starter distilled from a hand-designed one (Ross, Gordon & Bagnell, 2011).
+
+The student is a stable-baselines3 PPO ``MlpPolicy`` (so that it is saved, loaded, evaluated and
+fine-tuned like every learned starter here, agents/ppo.py); the expert is any starter with the
+common interface, by default energy shaping built from the nominal plant data. Round r:
+
+1. Roll out episodes in which each step's action is the expert's with probability
+   beta_r = beta0^r (round 0: the expert alone), else the student's (deterministic mean);
+   at every visited observation record the expert's action. The expert is called at every step
+   either way, so its internal state (identified mass and friction, aim point) follows the
+   episode as if it were acting; what it would do there is the label.
+2. Aggregate all rounds' (observation stack, expert action) pairs; fit the student's mean action
+   to them by mean squared error (Adam), from the previous round's weights.
+3. Validate the deterministic student on held-out reset seeds; the best round is kept.
+
+DAgger's point over plain behaviour cloning: from round 1 on, the data come from the states the
+*student* visits, so it learns to recover from its own errors. The student sees the last
+``frame_stack`` observations (oldest first, zeros before the first), as agents/ppo.py feeds it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from agents.base import Starter
+
+
+@dataclass
+class DaggerSettings:
+    rounds: int = 8
+    episodes_per_round: int = 48
+    beta0: float = 0.5             # expert share in round r: beta0 ** r
+    epochs: int = 30               # passes over the aggregated data per round
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    validation_episodes: int = 50
+    validation_seed_start: int = 10_000
+    train_seed_start: int = 2_000_000   # far from evaluate.py's and validation's seeds
+
+
+class _Stack:
+    """The last k observations, oldest first, zeros before the first (agents/ppo.py's order)."""
+
+    def __init__(self, size: int, k: int) -> None:
+        self.size, self.k = size, k
+        self.buf = np.zeros(size * k, dtype=np.float32)
+
+    def reset(self) -> None:
+        self.buf[:] = 0.0
+
+    def push(self, obs: np.ndarray) -> np.ndarray:
+        self.buf = np.concatenate([self.buf[self.size:], np.asarray(obs, np.float32).ravel()])
+        return self.buf
+
+
+def student_mean(policy, obs: torch.Tensor) -> torch.Tensor:
+    """The Gaussian policy's mean action (what the deterministic starter applies, unclipped)."""
+    features = policy.extract_features(obs, policy.pi_features_extractor)
+    return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+
+def _student_action(policy, stacked: np.ndarray) -> float:
+    with torch.no_grad():
+        a = student_mean(policy, torch.as_tensor(stacked[None, :]))
+    return float(np.clip(a.numpy().ravel()[0], -1.0, 1.0))
+
+
+def run_round(env: gym.Env, expert: Starter, policy, seeds: list[int], beta: float,
+              frame_stack: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Episodes of the beta-mixture; returns (stacked observations, expert actions)."""
+    size = env.observation_space.shape[0]
+    stack = _Stack(size, frame_stack)
+    xs, ys = [], []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        expert.reset()
+        stack.reset()
+        while True:
+            stacked = stack.push(obs).copy()
+            label = float(np.asarray(expert.act(obs, info)).ravel()[0])
+            xs.append(stacked)
+            ys.append(label)
+            a = label if rng.random() < beta else _student_action(policy, stacked)
+            obs, _, terminated, truncated, info = env.step(np.array([a], np.float32))
+            if terminated or truncated:
+                break
+    return np.array(xs, np.float32), np.array(ys, np.float32)
+
+
+def fit(policy, x: np.ndarray, y: np.ndarray, settings: DaggerSettings,
+        rng: np.random.Generator, optimizer: torch.optim.Optimizer) -> float:
+    """Epochs of minibatch MSE between the student's mean and the expert's action."""
+    xt, yt = torch.as_tensor(x), torch.as_tensor(y)[:, None]
+    n = len(x)
+    loss_value = math.nan
+    for _ in range(settings.epochs):
+        order = torch.as_tensor(rng.permutation(n))
+        for start in range(0, n, settings.batch_size):
+            idx = order[start:start + settings.batch_size]
+            loss = torch.nn.functional.mse_loss(student_mean(policy, xt[idx]), yt[idx])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            loss_value = float(loss.detach())
+    return loss_value
+
+
+def validate(env: gym.Env, policy, seeds: list[int], frame_stack: int) -> dict[str, float]:
+    """Success rate and median time to start of the deterministic student."""
+    size = env.observation_space.shape[0]
+    stack = _Stack(size, frame_stack)
+    times = []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        stack.reset()
+        while True:
+            a = _student_action(policy, stack.push(obs))
+            obs, _, terminated, truncated, info = env.step(np.array([a], np.float32))
+            if terminated or truncated:
+                break
+        if info["is_success"]:
+            times.append(info["sim_time_s"])
+    return {"success_rate": len(times) / len(seeds),
+            "median_start_s": float(np.median(times)) if times else None}
+
+
+def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
+           settings: DaggerSettings, frame_stack: int, seed: int,
+           log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+    """Train ``model.policy`` (an SB3 PPO model) by DAgger; leaves the best round's weights in
+    it and returns the per-round history."""
+    rng = np.random.default_rng(seed)
+    policy = model.policy
+    policy.set_training_mode(True)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=settings.learning_rate)
+    val_seeds = list(range(settings.validation_seed_start,
+                           settings.validation_seed_start + settings.validation_episodes))
+    xs, ys, history = [], [], []
+    best_key, best_state = None, None
+    for r in range(settings.rounds):
+        t0 = time.perf_counter()
+        first = settings.train_seed_start + 100_000 * seed + r * settings.episodes_per_round
+        seeds = list(range(first, first + settings.episodes_per_round))
+        beta = settings.beta0 ** r
+        x, y = run_round(train_env, expert, policy, seeds, beta, frame_stack, rng)
+        xs.append(x)
+        ys.append(y)
+        loss = fit(policy, np.concatenate(xs), np.concatenate(ys), settings, rng, optimizer)
+        val = validate(validation_env, policy, val_seeds, frame_stack)
+        row = {"round": r, "beta": beta, "samples": int(sum(len(a) for a in xs)),
+               "loss": loss, **val, "wall_s": round(time.perf_counter() - t0, 1)}
+        history.append(row)
+        log(f"dagger round {r}: beta {beta:.3f}, {row['samples']} samples, loss {loss:.4f}, "
+            f"validation {val['success_rate']:.0%} ({row['wall_s']} s)")
+        # Best: highest validation success, then the faster median start.
+        key = (val["success_rate"], -(val["median_start_s"] or math.inf))
+        if best_key is None or key > best_key:
+            best_key = key
+            best_state = {k: v.detach().clone() for k, v in policy.state_dict().items()}
+            row["best"] = True
+    policy.load_state_dict(best_state)
+    return history
