@@ -9,8 +9,9 @@ bus energy to start, peak and RMS phase current, peak compression pressure, fail
     python evaluate.py --agents energy_shaping bang_bang_350n --scenarios nominal --episodes 5
     python evaluate.py --model runs/ppo_seed0/best_model.zip --json out/eval.json --plots out/
 
-Seeds: episode k of scenario s resets with seed SeedSequence([--seed, index of s, k]), the same
-for every agent, so agents are compared on the same plants and start positions (paired), and the
+Scenarios are defined in lg_env/scenarios.py (environment, kwargs, description, seed index).
+Seeds: episode k of scenario s resets with seed SeedSequence([--seed, seed index of s, k]), the
+seed index written down with the scenario (not its position), the same for every agent, so agents are compared on the same plants and start positions (paired), and the
 same --seed gives the same table. ``--json`` writes the same numbers plus the per-episode rows,
 the configuration, the seeds and the package versions. Plots (``--plots``, default out/): the
 nominal-plant episode 0 of every agent as in the paper's Fig. 13 (displacement, with current and
@@ -54,26 +55,21 @@ import gymnasium as gym
 import numpy as np
 
 import lg_env  # noqa: F401  (registers the FreePistonStart environments)
+from lg_env import scenarios as scenario_registry
 from lg_env.run_record import package_versions
 from agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
                               make_model_starter, make_starter)
 from agents.ppo import PolicyLoadError
 from lg_env.envs import task as K
-from lg_env.envs.freepiston_start import DEFAULT_RANDOMIZATION
 from lg_env.optimal.replay_starter import ReplayStarter
 from lg_env.optimal.scores import episode_score, iqm_ci95, success_ci95
 from lg_env.optimal.search import MissingOptimiser
 from lg_env.optimal.solutions import References
 from lg_env.plant import layout as L
 
-# name -> (Gymnasium id, what it tests). The order fixes each scenario's seed index.
+# name -> (Gymnasium id, what it tests), from lg_env/scenarios.py (which also fixes the seeds).
 SCENARIOS: dict[str, tuple[str, str]] = {
-    "nominal": ("FreePistonStart-v0", "the paper's plant, 150 V bus, six-step commutation"),
-    "randomized": ("FreePistonStartRandomized-v0", "plant drawn per episode (mass, friction, "
-                   "blow-by, bus, cogging); starters keep the nominal data"),
-    "square_wave": ("FreePistonStartSquareWave-v0", "180-degree instead of six-step commutation"),
-    "bus_60v": ("FreePistonStart60V-v0", "the 60 V battery bus of the UTP rig"),
-}
+    name: (sc.env_id, sc.description) for name, sc in scenario_registry.SCENARIOS.items()}
 DEFAULT_EPISODES = 100
 FAILURES = ("over_compression", "head_strike", "overcurrent_trip", "timeout")
 
@@ -132,10 +128,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def episode_seeds(base_seed: int, scenario: str, n: int) -> list[int]:
-    """Seed of episode k of a scenario: independent of the agent and of the other scenarios."""
-    index = list(SCENARIOS).index(scenario)
-    return [int(np.random.SeedSequence([base_seed, index, k]).generate_state(1)[0])
-            for k in range(n)]
+    """Seed of episode k of a scenario: independent of the agent and of the other scenarios
+    (the scenario's own seed index, lg_env.scenarios.episode_seeds)."""
+    return scenario_registry.episode_seeds(base_seed, scenario, n)
 
 
 # --- one episode ---------------------------------------------------------------------------------
@@ -348,6 +343,26 @@ def optimal_row(env: gym.Env, scenario: str, seeds: list[int], refs: dict[int, d
 
 
 # --- main ----------------------------------------------------------------------------------------
+def scenario_record(sc: str, env: gym.Env) -> dict:
+    """What a scenario's episodes ran on: its own id, kwargs, nominal plant, randomisation and
+    sensing (not the nominal task's)."""
+    u, spec = env.unwrapped, scenario_registry.get(sc)
+    return {"env_id": spec.env_id, "description": spec.description,
+            "seed_index": spec.seed_index, "held_out": spec.held_out,
+            "env_kwargs": gym.spec(spec.env_id).kwargs, "plant": u.base_config.to_dict(),
+            "randomization": dict(u.randomize) or None, "sensing": dict(u.sensing),
+            "drive": u.drive, "commutation": u.commutation,
+            "control_period_s": u.control_period_s}
+
+
+def runs_on(agent, observation: str) -> bool:
+    """Whether a learned starter can act on a scenario's observation: a policy on the full
+    observation needs it; one on the position alone (PositionOnly) takes obs[0] of any."""
+    needs = getattr(agent, "observation", None) or {6: "full", 3: "rig", 1: "encoder"}.get(
+        getattr(agent, "observation_size", 6), "full")
+    return needs == "encoder" or needs == observation
+
+
 def build_agent_list(args) -> tuple[list[str], list[str]]:
     """Names to evaluate and notes to print. A missing default PPO policy is skipped unless it
     was asked for by name."""
@@ -387,18 +402,29 @@ def main(argv: list[str] | None = None) -> int:
 
     scenarios = list(args.scenarios or SCENARIOS)
     seeds = {sc: episode_seeds(args.seed, sc, args.episodes) for sc in scenarios}
-    rows, traces, policies, window = [], {}, {}, (34.0, 35.5)
+    rows, traces, policies, window, scenario_info = [], {}, {}, (34.0, 35.5), {}
     references = References()
     try:
         for sc in scenarios:
-            env = gym.make(SCENARIOS[sc][0])
+            spec = scenario_registry.get(sc)
+            env = gym.make(spec.env_id)
             u = env.unwrapped
             window = (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3)
-            drive = DriveSettings(u.commutation, u.control_period_s, window)
-            # Hand-designed starters get the scenario's nominal data (before randomisation).
+            drive = DriveSettings(u.commutation, u.control_period_s, window, u.observation,
+                                  u.sensing["measurement_delay_periods"])
+            # Hand-designed starters get the scenario's nominal data (before randomisation) and
+            # what the engineer knows of its sensors (the observation and its delay).
             starters = [make_starter(n, u.base_config, drive)
-                        for n in agent_names if n in HAND_DESIGNED] + learned
-            refs = {seed: references.get(sc, SCENARIOS[sc][0], seed) for seed in seeds[sc]}
+                        for n in agent_names if n in HAND_DESIGNED]
+            for agent in learned:
+                if runs_on(agent, u.observation):
+                    starters.append(agent)
+                else:
+                    print(f"note: {agent.name} acts on the full observation; scenario {sc} "
+                          f"observes {u.observation!r}: skipped", file=sys.stderr)
+            scenario_info[sc] = scenario_record(sc, env)
+            refs = {seed: references.get(sc, spec.env_id, seed, spec.oracle_env_kwargs)
+                    for seed in seeds[sc]}
             t_opt = {seed: ref["t_opt_s"] for seed, ref in refs.items()}
             rows.append(optimal_row(env, sc, seeds[sc], refs, t_opt, args.seed))
             for agent in starters:
@@ -434,8 +460,7 @@ def main(argv: list[str] | None = None) -> int:
             "command": ["evaluate.py", *(sys.argv[1:] if argv is None else argv)],
             "seed": args.seed, "episodes": args.episodes,
             "seeds": seeds,
-            "scenarios": {sc: {"env_id": SCENARIOS[sc][0], "description": SCENARIOS[sc][1],
-                               "env_kwargs": gym.spec(SCENARIOS[sc][0]).kwargs} for sc in scenarios},
+            "scenarios": scenario_info,
             "agents": {"optimal": "privileged reference: the oracle (lg_env.optimal)"}
                       | {n: (HAND_DESIGNED[n][0] if n in HAND_DESIGNED else LEARNED[n][0])
                          for n in agent_names} | {m.name: f"PPO policy {m.path}" for m in learned},
@@ -446,8 +471,6 @@ def main(argv: list[str] | None = None) -> int:
                         "solutions_file": str(references.path.name),
                         "recomputed_episodes": references.recomputed,
                         "code": references.data.get("code")},
-            "config": {"plant": gym.make("FreePistonStart-v0").unwrapped.base_config.to_dict(),
-                       "randomization": DEFAULT_RANDOMIZATION},
             "versions": package_versions(),
             "results": rows,
         }

@@ -14,7 +14,7 @@ from typing import Callable
 
 from agents.bang_bang import BangBangStarter
 from agents.base import Starter
-from agents.encoder_observer import EncoderObserver, PositionOnly
+from agents.encoder_observer import EncoderObserver, PositionOnly, RigObserver
 from agents.energy_shaping import EnergyShapingStarter
 from agents.ppo import DEFAULT_POLICY, PPOStarter
 from lg_env.config import PlantConfig
@@ -27,6 +27,8 @@ class DriveSettings:
     commutation: str = "six_step"
     control_period_s: float = 1e-3
     window_mm: tuple[float, float] = (34.0, 35.5)
+    observation: str = "full"       # what the controller is given (the env's observation)
+    delay_periods: int = 0          # its measurement delay, control periods (rig sensing)
 
 
 Factory = Callable[[PlantConfig, DriveSettings], Starter]
@@ -105,13 +107,27 @@ def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | N
                              "and the drive settings")
         starter = HAND_DESIGNED[name][1](config, drive)
         starter.name = name
-        return starter
+        return _observed(starter, config, drive)
     if name in LEARNED:
         _, path, observation = LEARNED[name]
         if observation == "encoder":
             return PositionOnly(PPOStarter(path, name=name, observation_size=1))
         return PPOStarter(path, name=name)
     raise ValueError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
+
+
+def _observed(starter: Starter, config: PlantConfig, drive: DriveSettings) -> Starter:
+    """A full-observation starter behind the observer that rebuilds the full observation from
+    what the scenario observes ("encoder": EncoderObserver, "rig": RigObserver); a starter that
+    reads the position only (the _encoder ones) runs as it is on any observation."""
+    if drive.observation == "full" or getattr(starter, "observation", "full") != "full":
+        return starter
+    if drive.observation == "encoder":
+        return EncoderObserver(starter, config, drive.control_period_s, name=starter.name)
+    if drive.observation == "rig":
+        return RigObserver(starter, config, drive.control_period_s, drive.delay_periods,
+                           name=starter.name)
+    raise ValueError(f"unknown observation {drive.observation!r}; valid: full, encoder, rig")
 
 
 def make_model_starter(path: str | Path) -> Starter:

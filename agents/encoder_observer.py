@@ -22,6 +22,17 @@ strokes leaves the real pressure well below the estimate; these errors are what 
 starter's online identification and landing adaptation are for. The turning point is seen one
 control period late at times (the velocity's sign changes after it).
 
+``RigObserver`` does the same on the rig's observation (``observation="rig"``: encoder position
+and measured current, both d control periods old, and its own last command), knowing d (the
+engineer knows her measurement chain's delay). On the delayed samples it estimates as above,
+then predicts d periods ahead:
+
+    x_k  = x_(k-d) + v_(k-d) d dt + a_(k-d) (d dt)^2 / 2,   v_k = v_(k-d) + a_(k-d) d dt
+                                                          a from the second difference
+    i_k  = the measured i_(k-d) driven through the current loop's lag by the d set points
+           u_(k-d) .. u_(k-1) sent since it was sampled
+    p_j  from x_k as above; turning points from the delayed samples (seen d periods late)
+
 ``PositionOnly`` wraps a policy trained on the encoder-only observation so that it can run on
 the full one: it passes on the first value only.
 
@@ -43,6 +54,8 @@ from lg_env.config import PlantConfig
 
 class EncoderObserver:
     """A full-observation starter run on the encoder position alone (see the module docstring)."""
+
+    observation = "encoder"      # what it needs: obs[0], the position (any observation has it)
 
     def __init__(self, starter: Starter, config: PlantConfig, control_period_s: float = 1e-3,
                  name: str | None = None) -> None:
@@ -114,8 +127,62 @@ class EncoderObserver:
         return g.pressure(self._m[side], x, side)
 
 
+class RigObserver(EncoderObserver):
+    """A full-observation starter run on the rig's observation (see the module docstring)."""
+
+    observation = "rig"
+
+    def __init__(self, starter: Starter, config: PlantConfig, control_period_s: float = 1e-3,
+                 delay_periods: int = 0, name: str | None = None) -> None:
+        if delay_periods not in (0, 1, 2):
+            raise ValueError(f"delay_periods must be 0, 1 or 2 control periods, "
+                             f"got {delay_periods!r}")
+        self.delay = int(delay_periods)
+        super().__init__(starter, config, control_period_s, name or f"{starter.name}_rig")
+
+    def reset(self) -> None:
+        super().reset()
+        self._sent: list[float] = []            # set points since the newest sample, A
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        o = np.asarray(obs, dtype=np.float64).reshape(-1)
+        if o.size != 3:
+            raise ValueError(f"RigObserver needs the 'rig' observation (3 values), got {o.size}")
+        x_d, i_d = o[0] * self.x_scale_m, o[1] * self.i_max
+        first = not self._x
+        self._x = (self._x + [x_d])[-3:]
+        v_d = self._velocity()
+        if v_d * self._v_last < 0.0:
+            self._tp = self._vertex()
+        if v_d != 0.0:
+            self._v_last = v_d
+        tau = self.delay * self.dt
+        a = self._acceleration()
+        x = x_d + v_d * tau + 0.5 * a * tau * tau
+        v = v_d + a * tau
+        i = i_d
+        for u in self._sent[-self.delay:] if self.delay else ():
+            i += (u - i) * self.lag
+        self._i = i
+        p1, p2 = self._pressure(x, +1, first), self._pressure(x, -1, first)
+        self.estimate = np.array([x, v, i, p1, p2, self._tp])
+        full = np.array([x / self.x_scale_m, v / VELOCITY_SCALE_M_S, i / self.i_max,
+                         p1 / PRESSURE_SCALE_PA, p2 / PRESSURE_SCALE_PA, self._tp / self.x_scale_m],
+                        dtype=np.float32)
+        action = self.starter.act(full, None)
+        self._u = float(np.asarray(action).reshape(-1)[0]) * self.i_max
+        self._sent = (self._sent + [self._u])[-max(self.delay, 1):]
+        return action
+
+    def _acceleration(self) -> float:
+        x = self._x
+        return (x[2] - 2.0 * x[1] + x[0]) / (self.dt * self.dt) if len(x) == 3 else 0.0
+
+
 class PositionOnly:
     """A starter that sees the first observation value only (an encoder-only policy)."""
+
+    observation = "encoder"
 
     def __init__(self, starter: Starter, name: str | None = None) -> None:
         self.starter = starter

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
+from lg_env import scenarios as _scenarios
 from lg_env.compiled_cache import configure as _configure_compiled_cache
 
 _configure_compiled_cache()        # before any compiled module is imported
@@ -17,25 +18,15 @@ __version__ = "0.1.0"
 
 _ENTRY = "lg_env.envs.freepiston_start:FreePistonStartEnv"
 
-# id -> default kwargs. Each variant is the nominal task with one thing changed.
-ENV_IDS: dict[str, dict] = {
-    "FreePistonStart-v0": {},
-    "FreePistonStartRandomized-v0": {"randomize": "default"},
-    "FreePistonStartSquareWave-v0": {"commutation": "square_wave"},
-    "FreePistonStart60V-v0": {"plant": {"bus_voltage": 60.0}},
-}
+# id -> default kwargs, one per scenario of lg_env/scenarios.py (where each is described).
+ENV_IDS: dict[str, dict] = _scenarios.env_ids()
 
 
 def _register() -> None:
-    from lg_env.envs.freepiston_start import DEFAULT_RANDOMIZATION
-
     for env_id, kwargs in ENV_IDS.items():
         if env_id in registry:
             continue
-        kw = dict(kwargs)
-        if kw.get("randomize") == "default":
-            kw["randomize"] = dict(DEFAULT_RANDOMIZATION)
-        register(id=env_id, entry_point=_ENTRY, kwargs=kw,
+        register(id=env_id, entry_point=_ENTRY, kwargs=kwargs,
                  vector_entry_point="lg_env.envs.vector:FreePistonStartVectorEnv")
 
 

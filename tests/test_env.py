@@ -149,7 +149,7 @@ def test_randomized_variant_draws_plants_within_ranges():
     for seed in range(5):
         env.reset(seed=seed)
         cfg = env.unwrapped.config
-        for name, (lo, hi) in lg_env.envs.freepiston_start.DEFAULT_RANDOMIZATION.items():
+        for name, (lo, hi) in lg_env.scenarios.DEFAULT_RANDOMIZATION.items():
             assert lo <= cfg.values[name] <= hi
         masses.add(cfg.values["translator_mass"])
     assert len(masses) == 5

@@ -41,7 +41,7 @@ def test_json_has_the_numbers_config_seeds_and_versions(small_run):
         assert sum(r["failures"].values()) + r["successes"] == 2
         assert 0.0 < r["peak_current_a"] <= 34.0 + 1e-6
     assert record["seed"] == 7 and set(record["seeds"]) == {"nominal", "randomized"}
-    assert record["config"]["plant"]["translator_mass"]["unit"] == "kg"
+    assert record["scenarios"]["nominal"]["plant"]["translator_mass"]["unit"] == "kg"
     assert record["versions"]["gymnasium"] == gym.__version__
     es = next(r for r in rows if r["agent"] == "energy_shaping" and r["scenario"] == "nominal")
     assert es["success_rate"] == 1.0 and es["time_to_start_s_median"] < 0.2

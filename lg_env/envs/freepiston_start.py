@@ -11,20 +11,10 @@ from gymnasium import spaces
 
 from lg_env.config import PlantConfig, load_plant_config
 from lg_env.envs import task as K
+from lg_env.envs.sensing import Sensors
 from lg_env.plant import layout as L
 from lg_env.plant.integrator import mechanical_energy, reset_state
 from lg_env.plant.model import pack, substeps_for
-
-# Domain randomisation of the randomised variant: parameter -> (low, high), engineers' units.
-# Drawn uniformly at every reset; ranges are our estimate of build-to-build and wear spread,
-# each centred on the nominal (calibrated) value of configs/plant/paper.yaml.
-DEFAULT_RANDOMIZATION: dict[str, tuple[float, float]] = {
-    "translator_mass": (4.071, 4.975),    # 4.523 kg +-10 %
-    "coulomb_friction": (111.6, 207.2),   # 159.4 N +-30 % (run-in to the paper's 200 N)
-    "leak_area": (1.516, 2.815),          # 2.165 mm^2 +-30 % (ring wear)
-    "bus_voltage": (130.0, 170.0),        # 150 V +-20 V (battery state of charge)
-    "cogging_peak": (250.0, 350.0),       # 300 N +-50 N (FEA vs build)
-}
 
 _env_step = K.env_step
 _FAILURE_NAMES = K.FAILURE_NAMES
@@ -35,7 +25,14 @@ _OPTIONS = {
     "drive": ("current", "voltage", "force"),
     "commutation": ("six_step", "square_wave"),
     "action_type": ("continuous", "discrete"),
-    "observation": ("full", "encoder"),
+    "observation": ("full", "encoder", "rig"),
+}
+# Sensing keywords: (low, high) in the keyword's unit.
+SENSING_RANGES = {
+    "encoder_resolution_um": (0.0, 100.0),
+    "measurement_delay_periods": (0, 2),
+    "current_noise_a": (0.0, 10.0),
+    "current_offset_a": (-10.0, 10.0),
 }
 
 
@@ -77,7 +74,23 @@ class FreePistonStartEnv(gym.Env):
     ## Observation Space
     ``Box(float32, (6,))``: [x / 34.5 mm, v / (5 m/s), i / 34 A, p1 / 20 bar, p2 / 20 bar,
     last turning point / 34.5 mm (0 before the first)] with absolute cylinder pressures; this is
-    Markov for the task. ``observation="encoder"``: [x / 34.5 mm] only, as on the real rig.
+    Markov for the task. ``observation="encoder"``: [x / 34.5 mm] only.
+    ``observation="rig"``: what the real rig measures and nothing else, ``Box(float32, (3,))``:
+    [encoder position / 34.5 mm, measured current / 34 A, last command], the last command being
+    the previous step's clipped action (0 at reset), which the controller knows as commanded.
+
+    ## Sensing
+    By default every observed value is exact and current. Realistic sensing (any observation
+    mode; lg_env/envs/sensing.py has the equations): ``encoder_resolution_um`` (0-100 um; the
+    position is quantised to this step, 0 = ideal), ``measurement_delay_periods`` (0, 1 or 2:
+    the controller sees the measurements of that many control periods ago; the reset's
+    measurement until then; the last command of ``"rig"`` is not delayed),
+    ``current_noise_a`` (0-10 A, standard deviation of Gaussian noise on the measured current,
+    drawn from the env's ``np_random`` once per measurement, so ``reset(seed)`` reproduces it),
+    ``current_offset_a`` (-10 to 10 A, added to the measured current). The measured current is
+    the drive's feedback along the sector's set-point pattern (``info["current_a"]``).
+    ``info`` always holds the true values. Sensing moves no plant state: the same seed and
+    actions give the same trajectory with any sensing.
 
     ## Rewards
     -1 per simulated second (-0.001 per 1 ms step), +1 on success, -1 on failure; so an
@@ -100,7 +113,8 @@ class FreePistonStartEnv(gym.Env):
 
     ## Arguments
     ``gym.make("FreePistonStart-v0", plant={...}, drive=..., commutation=..., action_type=...,
-    observation=..., control_period_ms=1.0, time_limit_s=2.0, tdc_window_mm=(34.0, 35.5),
+    observation=..., encoder_resolution_um=0.0, measurement_delay_periods=0,
+    current_noise_a=0.0, current_offset_a=0.0, control_period_ms=1.0, time_limit_s=2.0, tdc_window_mm=(34.0, 35.5),
     time_penalty=1.0, success_bonus=1.0, failure_penalty=1.0, shaping=0.0, shaping_gamma=1.0,
     randomize=None, render_mode=None)``; ``plant`` overrides parameters of
     configs/plant/paper.yaml in its units; ``randomize`` maps parameter names to (low, high).
@@ -109,6 +123,9 @@ class FreePistonStartEnv(gym.Env):
     * v0: initial release (FreePistonStart 0.1.0). Same id after the per-phase drive replaced
       the DC-equivalent circuit (issue #10): results before and after differ (README, "What
       the per-phase drive moved").
+    * v0, FreePistonStart 0.2.0: realistic sensing options (``encoder_resolution_um``,
+      ``measurement_delay_periods``, ``current_noise_a``, ``current_offset_a``) and the
+      ``observation="rig"`` preset (issue #13). Defaults are ideal: every earlier result holds.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -116,6 +133,8 @@ class FreePistonStartEnv(gym.Env):
     def __init__(self, plant: Mapping[str, float] | PlantConfig | None = None,
                  drive: str = "current", commutation: str = "six_step",
                  action_type: str = "continuous", observation: str = "full",
+                 encoder_resolution_um: float = 0.0, measurement_delay_periods: int = 0,
+                 current_noise_a: float = 0.0, current_offset_a: float = 0.0,
                  control_period_ms: float = 1.0, time_limit_s: float = 2.0,
                  tdc_window_mm: tuple[float, float] = (34.0, 35.5), time_penalty: float = 1.0,
                  success_bonus: float = 1.0, failure_penalty: float = 1.0,
@@ -126,7 +145,8 @@ class FreePistonStartEnv(gym.Env):
         if unknown:
             raise ValueError(
                 f"unknown FreePistonStart argument(s) {sorted(unknown)}; valid: plant, drive, "
-                "commutation, action_type, observation, control_period_ms, time_limit_s, "
+                "commutation, action_type, observation, encoder_resolution_um, "
+                "measurement_delay_periods, current_noise_a, current_offset_a, control_period_ms, time_limit_s, "
                 "tdc_window_mm, time_penalty, success_bonus, failure_penalty, shaping, "
                 "shaping_gamma, randomize, render_mode, plant_file")
         for name, value in (("drive", drive), ("commutation", commutation),
@@ -143,6 +163,8 @@ class FreePistonStartEnv(gym.Env):
             _check_range(name, value, 0.0, 1e6)
         _check_range("shaping_gamma", shaping_gamma, 0.0, 1.0)
         lo, hi = _check_window(tdc_window_mm)
+        sensing = _check_sensing(encoder_resolution_um, measurement_delay_periods,
+                                 current_noise_a, current_offset_a)
 
         if isinstance(plant, PlantConfig):
             self.base_config = plant
@@ -170,14 +192,28 @@ class FreePistonStartEnv(gym.Env):
         if obs_mode == K.OBS_FULL:
             high = np.array([x_max, 10.0, 10.0, 10.0, 10.0, x_max], dtype=np.float32)
             low = np.array([-x_max, -10.0, -10.0, 0.0, 0.0, -x_max], dtype=np.float32)
+        elif observation == "rig":
+            high = np.array([x_max, 10.0, 1.0], np.float32)
+            low = np.array([-x_max, -10.0, -1.0], np.float32)
         else:
             high, low = np.array([x_max], np.float32), np.array([-x_max], np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        # Sensing in engineers' units as given (for records), and its model (SI inside); None
+        # when every observed value is exact and current (the compiled step's own observation).
+        self.sensing = {"observation": observation, **sensing}
+        ideal = observation != "rig" and not any(sensing.values())
+        self._sensors = None if ideal else Sensors(
+            observation, sensing["encoder_resolution_um"] * 1e-6,
+            sensing["measurement_delay_periods"], sensing["current_noise_a"],
+            sensing["current_offset_a"])
+        self._rows = np.zeros(1, dtype=np.int64)
         if action_type == "continuous":
             self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         else:
             self.action_space = spaces.Discrete(3)
-        self._obs = np.zeros(K.OBS_SIZES[obs_mode], dtype=np.float32)
+        self._raw = np.zeros(K.OBS_SIZES[obs_mode], dtype=np.float32)   # the compiled step's
+        self._obs = self._raw if self._sensors is None else np.zeros(
+            self.observation_space.shape, dtype=np.float32)
         self.S = np.zeros(L.N_STATE)
         self._info_m = np.zeros((K.N_INFO, 1))      # written by the compiled step
         self._info_col = self._info_m[:, 0]
@@ -213,7 +249,9 @@ class FreePistonStartEnv(gym.Env):
         if options and "x0_mm" in options:
             x0 = _check_range("options['x0_mm']", options["x0_mm"], -20.0, 20.0) * 1e-3
         reset_state(self.S, self.P, x0)
-        K.observe(self.S, self.P, self.T, self._obs)
+        K.observe(self.S, self.P, self.T, self._raw)
+        if self._sensors is not None:
+            self._sensors.reset_rows(self._rows, self._measure(), self._obs[None])
         K.write_info(self.S, self.P, K.RUNNING, 0.0, 0.0, self._info_m, 0)
         if self._human:
             self.render()
@@ -228,12 +266,18 @@ class FreePistonStartEnv(gym.Env):
             a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
         else:
             a = self._action_value(action)
-        outcome = _env_step(self.S, self.P, self.T, a, self.n_substeps, self._obs, self._info_m)
+        outcome = _env_step(self.S, self.P, self.T, a, self.n_substeps, self._raw, self._info_m)
+        if self._sensors is not None:
+            self._sensors.step_rows(self._rows, self._measure(), np.float32(a), self._obs[None])
         if self._human:
             self.render()
         info = self._info(outcome)
         return (self._obs.copy(), info["reward_task"] + info["reward_shaping"],
                 outcome in _TERMINAL, outcome == _TRUNCATED, info)
+
+    def _measure(self) -> np.ndarray:
+        return self._sensors.measure(self.S[None], self.P[None], self._raw[None],
+                                     (self.np_random,), self._rows)
 
     def _action_value(self, action) -> float:
         """Action -> clipped command fraction in [-1, 1]; NaN/inf and bad shapes raise."""
@@ -345,6 +389,30 @@ def _check_window(window: Any) -> tuple[float, float]:
     if not (math.isfinite(lo) and math.isfinite(hi) and 10.0 <= lo < hi <= 60.0):
         raise ValueError(f"tdc_window_mm = {window!r} must satisfy 10 <= low < high <= 60 mm")
     return lo, hi
+
+
+def _check_sensing(resolution_um: Any, delay: Any, noise_a: Any, offset_a: Any) -> dict[str, Any]:
+    """The sensing keywords, checked against SENSING_RANGES (engineers' units)."""
+    lo, hi = SENSING_RANGES["measurement_delay_periods"]
+    if (isinstance(delay, bool) or not isinstance(delay, (int, np.integer))
+            or not lo <= delay <= hi):
+        raise ValueError(f"measurement_delay_periods must be an integer number of control "
+                         f"periods in [{lo}, {hi}], got {delay!r}")
+    out = {"encoder_resolution_um": resolution_um, "measurement_delay_periods": int(delay),
+           "current_noise_a": noise_a, "current_offset_a": offset_a}
+    units = {"encoder_resolution_um": " um", "current_noise_a": " A", "current_offset_a": " A"}
+    for name, unit in units.items():
+        low, high = SENSING_RANGES[name]
+        try:
+            v = float(out[name])
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number in [{low}, {high}]{unit}, "
+                             f"got {out[name]!r}") from None
+        if not math.isfinite(v) or not low <= v <= high:
+            raise ValueError(f"{name} = {out[name]!r} is outside its valid range "
+                             f"[{low}, {high}]{unit}")
+        out[name] = v
+    return out
 
 
 def _check_randomize(randomize, config: PlantConfig) -> dict[str, tuple[float, float]]:

@@ -29,6 +29,7 @@ from numba import njit, prange
 
 from lg_env.envs import task as K
 from lg_env.envs.freepiston_start import FreePistonStartEnv
+from lg_env.envs.sensing import Sensors
 from lg_env.plant import layout as L
 
 # outcome code -> info["failure"] (None when the step did not fail)
@@ -148,6 +149,12 @@ class FreePistonStartVectorEnv(VectorEnv):
         self.S[:] = tpl.S
         self.configs = [tpl.config] * n
         self._obs = np.zeros((n, tpl.observation_space.shape[0]), dtype=np.float32)
+        # Sensing (lg_env/envs/sensing.py): the compiled step writes _raw, the sensor model
+        # the observation; without sensing they are one array.
+        ts = tpl._sensors
+        self._sensors = None if ts is None else Sensors(
+            ts.observation, ts.resolution_m, ts.delay, ts.noise_a, ts.offset_a, n)
+        self._raw = self._obs if ts is None else np.zeros((n, tpl._raw.shape[0]), np.float32)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._outcome = np.zeros(n, dtype=np.int64)
@@ -206,12 +213,17 @@ class FreePistonStartVectorEnv(VectorEnv):
         rewards, M = np.empty(n), np.empty((K.N_INFO, n))
         terminated, truncated = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
         bad = self._step_batch(self.S, self.P, self.T, raw, active, self._discrete,
-                               self.n_substeps, self._obs, self._outcome, rewards, terminated,
+                               self.n_substeps, self._raw, self._outcome, rewards, terminated,
                                truncated, M)
         if bad >= 0:
             what = "discrete action" if self._discrete else "action"
             allowed = "0, 1 or 2" if self._discrete else "finite"
             raise ValueError(f"{what} of sub-env {bad} must be {allowed}, got {raw[bad]}")
+        if self._sensors is not None:
+            rows = np.flatnonzero(active)
+            commands = raw[rows] - 1.0 if self._discrete else np.clip(raw[rows], -1.0, 1.0)
+            self._sensors.step_rows(rows, self._sensors.measure(
+                self.S, self.P, self._raw, self._rngs, rows), commands, self._obs)
         if resetting is not None and resetting.any():   # NEXT_STEP: the episode ended last step
             self._reset_rows(resetting, M)
         ended = terminated | truncated
@@ -299,6 +311,9 @@ class FreePistonStartVectorEnv(VectorEnv):
         self.S[i], self.P[i], self.T[i] = tpl.S, tpl.P, tpl.T
         self.configs[i] = tpl.config
         self._obs[i] = obs
+        if self._sensors is not None:
+            self._raw[i] = tpl._raw
+            self._sensors.copy_row(i, tpl._sensors)
 
     def _reset_mask(self, mask: Any) -> np.ndarray:
         if mask is None:

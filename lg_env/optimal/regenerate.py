@@ -37,9 +37,9 @@ def evaluate_module():
 
 
 def _solve(job):
-    scenario, env_id, seed = job
+    scenario, env_id, kwargs, seed = job
     from lg_env.optimal.solve import solve_episode
-    return scenario, seed, entry_of(solve_episode(env_id, seed))
+    return scenario, seed, entry_of(solve_episode(env_id, seed, kwargs or None))
 
 
 def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path) -> None:
@@ -47,11 +47,14 @@ def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path) -> No
     data = load_file(out)
     data.setdefault("scenarios", {})
     todo = []
-    for scenario, (env_id, _) in ev.SCENARIOS.items():
+    from lg_env.scenarios import SCENARIOS
+    for scenario in ev.SCENARIOS:
+        spec = SCENARIOS[scenario]
+        env_id, kwargs = spec.env_id, spec.oracle_env_kwargs
         for seed in ev.episode_seeds(0, scenario, episodes):
             entry = data["scenarios"].get(scenario, {}).get(str(seed))
-            if force or not entry_is_current(entry, env_id, seed):
-                todo.append((scenario, env_id, seed))
+            if force or not entry_is_current(entry, env_id, seed, env_kwargs=kwargs):
+                todo.append((scenario, env_id, kwargs, seed))
     print(f"solutions: {len(todo)} episodes to solve", file=sys.stderr)
     t0 = time.perf_counter()
 

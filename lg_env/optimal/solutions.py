@@ -43,13 +43,14 @@ def load_file(path: Path = DATA_FILE) -> dict[str, Any]:
 
 
 def entry_is_current(entry: dict[str, Any] | None, env_id: str, seed: int,
-                     env=None) -> bool:
+                     env=None, env_kwargs: dict[str, Any] | None = None) -> bool:
     """Fingerprint matches and the actions replay to the recorded outcome (``env``: an
-    environment of env_id with default kwargs to reuse)."""
+    environment of env_id made with ``env_kwargs`` to reuse)."""
     if not entry:
         return False
-    ep = make_episode(env_id, seed, env=env)
-    fp = fingerprint(env_id, {}, ep.S0, ep.P, ep.T)
+    kwargs = dict(env_kwargs or {})
+    ep = make_episode(env_id, seed, kwargs, env=env)
+    fp = fingerprint(env_id, kwargs, ep.S0, ep.P, ep.T)
     if fp["config_hash"] != entry.get("fingerprint", {}).get("config_hash"):
         return False
     if entry["actions"] is None:
@@ -60,7 +61,7 @@ def entry_is_current(entry: dict[str, Any] | None, env_id: str, seed: int,
     return outcome == K.SUCCESS and abs(t_end - entry["t_opt_s"]) < 1e-9
 
 
-# Episodes solved afresh in this process (env_id, seed) -> entry: a second evaluate.main call
+# Episodes solved afresh in this process (env_id, kwargs, seed) -> entry: a second evaluate.main call
 # (tests, notebooks) does not solve them again.
 _SOLVED: dict[tuple[str, int], dict[str, Any]] = {}
 
@@ -76,23 +77,29 @@ class References:
         self.recomputed = 0
         self._envs: dict[str, Any] = {}
 
-    def get(self, scenario: str, env_id: str, seed: int) -> dict[str, Any]:
+    def get(self, scenario: str, env_id: str, seed: int,
+            env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+        """``env_kwargs``: overrides of the scenario's id for the oracle's environment (a
+        scenario with realistic sensing is solved on the same plant with ideal sensing)."""
+        kwargs = dict(env_kwargs or {})
         entry = self.data.get("scenarios", {}).get(scenario, {}).get(str(seed))
-        if env_id not in self._envs:
+        env_key = (env_id, json.dumps(kwargs, sort_keys=True))
+        if env_key not in self._envs:
             import gymnasium as gym
-            self._envs[env_id] = gym.make(env_id)
-        if entry_is_current(entry, env_id, seed, self._envs[env_id]):
+            self._envs[env_key] = gym.make(env_id, **kwargs)
+        env = self._envs[env_key]
+        if entry_is_current(entry, env_id, seed, env, kwargs):
             return entry
         from lg_env.optimal.solve import solve_episode
-        key = (env_id, seed)
-        if key in _SOLVED and entry_is_current(_SOLVED[key], env_id, seed, self._envs[env_id]):
+        key = (*env_key, seed)
+        if key in _SOLVED and entry_is_current(_SOLVED[key], env_id, seed, env, kwargs):
             return _SOLVED[key]
         if self.recomputed == 0:
             self.note(f"note: shipped oracle solutions in {self.path.name} do not match this "
                       "code / episode; recomputing (a few s each; refresh the file with "
                       "`python -m lg_env.optimal.regenerate`)")
         self.recomputed += 1
-        entry = entry_of(solve_episode(env_id, seed))
+        entry = entry_of(solve_episode(env_id, seed, kwargs or None))
         _SOLVED[key] = entry
         self.data.setdefault("scenarios", {}).setdefault(scenario, {})[str(seed)] = entry
         return entry
