@@ -53,6 +53,7 @@ except ImportError as _missing:   # the environment-only install: say what to in
 
 import lg_env  # noqa: F401,E402  (registers FreePistonStart-v0 and its variants)
 from lg_env.run_record import package_versions  # noqa: E402
+from lg_env import scenarios  # noqa: E402
 from agents.policy_file import save_policy as save_safe_policy  # noqa: E402
 from lg_env.config import read_yaml  # noqa: E402
 from lg_env.envs.sb3_vec import make_sb3_vec_env  # noqa: E402
@@ -152,7 +153,23 @@ def load_config(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
             raise ConfigError(f"'{key}' must be one of {', '.join(choices)}, got {cfg[key]!r}")
     if cfg["seed"] < 0 or cfg["eval"]["seed_start"] < 0:
         raise ConfigError("'seed' and 'eval.seed_start' must be >= 0")
+    check_not_held_out(cfg)
     return cfg
+
+
+def check_not_held_out(cfg: dict[str, Any]) -> None:
+    """Held-out scenarios (lg_env/scenarios.py: the generalisation test) are never trained or
+    validated on: their id, or their randomisation passed as a kwarg, is a config error."""
+    held = {s.env_id: s.name for s in scenarios.SCENARIOS.values() if s.held_out}
+    ranges = [s.randomization for s in scenarios.SCENARIOS.values() if s.held_out]
+    for where, section in (("", cfg), ("eval.", cfg["eval"])):
+        randomize = section["env_kwargs"].get("randomize")
+        if section["env_id"] in held or (randomize and {k: tuple(v) for k, v in
+                                                        dict(randomize).items()} in ranges):
+            name = held.get(section["env_id"], "generalization")
+            raise ConfigError(f"'{where}env_id'/'{where}env_kwargs' select the held-out scenario "
+                              f"{name!r} (lg_env/scenarios.py): it is never used for training, "
+                              "validation or tuning")
 
 
 def git_commit(*paths: str) -> str:
