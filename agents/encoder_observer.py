@@ -24,14 +24,20 @@ control period late at times (the velocity's sign changes after it).
 
 ``RigObserver`` does the same on the rig's observation (``observation="rig"``: encoder position
 and measured current, both d control periods old, and its own last command), knowing d (the
-engineer knows her measurement chain's delay). On the delayed samples it estimates as above,
-then predicts d periods ahead:
+engineer knows her measurement chain's delay). On the delayed samples it estimates as above
+and uses the measured current in place of the current model. With ``predict=True`` it also
+predicts d periods ahead:
 
     x_k  = x_(k-d) + v_(k-d) d dt + a_(k-d) (d dt)^2 / 2,   v_k = v_(k-d) + a_(k-d) d dt
                                                           a from the second difference
     i_k  = the measured i_(k-d) driven through the current loop's lag by the d set points
            u_(k-d) .. u_(k-1) sent since it was sampled
     p_j  from x_k as above; turning points from the delayed samples (seen d periods late)
+
+The prediction is off by default because it measured worse: energy shaping on the ``rig``
+scenario (randomised plants, 5 um, 0.2 A noise) started 93/100 with it and 100/100 without at a
+one-period delay (63 and 86/100 at two periods); the starter is tuned on states that are
+consistent with each other, and the extrapolated x, v near a turning point are not.
 
 ``PositionOnly`` wraps a policy trained on the encoder-only observation so that it can run on
 the full one: it passes on the first value only.
@@ -133,11 +139,13 @@ class RigObserver(EncoderObserver):
     observation = "rig"
 
     def __init__(self, starter: Starter, config: PlantConfig, control_period_s: float = 1e-3,
-                 delay_periods: int = 0, name: str | None = None) -> None:
+                 delay_periods: int = 0, name: str | None = None,
+                 predict: bool = False) -> None:
         if delay_periods not in (0, 1, 2):
             raise ValueError(f"delay_periods must be 0, 1 or 2 control periods, "
                              f"got {delay_periods!r}")
         self.delay = int(delay_periods)
+        self.predict = bool(predict)
         super().__init__(starter, config, control_period_s, name or f"{starter.name}_rig")
 
     def reset(self) -> None:
@@ -156,12 +164,13 @@ class RigObserver(EncoderObserver):
             self._tp = self._vertex()
         if v_d != 0.0:
             self._v_last = v_d
-        tau = self.delay * self.dt
+        ahead = self.delay if self.predict else 0
+        tau = ahead * self.dt
         a = self._acceleration()
         x = x_d + v_d * tau + 0.5 * a * tau * tau
         v = v_d + a * tau
         i = i_d
-        for u in self._sent[-self.delay:] if self.delay else ():
+        for u in self._sent[-ahead:] if ahead else ():
             i += (u - i) * self.lag
         self._i = i
         p1, p2 = self._pressure(x, +1, first), self._pressure(x, -1, first)
