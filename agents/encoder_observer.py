@@ -88,17 +88,25 @@ class EncoderObserver:
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         x = float(np.asarray(obs).reshape(-1)[0]) * self.x_scale_m
+        v = self._track(x)
+        self._i += (self._u - self._i) * self.lag
+        return self._act_on(x, v, self._i, len(self._x) == 1)
+
+    def _track(self, x: float) -> float:
+        """Take a new position sample: the velocity estimate, turning points updated."""
         self._x = (self._x + [x])[-3:]
         v = self._velocity()
         if v * self._v_last < 0.0:
             self._tp = self._vertex()
         if v != 0.0:
             self._v_last = v
-        self._i += (self._u - self._i) * self.lag
-        first = len(self._x) == 1
+        return v
+
+    def _act_on(self, x: float, v: float, i: float, first: bool) -> np.ndarray:
+        """The pressures at x, the rebuilt full observation, and the wrapped starter's action."""
         p1, p2 = self._pressure(x, +1, first), self._pressure(x, -1, first)
-        self.estimate = np.array([x, v, self._i, p1, p2, self._tp])
-        full = np.array([x / self.x_scale_m, v / VELOCITY_SCALE_M_S, self._i / self.i_max,
+        self.estimate = np.array([x, v, i, p1, p2, self._tp])
+        full = np.array([x / self.x_scale_m, v / VELOCITY_SCALE_M_S, i / self.i_max,
                          p1 / PRESSURE_SCALE_PA, p2 / PRESSURE_SCALE_PA, self._tp / self.x_scale_m],
                         dtype=np.float32)
         action = self.starter.act(full, None)
@@ -158,12 +166,7 @@ class RigObserver(EncoderObserver):
             raise ValueError(f"RigObserver needs the 'rig' observation (3 values), got {o.size}")
         x_d, i_d = o[0] * self.x_scale_m, o[1] * self.i_max
         first = not self._x
-        self._x = (self._x + [x_d])[-3:]
-        v_d = self._velocity()
-        if v_d * self._v_last < 0.0:
-            self._tp = self._vertex()
-        if v_d != 0.0:
-            self._v_last = v_d
+        v_d = self._track(x_d)
         ahead = self.delay if self.predict else 0
         tau = ahead * self.dt
         a = self._acceleration()
@@ -173,13 +176,7 @@ class RigObserver(EncoderObserver):
         for u in self._sent[-ahead:] if ahead else ():
             i += (u - i) * self.lag
         self._i = i
-        p1, p2 = self._pressure(x, +1, first), self._pressure(x, -1, first)
-        self.estimate = np.array([x, v, i, p1, p2, self._tp])
-        full = np.array([x / self.x_scale_m, v / VELOCITY_SCALE_M_S, i / self.i_max,
-                         p1 / PRESSURE_SCALE_PA, p2 / PRESSURE_SCALE_PA, self._tp / self.x_scale_m],
-                        dtype=np.float32)
-        action = self.starter.act(full, None)
-        self._u = float(np.asarray(action).reshape(-1)[0]) * self.i_max
+        action = self._act_on(x, v, i, first)
         self._sent = (self._sent + [self._u])[-max(self.delay, 1):]
         return action
 
