@@ -249,16 +249,18 @@ def test_iqm_and_intervals_come_from_scipy():
 def test_shipped_solutions_are_current_and_replay():
     """Every shipped entry matches this code and its episode, and its actions start the engine
     at the recorded time (compiled replay); one per scenario also through env.step."""
+    from lg_env.scenarios import SCENARIOS
     data = load_file(DATA_FILE)
     scenarios = data["scenarios"]
-    assert set(scenarios) == {"nominal", "randomized", "square_wave", "bus_60v"}
-    env_ids = {"nominal": "FreePistonStart-v0", "randomized": "FreePistonStartRandomized-v0",
-               "square_wave": "FreePistonStartSquareWave-v0", "bus_60v": "FreePistonStart60V-v0"}
+    assert set(scenarios) == set(SCENARIOS)
     for sc, entries in scenarios.items():
         assert len(entries) == data["episodes"]
-        env = gym.make(env_ids[sc])
+        spec = SCENARIOS[sc]
+        oracle_env = gym.make(spec.env_id, **spec.oracle_env_kwargs)
+        env = gym.make(spec.env_id)            # the scenario's own (sensing moves no plant)
         for k, (seed, entry) in enumerate(entries.items()):
-            assert entry_is_current(entry, env_ids[sc], int(seed), env), (sc, seed)
+            assert entry_is_current(entry, spec.env_id, int(seed), oracle_env,
+                                    spec.oracle_env_kwargs), (sc, seed)
             if entry["t_opt_s"] is not None:
                 assert entry["t_lower_bound_s"] <= entry["t_opt_s"]
                 assert entry["energy_shaping_t_s"] is None or (
