@@ -83,6 +83,9 @@ ABLATIONS: dict[str, tuple[str, Factory]] = {
                                          _energy_shaping_without(identify=False)),
     "energy_shaping_no_lead": ("energy shaping without the reversal lead for the current lag",
                                _energy_shaping_without(lag_compensation=False)),
+    "energy_shaping_no_gas_identification": ("energy shaping with the data-sheet clearance "
+                                             "and polytropic index",
+                                             _energy_shaping_without(identify_gas=False)),
     "energy_shaping_ideal_drive": ("energy shaping planning with an ideal current source (no "
                                    "force map of the drive at speed)",
                                    _energy_shaping_without(drive_map=False)),

@@ -17,8 +17,10 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    the way (no push phase): 1-3 ms slower, 9-10 % less bus energy (README, "Ablations").
 4. Identify online what the data sheet knows worst: the translator mass and the Coulomb friction
    (least squares on Newton's law between observations, :mod:`agents.identification`), used from
-   the first turning point on; and move x* by half of each metered stroke's miss (one aim for
-   both sides), for the model's remaining bias (blow-by during the stroke).
+   the first turning point on; the gas springs' clearance and polytropic index (least squares
+   on log p against log V over each compression that reached 4 bar), used from the first such
+   compression on; and move x* by half of each metered stroke's miss (one aim for both
+   sides), for the model's remaining bias (blow-by during the stroke).
 5. Current lag at the reversal: the gas spring turns the translator within a few ms, and the
    current loop (time constant tau_i) needs tau_i ln 20 = 1.5 ms to swing from +I to 90 % of
    -I; a command also holds for a whole control period dt. When the estimated time to the
@@ -44,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import ObservationDecoder, current_action
-from agents.identification import MassFrictionEstimator
+from agents.identification import GasSpringEstimator, MassFrictionEstimator
 from agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig, load_plant_config
 from lg_env.force_speed import force_map
@@ -69,6 +71,7 @@ class EnergyShapingStarter:
                  push_first: bool = True, brake_reserve: float = 0.7,
                  identify: bool = True, lag_compensation: bool = True,
                  lead_s: float | None = None, drive_map: bool = True,
+                 identify_gas: bool = True,
                  name: str = "energy_shaping") -> None:
         for field, value in (("aim_fraction", aim_fraction), ("landing_gain", landing_gain),
                              ("brake_reserve", brake_reserve)):
@@ -99,6 +102,13 @@ class EnergyShapingStarter:
         self.nominal = (si["translator_mass"], si["coulomb_friction"])
         self.estimator = (MassFrictionEstimator(*self.nominal, control_period_s)
                           if identify else None)
+        self.nominal_gas = (self.model.clearance, self.model.k)
+        ranges = self.config.ranges()
+        c_lo, c_hi = (v * 1e-3 for v in ranges["clearance_length"])
+        self.gas_estimator = (GasSpringEstimator(
+            self.model.clearance, self.model.k, self.model.x_tdc, self.model.p_a,
+            (max(c_lo, 0.5 * self.model.clearance), min(c_hi, 2.0 * self.model.clearance)),
+            tuple(ranges["polytropic_index"])) if identify_gas else None)
         self.reset()
 
     def reset(self) -> None:
@@ -108,14 +118,21 @@ class EnergyShapingStarter:
         self._metering = {+1: False, -1: False}   # was the last plan toward that side < I_max?
         self._metering_stroke = None  # (direction, turning point it started from) once metering
         self.model.mass, self.model.friction = self.nominal
+        self.model.clearance, self.model.k = self.nominal_gas
         if self.estimator is not None:
             self.estimator.reset()
+        if self.gas_estimator is not None:
+            self.gas_estimator.reset()
 
     # --- one control period --------------------------------------------------------------------
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         r = self.decode(obs)
         x, v = r.x_m, r.v_m_s
         m = self.model
+        if self.gas_estimator is not None:
+            for side, p in ((+1, r.p1_pa), (-1, r.p2_pa)):
+                self.gas_estimator.add(x, p, side, m.is_closed(x, side) and side * v > 0.0)
+            m.clearance, m.k = self.gas_estimator.estimate()
         m1 = m.trapped_mass(x, +1, r.p1_pa)
         m2 = m.trapped_mass(x, -1, r.p2_pa)
         self._learn_from_landing(r.last_turning_point_m)

@@ -57,3 +57,85 @@ class MassFrictionEstimator:
         if not (0.5 * m0 <= m <= 2.0 * m0) or not (0.0 <= f <= 3.0 * f0 + 100.0):
             return m0, f0
         return float(m), float(f)
+
+
+class GasSpringEstimator:
+    """Least-squares clearance and polytropic index from a closed cylinder's compressions.
+
+    While a cylinder is closed and being compressed, its gas follows p V^k = const closely
+    (blow-by takes a few per cent over a compression), with V = A (x_tdc + c - s x) and s = +1 for
+    cylinder 1, -1 for cylinder 2. For compression j:
+
+        log p = C_j - k log(x_tdc + c - s x)
+
+    linear in (C_j, k) for a given clearance c; c is found by golden-section search on the
+    residual, with one intercept per compression (each traps its own mass) and one k for all.
+    The fitted values are *effective*: the little blow-by during a compression bends the curve
+    as a lower k would, which is also what the next compression will do. Only compressed samples
+    count (p above 1.3 p_a), and only compressions that reached min_peak_ratio p_a: a weak one
+    cannot tell a larger clearance from a lower index.
+    """
+
+    def __init__(self, nominal_clearance_m: float, nominal_index: float, x_tdc_m: float,
+                 ambient_pa: float, clearance_range_m: tuple[float, float],
+                 index_range: tuple[float, float], min_samples: int = 4,
+                 min_peak_ratio: float = 4.0) -> None:
+        self.nominal = (nominal_clearance_m, nominal_index)
+        self.min_peak_ratio = min_peak_ratio
+        self.x_tdc, self.p_a = x_tdc_m, ambient_pa
+        self.c_range, self.k_range = clearance_range_m, index_range
+        self.min_samples = min_samples
+        self.reset()
+
+    def reset(self) -> None:
+        self._current: dict[int, list[tuple[float, float]]] = {+1: [], -1: []}
+        self._done: list[tuple[int, np.ndarray, np.ndarray]] = []
+        self._estimate = self.nominal
+
+    def add(self, x_m: float, pressure_pa: float, side: int, compressing: bool) -> None:
+        """One observation of cylinder ``side``; a compression ends when it stops compressing."""
+        if compressing and pressure_pa > 1.3 * self.p_a:
+            self._current[side].append((x_m, pressure_pa))
+            return
+        samples = self._current[side]
+        # Only compressions that reached a few bar tell clearance from index apart.
+        if (len(samples) >= self.min_samples
+                and max(p for _, p in samples) >= self.min_peak_ratio * self.p_a):
+            xs, ps = np.array(samples).T
+            self._done.append((side, xs, np.log(ps)))
+            self._done = self._done[-4:]          # the latest compressions: the plant now
+            self._estimate = self._fit()
+        self._current[side] = []
+
+    def estimate(self) -> tuple[float, float]:
+        """(clearance m, polytropic index); the nominal values until a compression is seen."""
+        return self._estimate
+
+    def _residual(self, c: float) -> tuple[float, float]:
+        """(sum of squared residuals, k) of the fit with clearance c."""
+        num = den = 0.0
+        parts = []
+        for side, xs, logp in self._done:
+            z = np.log(self.x_tdc + c - side * xs)
+            zc, yc = z - z.mean(), logp - logp.mean()
+            num += float(zc @ yc)
+            den += float(zc @ zc)
+            parts.append((zc, yc))
+        k = -num / den if den > 0.0 else self.nominal[1]
+        return sum(float(((yc + k * zc) ** 2).sum()) for zc, yc in parts), k
+
+    def _fit(self) -> tuple[float, float]:
+        lo, hi = self.c_range
+        g = (math.sqrt(5.0) - 1.0) / 2.0
+        a, b = lo, hi
+        for _ in range(40):                        # golden section to ~1e-9 of the range
+            c1, c2 = b - g * (b - a), a + g * (b - a)
+            if self._residual(c1)[0] < self._residual(c2)[0]:
+                b = c2
+            else:
+                a = c1
+        c = 0.5 * (a + b)
+        k = self._residual(c)[1]
+        if not (self.k_range[0] <= k <= self.k_range[1]) or not (lo < c < hi):
+            return self.nominal                    # the data are not what the model thinks
+        return c, k

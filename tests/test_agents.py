@@ -309,6 +309,40 @@ def test_force_map_is_the_drive_force_at_speed_and_the_model_plans_with_it(nomin
     assert abs(k_left) < 0.02 * 0.5 * mapped.mass * v0 ** 2
 
 
+def test_gas_spring_estimator_recovers_clearance_and_index_from_exact_compressions():
+    """p V^k = const samples of two compressions (one per cylinder, different trapped masses):
+    the fit returns the clearance and index they were made with; nominal values until then."""
+    from agents.identification import GasSpringEstimator
+    x_tdc, c, k, pa = 0.0345, 0.0091, 1.31, 1.01325e5
+    est = GasSpringEstimator(0.0068, 1.38, x_tdc, pa, (0.0034, 0.0136), (1.05, 1.67))
+    assert est.estimate() == (0.0068, 1.38)
+    for side, const in ((+1, 2.0e5), (-1, 3.1e5)):
+        for x in np.linspace(0.012, 0.034, 9):
+            p = const * ((x_tdc + c - 0.012) / (x_tdc + c - x)) ** k
+            est.add(side * x, p, side, compressing=True)
+        est.add(side * 0.034, 0.0, side, compressing=False)      # the turning point
+    c_fit, k_fit = est.estimate()
+    assert c_fit == pytest.approx(c, rel=1e-5) and k_fit == pytest.approx(k, rel=1e-6)
+
+
+def test_energy_shaping_identifies_a_larger_clearance_and_starts_the_plant(nominal):
+    """A plant with 8.5 mm clearance instead of 6.8 (a lower compression ratio): the starter
+    built from the nominal data finds the clearance from its first strong compression (within
+    0.3 mm; the index comes out a little low, blow-by) and starts every one of 10 resets; with
+    the data-sheet gas springs it over-compresses some of them."""
+    env = gym.make("FreePistonStart-v0", plant={"clearance_length": 8.5,
+                                                 "polytropic_index": 1.38})
+    agent = EnergyShapingStarter(nominal)
+    blind = EnergyShapingStarter(nominal, identify_gas=False)
+    starts = blind_starts = 0
+    for seed in range(900000, 900010):
+        info, _, _ = rollout(env, agent, seed=seed)
+        starts += info["is_success"]
+        assert agent.model.clearance == pytest.approx(8.5e-3, abs=3e-4)
+        blind_starts += rollout(env, blind, seed=seed)[0]["is_success"]
+    assert starts == 10 and blind_starts < 10
+
+
 def test_identification_finds_mass_and_friction_of_an_off_nominal_plant(nominal):
     """The starter built from the nominal data (4.5 kg, 159 N) identifies a 6 kg, 100 N plant
     from its first stroke, and starts it (without identification it over-compresses)."""
