@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -276,6 +278,70 @@ def test_stroke_model_force_constant_and_motor_work_match_the_drive(commutation,
         grid = np.linspace(a, b, 20001)
         numeric = abs(np.trapezoid([model.force_constant(x) for x in grid], grid))
         assert model.motor_work_per_ampere(a, b) == pytest.approx(numeric, rel=1e-6)
+
+
+def test_force_map_is_the_drive_force_at_speed_and_the_model_plans_with_it(nominal):
+    """The stroke model's force map is the drive's mean force at constant speed (pushing at
+    34 A and 5 m/s: under half the standstill force, braking: almost all of it); with it the
+    model credits a fast push with less work than the ideal current source, a slow one with the
+    same, and its planned current lands on the aim by its own balance (K(x*) = 0)."""
+    from lg_env.force_speed import force_at_speed, force_map
+    fractions, speeds, ratio = force_map(nominal)
+    ideal = StrokeModel(nominal)
+    mapped = StrokeModel(nominal, force_map=(fractions, speeds, ratio))
+    k_mean = nominal.si["force_constant"] * 3.0 / math.pi        # mean of cos over +-30 deg
+    for frac, speed in ((1.0, 5.0), (-1.0, 5.0), (0.5, 4.0)):
+        f = force_at_speed(nominal, speed, current_a=frac * 34.0)["mean_force_n"]
+        eta = mapped._force_ratio(frac, speed)
+        assert eta == pytest.approx(f / (frac * 34.0 * k_mean), rel=2e-3)
+    assert mapped._force_ratio(1.0, 5.0) < 0.5 < 0.9 < mapped._force_ratio(-1.0, 5.0)
+    m = ideal.rho_a * ideal.volume(ideal.x_port, +1)              # ambient gas at the port
+    fast = (-0.02, 5.0, m, m, 0.03)                              # x0, v0, m1, m2, x
+    slow = (-0.02, 0.3, m, m, -0.015)
+    assert mapped.motor_work(*fast, 34.0) < 0.8 * ideal.motor_work(*fast, 34.0)
+    assert mapped.motor_work(*slow, 34.0) == pytest.approx(ideal.motor_work(*slow, 34.0),
+                                                           rel=1e-2)
+    x0, v0, m1, m2 = -0.02, 3.0, m, m
+    u = mapped.current_to_turn_at(x0, v0, m1, m2, 0.03475)
+    assert 0.0 < u < 34.0 and u > ideal.current_to_turn_at(x0, v0, m1, m2, 0.03475)
+    k_left = (mapped.kinetic_energy_left(x0, v0, m1, m2, 0.03475, 0.0)
+              + mapped.motor_work(x0, v0, m1, m2, 0.03475, u))
+    assert abs(k_left) < 0.02 * 0.5 * mapped.mass * v0 ** 2
+
+
+def test_gas_spring_estimator_recovers_clearance_and_index_from_exact_compressions():
+    """p V^k = const samples of two compressions (one per cylinder, different trapped masses):
+    the fit returns the clearance and index they were made with; nominal values until then."""
+    from agents.identification import GasSpringEstimator
+    x_tdc, c, k, pa = 0.0345, 0.0091, 1.31, 1.01325e5
+    est = GasSpringEstimator(0.0068, 1.38, x_tdc, pa, (0.0034, 0.0136), (1.05, 1.67))
+    assert est.estimate() == (0.0068, 1.38)
+    for side, const in ((+1, 2.0e5), (-1, 3.1e5)):
+        for x in np.linspace(0.012, 0.034, 9):
+            p = const * ((x_tdc + c - 0.012) / (x_tdc + c - x)) ** k
+            est.add(side * x, p, side, compressing=True)
+        est.add(side * 0.034, 0.0, side, compressing=False)      # the turning point
+    c_fit, k_fit = est.estimate()
+    assert c_fit == pytest.approx(c, rel=1e-5) and k_fit == pytest.approx(k, rel=1e-6)
+
+
+def test_energy_shaping_identifies_a_larger_clearance_and_starts_the_plant(nominal):
+    """A plant with 8.5 mm clearance instead of 6.8 (a lower compression ratio): the starter
+    built from the nominal data moves its clearance from the data sheet's at least halfway to
+    the true one (measured: 8.09-8.72 mm; the fitted values are effective ones, blow-by trades
+    clearance against index) and starts every one of 10 resets; with the data-sheet gas
+    springs it over-compresses some of them."""
+    env = gym.make("FreePistonStart-v0", plant={"clearance_length": 8.5,
+                                                 "polytropic_index": 1.38})
+    agent = EnergyShapingStarter(nominal)
+    blind = EnergyShapingStarter(nominal, identify_gas=False)
+    starts = blind_starts = 0
+    for seed in range(900000, 900010):
+        info, _, _ = rollout(env, agent, seed=seed)
+        starts += info["is_success"]
+        assert abs(agent.model.clearance - 8.5e-3) < 0.5 * abs(6.8e-3 - 8.5e-3)
+        blind_starts += rollout(env, blind, seed=seed)[0]["is_success"]
+    assert starts == 10 and blind_starts < 10
 
 
 def test_identification_finds_mass_and_friction_of_an_off_nominal_plant(nominal):
