@@ -64,7 +64,7 @@ from lg_env.envs import task as K
 from lg_env.optimal.replay_starter import ReplayStarter
 from lg_env.optimal.scores import episode_score, iqm_ci95, success_ci95
 from lg_env.optimal.search import MissingOptimiser
-from lg_env.optimal.solutions import References
+from lg_env.optimal.solutions import References, remember_solved
 from lg_env.plant import layout as L
 
 # name -> (Gymnasium id, what it tests), from lg_env/scenarios.py (which also fixes the seeds).
@@ -354,6 +354,14 @@ def optimal_row(env: gym.Env, scenario: str, seeds: list[int], refs: dict[int, d
 _WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model, mtime) -> (env, starter)
 
 
+def drive_settings(u) -> DriveSettings:
+    """What a hand-designed starter is told of a scenario's drive and sensors (its env's
+    ``unwrapped``): commutation, control period, TDC window, observation and its delay."""
+    window = (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3)
+    return DriveSettings(u.commutation, u.control_period_s, window, u.observation,
+                         u.sensing["measurement_delay_periods"])
+
+
 def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_seed: int | None,
                        seeds: list[int]) -> list[tuple[dict, list | None]]:
     """In a Ray worker: what the serial loop of main() gives for these seeds of one agent and
@@ -369,9 +377,7 @@ def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_
             starter = make_model_starter(model) if model is not None else make_starter(
                 agent, None, None)
         else:
-            drive = DriveSettings(u.commutation, u.control_period_s,
-                                  (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3))
-            starter = make_starter(agent, u.base_config, drive)
+            starter = make_starter(agent, u.base_config, drive_settings(u))
         _WORKER_CELLS[key] = (env, starter)
     env, starter = _WORKER_CELLS[key]
     out = []
@@ -381,22 +387,65 @@ def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_
     return out
 
 
+_WORKER_REFERENCES: list[References] = []   # one per worker
+
+
+def solve_references_chunk(scenario: str, env_id: str, oracle_env_kwargs: dict | None,
+                           seeds: list[int]) -> list[dict | None]:
+    """In a Ray worker: per seed, the oracle entry solved here where the shipped one does not
+    match the code or episode, None where it does (the driver checks and uses that)."""
+    if not _WORKER_REFERENCES:
+        _WORKER_REFERENCES.append(References(note=lambda message: None))
+    references, out = _WORKER_REFERENCES[0], []
+    for seed in seeds:
+        before = references.recomputed
+        entry = references.get(scenario, env_id, seed, oracle_env_kwargs)
+        out.append(entry if references.recomputed > before else None)
+    return out
+
+
+def adopt_worker_references(on_workers, scenario: str, seeds: list[int],
+                            references: References) -> None:
+    """The oracle entries the workers solved for a scenario, for references.get to use."""
+    spec = scenario_registry.get(scenario)
+    solved = [(seed, entry) for seed, entry in
+              zip(seeds, on_workers.results(("references", scenario))) if entry is not None]
+    for seed, entry in solved:
+        remember_solved(spec.env_id, spec.oracle_env_kwargs, seed, entry)
+    if solved:
+        print(f"note: {len(solved)} oracle solutions of scenario {scenario} solved on the "
+              "workers (the shipped ones do not match this code / episode)", file=sys.stderr)
+    references.recomputed += len(solved)
+
+
 def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
                         agent_names: list[str], learned: list):
-    """Every starter's episodes started on Ray workers in chunks (lg_env.distributed);
-    ``.results((scenario, agent name))`` waits for one cell: [(episode fields, trace or None)]."""
+    """Every scenario's oracle references and every starter's episodes started on Ray workers
+    in chunks (lg_env.distributed); ``.results(("episodes", scenario, agent name))`` waits for
+    one cell: [(episode fields, trace or None)]; see adopt_worker_references."""
     from lg_env import distributed
 
     cluster = distributed.connect(args.address, args.workers)
     distributed.warm_every_node()
-    specs = ([(n, n, None) for n in agent_names if n in HAND_DESIGNED]
-             + [(n, n, None) for n in agent_names if n in LEARNED]
-             + [(m.name, None, str(m.path)) for m in learned[len(learned) - len(args.model):]])
-    trace_seed = {sc: seeds[sc][0] if sc == "nominal" else None for sc in scenarios}
-    jobs = {(sc, name): ((SCENARIOS[sc][0], agent, model, trace_seed[sc]), seeds[sc])
-            for sc in scenarios for name, agent, model in specs}
-    return distributed.ScriptChunks(Path(__file__).resolve(), "run_episodes_chunk", jobs,
-                                    cluster.workers)
+    # (row name, catalogue name or None, policy file or None, loaded learned starter or None),
+    # as main() builds them: catalogue learned starters first, then the --model files
+    hand = [(n, n, None, None) for n in agent_names if n in HAND_DESIGNED]
+    catalogue_learned = [n for n in agent_names if n in LEARNED]
+    learned_specs = [(a.name, n, None, a) for n, a in zip(catalogue_learned, learned)] + [
+        (m.name, None, str(m.path), m) for m in learned[len(catalogue_learned):]]
+    jobs = {}    # in the order main() takes them up: each scenario's oracle, then its cells
+    for sc in scenarios:
+        spec = scenario_registry.get(sc)
+        jobs[("references", sc)] = distributed.Job(
+            "solve_references_chunk", (sc, spec.env_id, spec.oracle_env_kwargs), seeds[sc],
+            chunk=2)
+        observation = gym.make(spec.env_id).unwrapped.observation
+        trace_seed = seeds[sc][0] if sc == "nominal" else None
+        for name, agent, model, starter in hand + learned_specs:
+            if starter is None or runs_on(starter, observation):
+                jobs[("episodes", sc, name)] = distributed.Job(
+                    "run_episodes_chunk", (spec.env_id, agent, model, trace_seed), seeds[sc])
+    return distributed.ScriptChunks(Path(__file__).resolve(), jobs, cluster.workers)
 
 
 # --- main ----------------------------------------------------------------------------------------
@@ -468,9 +517,8 @@ def main(argv: list[str] | None = None) -> int:
             spec = scenario_registry.get(sc)
             env = gym.make(spec.env_id)
             u = env.unwrapped
-            window = (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3)
-            drive = DriveSettings(u.commutation, u.control_period_s, window, u.observation,
-                                  u.sensing["measurement_delay_periods"])
+            drive = drive_settings(u)
+            window = drive.window_mm
             # Hand-designed starters get the scenario's nominal data (before randomisation) and
             # what the engineer knows of its sensors (the observation and its delay).
             starters = [make_starter(n, u.base_config, drive)
@@ -482,6 +530,8 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"note: {agent.name} acts on the full observation; scenario {sc} "
                           f"observes {u.observation!r}: skipped", file=sys.stderr)
             scenario_info[sc] = scenario_record(sc, env)
+            if on_workers is not None:
+                adopt_worker_references(on_workers, sc, seeds[sc], references)
             refs = {seed: references.get(sc, spec.env_id, seed, spec.oracle_env_kwargs)
                     for seed in seeds[sc]}
             t_opt = {seed: ref["t_opt_s"] for seed, ref in refs.items()}
@@ -491,7 +541,8 @@ def main(argv: list[str] | None = None) -> int:
                     policies[agent.name] = {"path": str(agent.path), "sha256": hashlib.sha256(
                         agent.path.read_bytes()).hexdigest()}
                 t0 = time.perf_counter()
-                cell = None if on_workers is None else on_workers.results((sc, agent.name))
+                cell = (None if on_workers is None else
+                        on_workers.results(("episodes", sc, agent.name)))
                 episodes = []
                 for k, seed in enumerate(seeds[sc]):
                     trace = [] if (sc == "nominal" and k == 0) else None

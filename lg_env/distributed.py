@@ -230,23 +230,32 @@ def chunk_sizes(n_jobs: int, items_per_job: int, workers: int, tasks_per_worker:
     return max(1, min(items_per_job, -(-total // max(workers * tasks_per_worker, 1))))
 
 
-class ScriptChunks:
-    """For each job key -> (arguments, items): ``function(*arguments, chunk)`` from ``script``
-    over consecutive chunks of the items, as Ray tasks at most ``workers`` at a time, submitted
-    in job order from a background thread as soon as this is made; :meth:`results` waits for one
-    job's chunks only, so the caller can work through finished jobs while the rest run."""
+@dataclass(frozen=True)
+class Job:
+    """``function(*arguments, chunk)`` from a script over consecutive chunks of ``items``;
+    ``chunk``: items per task (None: chosen by :func:`chunk_sizes`)."""
+    function: str
+    arguments: tuple
+    items: list
+    chunk: int | None = None
 
-    def __init__(self, script: str | Path, function: str, jobs: dict[Any, tuple[tuple, list]],
-                 workers: int) -> None:
-        size = chunk_sizes(len(jobs), max((len(i) for _, i in jobs.values()), default=1),
+
+class ScriptChunks:
+    """Jobs (key -> :class:`Job`) from ``script`` as Ray tasks of a chunk of items each, at most
+    ``workers`` at a time, submitted in job order from a background thread as soon as this is
+    made; :meth:`results` waits for one job's chunks only, so the caller can work through
+    finished jobs while the rest run."""
+
+    def __init__(self, script: str | Path, jobs: dict[Any, Job], workers: int) -> None:
+        auto = chunk_sizes(len(jobs), max((len(j.items) for j in jobs.values()), default=1),
                            workers)
-        self._plan = [(key, first) for key, (_, items) in jobs.items()
-                      for first in range(0, len(items), size)]
+        self._plan = [(key, first, job.chunk or auto) for key, job in jobs.items()
+                      for first in range(0, len(job.items), job.chunk or auto)]
         self._outcomes: dict[int, TaskOutcome] = {}
         self._failure: BaseException | None = None
         self._ready = threading.Condition()
-        args = [(str(script), function, *jobs[key][0], jobs[key][1][first:first + size])
-                for key, first in self._plan]
+        args = [(str(script), jobs[key].function, *jobs[key].arguments,
+                 jobs[key].items[first:first + size]) for key, first, size in self._plan]
         self._thread = threading.Thread(target=self._run, args=(args, workers), daemon=True)
         self._thread.start()
 
@@ -266,7 +275,7 @@ class ScriptChunks:
     def results(self, key: Any) -> list:
         """The job's results in item order; RuntimeError naming the job if a chunk failed (a
         table with holes is no table)."""
-        indices = [i for i, (k, _) in enumerate(self._plan) if k == key]
+        indices = [i for i, (k, _, _) in enumerate(self._plan) if k == key]
         with self._ready:
             self._ready.wait_for(lambda: self._failure is not None
                                  or all(i in self._outcomes for i in indices))

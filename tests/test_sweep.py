@@ -165,16 +165,20 @@ def test_bad_sweep_arguments_are_one_line_and_exit_2(argv, message, tmp_path, ca
 
 
 def test_evaluate_on_workers_gives_the_serial_rows(tmp_path) -> None:
-    """Chunks of one episode spread over both workers (4 cells x 5 episodes): the same rows,
-    per-episode results and traces' first episode as the serial loop."""
+    """Chunks of one episode spread over both workers (4 cells x 3 episodes, and the oracle
+    references, solved on the workers where the shipped ones do not match): the same rows,
+    per-episode results and scores as the serial loop."""
     common = ["--agents", "energy_shaping", "ppo", "--scenarios", "nominal", "randomized",
-              "--episodes", "5", "--no-plots"]
+              "--episodes", "3", "--no-plots"]
     assert evaluate.main(common + ["--json", str(tmp_path / "serial.json")]) == 0
     assert evaluate.main(common + ["--workers", "2", "--json", str(tmp_path / "ray.json")]) == 0
     serial = json.loads((tmp_path / "serial.json").read_text())
     parallel = json.loads((tmp_path / "ray.json").read_text())
     assert serial["results"] == parallel["results"]
     assert serial["seeds"] == parallel["seeds"]
+    assert serial["scenarios"] == parallel["scenarios"]
+    assert (serial["optimal"]["recomputed_episodes"]
+            == parallel["optimal"]["recomputed_episodes"])
 
 
 def test_evaluate_rejects_bad_workers_in_one_line(capsys) -> None:

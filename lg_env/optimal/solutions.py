@@ -66,6 +66,13 @@ def entry_is_current(entry: dict[str, Any] | None, env_id: str, seed: int,
 _SOLVED: dict[tuple[str, int], dict[str, Any]] = {}
 
 
+def remember_solved(env_id: str, env_kwargs: dict[str, Any] | None, seed: int,
+                    entry: dict[str, Any]) -> None:
+    """An entry solved elsewhere (a Ray worker of evaluate.py --workers), for References.get
+    to use in this process once it replays as recorded."""
+    _SOLVED[(env_id, json.dumps(dict(env_kwargs or {}), sort_keys=True), seed)] = entry
+
+
 class References:
     """Oracle entries for (scenario, seed), from the shipped file or recomputed."""
 
