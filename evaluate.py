@@ -8,6 +8,7 @@ bus energy to start, peak and RMS phase current, peak compression pressure, fail
     python evaluate.py                                   # everything, default episodes and seed
     python evaluate.py --agents energy_shaping bang_bang_350n --scenarios nominal --episodes 5
     python evaluate.py --model runs/ppo_seed0/best_model.zip --json out/eval.json --plots out/
+    python evaluate.py --workers 2     # the same table, episodes split over 2 Ray workers
 
 Scenarios are defined in lg_env/scenarios.py (environment, kwargs, description, seed index).
 Seeds: episode k of scenario s resets with seed SeedSequence([--seed, seed index of s, k]), the

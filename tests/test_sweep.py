@@ -177,8 +177,8 @@ def test_evaluate_on_workers_gives_the_serial_rows(tmp_path) -> None:
     assert serial["results"] == parallel["results"]
     assert serial["seeds"] == parallel["seeds"]
     assert serial["scenarios"] == parallel["scenarios"]
-    assert (serial["optimal"]["recomputed_episodes"]
-            == parallel["optimal"]["recomputed_episodes"])
+    # (optimal.recomputed_episodes is not compared: it counts the episodes solved afresh in
+    # this process, so it depends on the tests that ran before)
 
 
 def test_evaluate_rejects_bad_workers_in_one_line(capsys) -> None:
