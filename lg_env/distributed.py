@@ -169,13 +169,15 @@ def describe_failure(err: BaseException) -> str:
 
 
 def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
-              on_result: Callable[[TaskOutcome], None] | None = None) -> list[TaskOutcome]:
-    """fn(*a) for each a in args as Ray tasks of one CPU each, at most ``workers`` in flight;
-    results in the order of ``args``. A task that raises or whose worker dies gets its error
-    and the others go on; no retries (a retried run would start over in a half-written
-    folder)."""
+              on_result: Callable[[TaskOutcome], None] | None = None,
+              cpus_per_task: int = 1) -> list[TaskOutcome]:
+    """fn(*a) for each a in args as Ray tasks of ``cpus_per_task`` CPUs (at most the largest
+    node's, or a task would wait for ever), at most ``workers`` in flight; results in the order
+    of ``args``. A task that raises or whose worker dies gets its error and the others go on;
+    no retries (a retried run would start over in a half-written folder)."""
     ray = import_ray()
-    remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+    largest = max((int(n["Resources"]["CPU"]) for n in worker_nodes(ray)), default=1)
+    remote = ray.remote(num_cpus=min(cpus_per_task, largest), max_retries=0)(fn)
     outcomes: list[TaskOutcome | None] = [None] * len(args)
     queue = list(enumerate(args))
     in_flight: dict[Any, tuple[int, float]] = {}

@@ -262,7 +262,8 @@ def run_sweep(args: argparse.Namespace, train_script: Path,
 
     run_tasks(call_script, [(str(train_script), "sweep_run", configs[seed],
                              str(sweep_dir / seed_dir_name(seed)), seed_dir_name(seed))
-                            for seed in todo], cluster.workers, finished)
+                            for seed in todo], cluster.workers, finished,
+              cpus_per_task=max(cfg["torch_threads"] for cfg in configs.values()))
     summary["sweep"]["wall_s"] = round(time.perf_counter() - t0, 1)
     write_summary(sweep_dir, summary)
     plot_learning_curves(summary["runs"], sweep_dir / "learning_curves.png")
