@@ -8,8 +8,9 @@ Each trial is one train.py run (``train_run``, the same code as ``python train.p
 config key -> distribution), into OUT/NAME/runs/<trial id>/. Its objective is the final
 validation's ``objective`` = success rate - 0.1 x median start in seconds (among equal success
 rates the faster starter wins; 0 % success scores 0 - 0.1 x the 2 s limit). Ray Tune keeps the
-experiment in OUT/NAME/ (``Tuner.restore`` picks it up); the search loop is Ray Tune's and the
-sampler Optuna's, nothing of ours. OUT/NAME/trials.json lists every trial (values, objective,
+experiment in OUT/NAME/; ``--resume --run-name NAME`` continues it (``Tuner.restore``: finished
+trials kept, the search's own trial count). The search loop is Ray Tune's and the sampler
+Optuna's, nothing of ours. OUT/NAME/trials.json lists every trial (values, objective,
 run folder, error) and the best; on a cluster OUT must be a path every node sees (NFS).
 """
 
@@ -55,6 +56,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--address", metavar="HOST:PORT")
     p.add_argument("--out", type=Path, default=Path("runs"))
     p.add_argument("--run-name", default=None)
+    p.add_argument("--resume", action="store_true",
+                   help="continue the search in OUT/NAME (Ray Tune's Tuner.restore: finished "
+                   "trials kept, unfinished and errored ones run again)")
     p.add_argument("--train-script", type=Path, default=TRAIN_SCRIPT, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     for flag in ("trials", "workers", "total_steps"):
@@ -140,10 +144,15 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
     except train.ConfigError as err:
         raise TuneUsageError(str(err)) from None
     base["progress_bar"] = False
+    if args.resume and not args.run_name:
+        raise TuneUsageError("--resume needs the --run-name of the search to continue")
     name = args.run_name or "tune_" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     out = args.out.resolve()
-    if (out / name).exists():
-        raise TuneUsageError(f"{out / name} already exists; pick another --run-name")
+    if (out / name).exists() and not args.resume:
+        raise TuneUsageError(f"{out / name} already exists; pass --resume to continue it, or "
+                             "pick another --run-name")
+    if args.resume and not (out / name / "tuner.pkl").is_file():
+        raise TuneUsageError(f"no search to resume in {out / name}")
     runs_dir = out / name / "runs"
 
     import_ray()
@@ -156,13 +165,15 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
     trainable = tune.with_resources(
         tune.with_parameters(run_trial, base=base, train_script=str(args.train_script.resolve()),
                              runs_dir=str(runs_dir)), {"cpu": 1})
-    tuner = tune.Tuner(
-        trainable, param_space=tune_space(space),
-        tune_config=tune.TuneConfig(search_alg=OptunaSearch(metric="objective", mode="max",
-                                                            seed=base["seed"]),
-                                    num_samples=args.trials,
-                                    max_concurrent_trials=cluster.workers),
-        run_config=tune.RunConfig(storage_path=str(out), name=name, verbose=1))
+    if args.resume:
+        tuner = tune.Tuner.restore(str(out / name), trainable=trainable, resume_errored=True)
+    else:
+        tuner = tune.Tuner(
+            trainable, param_space=tune_space(space),
+            tune_config=tune.TuneConfig(
+                search_alg=OptunaSearch(metric="objective", mode="max", seed=base["seed"]),
+                num_samples=args.trials, max_concurrent_trials=cluster.workers),
+            run_config=tune.RunConfig(storage_path=str(out), name=name, verbose=1))
     grid = tuner.fit()
     trials = []
     for result in grid:

@@ -221,6 +221,13 @@ def test_two_trial_search_with_ray_tune_and_optuna(tiny_config, tmp_path) -> Non
         assert record["config"]["ppo"]["n_epochs"] == trial["values"]["ppo.n_epochs"]
         assert trial["objective"] == pytest.approx(lg_tune.objective(record["final_validation"]))
     assert result["best"]["objective"] == max(t["objective"] for t in result["trials"])
+    # continued: the two finished trials are kept, none is run again
+    assert lg_tune.main(["--config", str(tiny_config), "--space", str(space), "--trials", "2",
+                         "--out", str(tmp_path), "--run-name", "t", "--resume"]) == 0
+    again = json.loads((tmp_path / "t" / "trials.json").read_text())
+    assert sorted(t["trial_id"] for t in again["trials"]) == sorted(
+        t["trial_id"] for t in result["trials"])
+    assert len(list((tmp_path / "t" / "runs").iterdir())) == 2
 
 
 def test_bad_search_space_is_one_line(tmp_path, capsys) -> None:
