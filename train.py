@@ -429,8 +429,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds is not None:
         from lg_env.sweep import main as sweep_main   # Ray is imported only for a sweep
         return sweep_main(args, Path(__file__).resolve())
-    for flag in ("workers", "address"):
-        if getattr(args, flag) is not None:
+    for flag in ("workers", "address", "resume", "overwrite"):
+        if getattr(args, flag) not in (None, False):
             print(f"train.py: error: --{flag} needs --seeds (a sweep)", file=sys.stderr)
             return 2
     # 1. Config, environments and model: any error here is the config's, reported in one line.
@@ -445,6 +445,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train.py: error: {err}", file=sys.stderr)
         return 2
     return 0
+
 
 if __name__ == "__main__":
     sys.exit(main())

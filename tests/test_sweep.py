@@ -156,6 +156,7 @@ def test_a_failed_run_is_reported_and_the_others_kept(tiny_config, tmp_path) -> 
     (["--seeds", "1", "--seed", "2"], "--seed and --seeds"),
     (["--seeds", "1", "--resume", "--overwrite"], "--resume and --overwrite"),
     (["--workers", "2"], "--workers needs --seeds"),
+    (["--overwrite"], "--overwrite needs --seeds"),
 ])
 def test_bad_sweep_arguments_are_one_line_and_exit_2(argv, message, tmp_path, capsys) -> None:
     assert train.main(argv + ["--out", str(tmp_path)]) == 2
