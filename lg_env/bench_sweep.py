@@ -157,6 +157,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    load_at_start = os.getloadavg()
     parts = args.only or list(PARTS)
     scratch = args.out or Path(tempfile.mkdtemp(prefix="bench_sweep-"))
     results: dict[str, Any] = {}
@@ -180,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
                                  *(sys.argv[1:] if argv is None else argv)],
                         seeds=args.seeds, total_steps=args.total_steps, workers=args.workers,
                         results=results)
-    record["machine"]["load_average_end"] = os.getloadavg()
+    record["machine"] |= {"load_average_start": load_at_start,
+                          "load_average_end": os.getloadavg()}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(record, indent=1))
