@@ -13,6 +13,10 @@ common interface, by default energy shaping built from the nominal plant data. R
    to them by mean squared error (Adam), from the previous round's weights.
 3. Validate the deterministic student on held-out reset seeds; the best round is kept.
 
+Teacher-student (privileged) variant: ``teacher_observation(env)`` gives the expert another view
+of the same step than the student gets, e.g. the full ideal state while the student sees the
+rig's delayed, quantised sensors (:func:`full_state_observation`); only training uses it.
+
 DAgger's point over plain behaviour cloning: from round 1 on, the data come from the states the
 *student* visits, so it learns to recover from its own errors. The student sees the last
 ``frame_stack`` observations (oldest first, zeros before the first), as agents/ppo.py feeds it.
@@ -72,8 +76,22 @@ def _student_action(policy, stacked: np.ndarray) -> float:
     return float(np.clip(a.numpy().ravel()[0], -1.0, 1.0))
 
 
+def full_state_observation(env: gym.Env) -> np.ndarray:
+    """The ideal full observation [x, v, i, p1, p2, last turning point] of the env's present
+    state, whatever the env shows the agent (privileged: for a teacher in training only)."""
+    from lg_env.envs import task
+    u = env.unwrapped
+    settings = u.T.copy()
+    settings[task.T_OBS_MODE] = task.OBS_FULL
+    out = np.zeros(task.OBS_SIZES[task.OBS_FULL], dtype=np.float32)
+    task.observe(u.S, u.P, settings, out)
+    return out
+
+
 def run_round(env: gym.Env, expert: Starter, policy, seeds: list[int], beta: float,
-              frame_stack: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+              frame_stack: int, rng: np.random.Generator,
+              teacher_observation: Callable[[gym.Env], np.ndarray] | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Episodes of the beta-mixture; returns (stacked observations, expert actions)."""
     size = env.observation_space.shape[0]
     stack = _Stack(size, frame_stack)
@@ -84,7 +102,8 @@ def run_round(env: gym.Env, expert: Starter, policy, seeds: list[int], beta: flo
         stack.reset()
         while True:
             stacked = stack.push(obs).copy()
-            label = float(np.asarray(expert.act(obs, info)).ravel()[0])
+            seen = obs if teacher_observation is None else teacher_observation(env)
+            label = float(np.asarray(expert.act(seen, info)).ravel()[0])
             xs.append(stacked)
             ys.append(label)
             a = label if rng.random() < beta else _student_action(policy, stacked)
@@ -133,7 +152,9 @@ def validate(env: gym.Env, policy, seeds: list[int], frame_stack: int) -> dict[s
 
 def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
            settings: DaggerSettings, frame_stack: int, seed: int,
-           log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+           log: Callable[[str], None] = print,
+           teacher_observation: Callable[[gym.Env], np.ndarray] | None = None
+           ) -> list[dict[str, Any]]:
     """Train ``model.policy`` (an SB3 PPO model) by DAgger; leaves the best round's weights in
     it and returns the per-round history."""
     rng = np.random.default_rng(seed)
@@ -149,7 +170,8 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
         first = settings.train_seed_start + 100_000 * seed + r * settings.episodes_per_round
         seeds = list(range(first, first + settings.episodes_per_round))
         beta = settings.beta0 ** r
-        x, y = run_round(train_env, expert, policy, seeds, beta, frame_stack, rng)
+        x, y = run_round(train_env, expert, policy, seeds, beta, frame_stack, rng,
+                         teacher_observation)
         xs.append(x)
         ys.append(y)
         loss = fit(policy, np.concatenate(xs), np.concatenate(ys), settings, rng, optimizer)

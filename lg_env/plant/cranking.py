@@ -34,7 +34,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from lg_env.config import PlantConfig
 from lg_env.plant import layout as L
 from lg_env.plant.cogging import cogging_force
 from lg_env.plant.gas_spring import pressure, pressure_and_leak, volume
@@ -133,7 +132,9 @@ def _cogging_along(P, x, out):
 
 
 def _packed(cfg_or_P) -> np.ndarray:
-    if isinstance(cfg_or_P, PlantConfig):
+    """A PlantConfig (anything with ``pack()``: plant/ does not import the config layer above
+    it) or a packed parameter array."""
+    if hasattr(cfg_or_P, "pack"):
         return cfg_or_P.pack()
     P = np.asarray(cfg_or_P, dtype=np.float64)
     if P.shape != (L.N_PARAMS,):

@@ -1,22 +1,26 @@
 """Plant: a Python handle on one free-piston engine-generator (no Gymnasium here).
 
-    plant = Plant()                      # the shipped paper calibration, current drive, six-step
+    plant = Plant(load_plant_config())   # the shipped paper calibration, current drive, six-step
     plant.reset(x0_mm=0.0)
     plant.step(34.0, 1e-3)               # 34 A set point for 1 ms
     plant.position_mm, plant.pressures_bar
 
 Commands are in SI: ampere (current drive), duty in [-1, 1] (voltage drive), newton (force).
+The config is an ``lg_env.config.PlantConfig``; plant/ only calls its ``pack()`` and reads it
+(it imports nothing above itself: the config layer depends on the plant's layout, not back).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-
-from lg_env.config import PlantConfig, load_plant_config
 from lg_env.plant import layout as L
 from lg_env.plant.integrator import advance, mechanical_energy, pressures, reset_state
+
+if TYPE_CHECKING:                 # annotations only
+    from lg_env.config import PlantConfig
 
 
 def substeps_for(duration_s: float, P: np.ndarray) -> int:
@@ -30,7 +34,7 @@ def substeps_for(duration_s: float, P: np.ndarray) -> int:
     return n
 
 
-def pack(config: PlantConfig, drive: str = "current", commutation: str = "six_step",
+def pack(config: "PlantConfig", drive: str = "current", commutation: str = "six_step",
          feed_forward: bool = True) -> np.ndarray:
     """Packed parameter array with the drive mode, commutation and regulator feed-forward set."""
     if drive not in L.DRIVE_NAMES:
@@ -48,14 +52,14 @@ def pack(config: PlantConfig, drive: str = "current", commutation: str = "six_st
 class Plant:
     """One plant: parameters ``P`` and state ``S`` (layout in :mod:`lg_env.plant.layout`)."""
 
-    config: PlantConfig
+    config: "PlantConfig"
     drive: str = "current"
     commutation: str = "six_step"
     feed_forward: bool = True
 
-    def __init__(self, config: PlantConfig | None = None, drive: str = "current",
+    def __init__(self, config: "PlantConfig", drive: str = "current",
                  commutation: str = "six_step", feed_forward: bool = True) -> None:
-        self.config = config if config is not None else load_plant_config()
+        self.config = config
         self.drive = drive
         self.commutation = commutation
         self.feed_forward = feed_forward

@@ -1,0 +1,60 @@
+"""The layout shows the architecture: each layer imports only from the layers below it.
+
+    lg_env.plant (physics)  <-  lg_env.config, lg_env.envs (API, reward)  <-  agents  <-  scripts
+
+Checked on the source (every import statement, also those inside functions), so a shortcut
+taken in a hurry fails here rather than in a reader's head.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def imported_modules(path: Path) -> set[str]:
+    """Every module a file imports at run time (``if TYPE_CHECKING:`` blocks are annotations)."""
+    out: set[str] = set()
+
+    def visit(node: ast.AST) -> None:
+        if (isinstance(node, ast.If) and isinstance(node.test, ast.Name)
+                and node.test.id == "TYPE_CHECKING"):
+            return
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(ast.parse(path.read_text(), filename=str(path)))
+    return out
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "lg_env" / "plant").glob("*.py")),
+                         ids=lambda p: p.name)
+def test_the_plant_imports_nothing_above_it(path):
+    """Physics only: no config, environment, agent or script code at run time."""
+    mods = imported_modules(path)
+    above = {m for m in mods
+             if (m == "lg_env" or m.startswith("lg_env.")) and not m.startswith("lg_env.plant")}
+    above |= {m for m in mods if m.split(".")[0] in ("agents", "gymnasium")}
+    assert not above, f"{path.name} imports {sorted(above)}"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "lg_env").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_package_does_not_import_the_agents_or_the_scripts(path):
+    """lg_env is the benchmark; starters (agents/) and scripts build on it, not the reverse.
+    Known exceptions, each a consumer of starters by design: the optimal reference (it seeds its
+    search from energy shaping) and the tools that compare starters."""
+    allowed = {"optimal", "bench.py", "bench_sweep.py", "design_curves.py", "sweep.py",
+               "distributed.py", "tune.py"}
+    rel = path.relative_to(ROOT / "lg_env")
+    if rel.parts[0] in allowed:
+        return
+    bad = {m for m in imported_modules(path) if m.split(".")[0] in ("agents", "train", "evaluate")}
+    assert not bad, f"lg_env/{rel} imports {sorted(bad)}"
