@@ -5,7 +5,8 @@ import pytest
 
 from lg_env.config import load_plant_config
 from lg_env.plant import layout as L
-from lg_env.plant.integrator import advance, advance_batch, mechanical_energy, reset_state
+from lg_env.plant.integrator import advance, advance_batch, reset_state
+from lg_env.plant.observables import mechanical_energy
 from lg_env.plant.gas_spring import volume
 from lg_env.plant.model import Plant, pack
 

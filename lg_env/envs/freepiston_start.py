@@ -13,7 +13,8 @@ from lg_env.config import PlantConfig, load_plant_config
 from lg_env.envs import task as K
 from lg_env.envs.sensing import Sensors
 from lg_env.plant import layout as L
-from lg_env.plant.integrator import mechanical_energy, reset_state
+from lg_env.plant.integrator import reset_state
+from lg_env.plant.observables import mechanical_energy
 from lg_env.plant.model import pack, substeps_for
 
 _env_step = K.env_step

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from lg_env.plant import layout as L
-from lg_env.plant.integrator import pressures
+from lg_env.plant.observables import pressures
 
 W, H = 600, 240
 _BG = (245, 245, 240)

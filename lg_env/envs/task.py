@@ -27,7 +27,8 @@ import numpy as np
 from numba import njit
 
 from lg_env.plant import layout as L
-from lg_env.plant.integrator import begin_period, end_period, mechanical_energy, substep
+from lg_env.plant.integrator import begin_period, end_period, substep
+from lg_env.plant.observables import mechanical_energy
 
 # --- task settings array ------------------------------------------------------------------------
 (T_WIN_LO, T_WIN_HI, T_TIME_LIMIT, T_TIME_PENALTY, T_SUCCESS_BONUS, T_FAILURE_PENALTY, T_SHAPING,

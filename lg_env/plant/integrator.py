@@ -31,11 +31,11 @@ import numpy as np
 from numba import njit, prange
 
 from lg_env.plant import layout as L
-from lg_env.plant.cogging import cogging_energy
 from lg_env.plant.commutation import (pattern, pattern_norm, phase_constants, sector_boundary,
                                       sector_index)
 from lg_env.plant.dynamics import derivatives, external_force
-from lg_env.plant.gas_spring import potential_energy, pressure, volume
+from lg_env.plant.gas_spring import volume
+from lg_env.plant.observables import pressures
 
 (EV_NONE, EV_PORT1, EV_PORT2, EV_HEAD, EV_REVERSAL, EV_UNSTICK, EV_TRIP, EV_SECTOR, EV_STALL,
  EV_ZERO, EV_DIODE) = range(11)
@@ -244,15 +244,6 @@ def _sync_open_cylinders(S, P):
         S[L.S_M1] = P[L.P_RHO_A] * volume(x, 1.0, P)
     if not x < -P[L.P_XPORT]:
         S[L.S_M2] = P[L.P_RHO_A] * volume(x, -1.0, P)
-
-
-@njit(cache=True, error_model="numpy")
-def pressures(S, P):
-    """(p1, p2) of the state, Pa."""
-    x = S[L.S_X]
-    p1 = pressure(S[L.S_M1], volume(x, 1.0, P), P) if x > P[L.P_XPORT] else P[L.P_PA]
-    p2 = pressure(S[L.S_M2], volume(x, -1.0, P), P) if x < -P[L.P_XPORT] else P[L.P_PA]
-    return p1, p2
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -486,15 +477,3 @@ def reset_state(S, P, x0: float) -> None:
     _settle(S, P, 0.0)
     S[L.S_PEAK_I] = 0.0
     S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
-
-
-@njit(cache=True, error_model="numpy")
-def mechanical_energy(S, P) -> float:
-    """Kinetic + both gas springs + cogging, J (constant offsets arbitrary)."""
-    x = S[L.S_X]
-    xp = P[L.P_XPORT]
-    e = 0.5 * P[L.P_MASS] * S[L.S_V] ** 2 + cogging_energy(x, P)
-    e += potential_energy(S[L.S_M1], volume(x, 1.0, P), volume(xp, 1.0, P), x > xp, P)
-    e += potential_energy(S[L.S_M2], volume(x, -1.0, P), volume(-xp, -1.0, P), x < -xp, P)
-    return e
-

@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from lg_env.plant import layout as L
-from lg_env.plant.integrator import advance, mechanical_energy, pressures, reset_state
+from lg_env.plant.integrator import advance, reset_state
+from lg_env.plant.observables import mechanical_energy, pressures
 
 if TYPE_CHECKING:                 # annotations only
     from lg_env.config import PlantConfig
