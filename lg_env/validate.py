@@ -32,8 +32,9 @@ import numpy as np
 from scipy.optimize import brentq
 
 from lg_env.calibrate import (FIG9_CPM, FIG9_REDUCTION, FIG13_FORCES, FIG13_WINDOWS,
-                              FULL_AMPLITUDE_MM, TARGET_FREQUENCY_HZ, ResonanceRun,
-                              constant_force_run, package_versions)
+                              TARGET_FREQUENCY_HZ)
+from lg_env.resonance import FULL_AMPLITUDE_MM, ResonanceRun, constant_force_run
+from lg_env.run_record import package_versions
 from lg_env.config import PlantConfig, load_plant_config
 from lg_env.plant import layout as L
 from lg_env.plant.cranking import (cranked_pressures, ideal_peak_pressure,
