@@ -44,6 +44,7 @@ class DaggerSettings:
     epochs: int = 30               # passes over the aggregated data per round
     batch_size: int = 256
     learning_rate: float = 1e-3
+    lr_decay: float = 1.0          # learning rate of round r: learning_rate * lr_decay ** r
     validation_episodes: int = 50
     validation_seed_start: int = 10_000
     train_seed_start: int = 2_000_000   # far from evaluate.py's and validation's seeds
@@ -170,6 +171,8 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
         first = settings.train_seed_start + 100_000 * seed + r * settings.episodes_per_round
         seeds = list(range(first, first + settings.episodes_per_round))
         beta = settings.beta0 ** r
+        for group in optimizer.param_groups:
+            group["lr"] = settings.learning_rate * settings.lr_decay ** r
         x, y = run_round(train_env, expert, policy, seeds, beta, frame_stack, rng,
                          teacher_observation)
         xs.append(x)
@@ -189,3 +192,48 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
             row["best"] = True
     policy.load_state_dict(best_state)
     return history
+
+
+# --- from a train.py config ------------------------------------------------------------------
+EXPERT_VIEWS = ("same", "full_state")    # what the expert sees: the student's observation, or
+                                         # the ideal full state (a privileged teacher)
+
+
+def train_from_config(cfg: dict[str, Any], log: Callable[[str], None] = print):
+    """Build the student, the expert and the environments of a train.py ``algo: dagger`` config,
+    run DAgger, and return (model, history). The model's ``frame_stack`` is set for saving."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    from agents.catalogue import DriveSettings, make_starter
+    from lg_env.envs.sb3_vec import make_sb3_vec_env
+
+    seed, k = cfg["seed"], cfg["frame_stack"]
+    d = cfg.get("dagger", {})
+    settings = DaggerSettings(**{key: d[key] for key in d if key not in ("expert", "expert_view")},
+                              validation_episodes=cfg["eval"]["n_episodes"],
+                              validation_seed_start=cfg["eval"]["seed_start"])
+    view = d.get("expert_view", "same")
+    if view not in EXPERT_VIEWS:
+        raise ValueError(f"dagger.expert_view must be one of {EXPERT_VIEWS}, got {view!r}")
+    torch.manual_seed(seed)
+    # The student: an SB3 PPO MlpPolicy on the training env's (stacked) observation space.
+    venv = make_sb3_vec_env(cfg["env_id"], n_envs=1, seed=seed, **cfg["env_kwargs"])
+    if k > 1:
+        venv = VecFrameStack(venv, n_stack=k)
+    model = PPO("MlpPolicy", venv, seed=seed, device="cpu",
+                policy_kwargs=cfg["ppo"].get("policy_kwargs", {}))
+    model.frame_stack = k
+    train_env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
+    validation_env = gym.make(cfg["eval"]["env_id"], **cfg["eval"]["env_kwargs"])
+    u = train_env.unwrapped
+    sensing = getattr(u, "sensing", {"observation": u.observation})
+    drive = DriveSettings(u.commutation, u.control_period_s,
+                          observation="full" if view == "full_state" else sensing["observation"],
+                          delay_periods=(0 if view == "full_state"
+                                         else sensing.get("measurement_delay_periods", 0)))
+    # The expert is built from the nominal plant data, as evaluate.py builds it.
+    expert = make_starter(d.get("expert", "energy_shaping"), u.base_config, drive)
+    history = dagger(model, train_env, validation_env, expert, settings, k, seed, log,
+                     full_state_observation if view == "full_state" else None)
+    return model, history

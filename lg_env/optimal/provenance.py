@@ -32,7 +32,7 @@ CODE_FILES: tuple[str, ...] = (
     "lg_env/config.py", "lg_env/optimal/rollout.py", "lg_env/optimal/oracle.py",
     "lg_env/optimal/search.py", "lg_env/optimal/bound.py",
     "lg_env/optimal/solve.py", "agents/energy_shaping.py", "agents/stroke_model.py",
-    "agents/identification.py", "agents/base.py", "agents/catalogue.py",
+    "agents/identification.py", "agents/base.py",
     "lg_env/force_speed.py",     # the energy-shaping starter's force map
 )
 

@@ -28,10 +28,12 @@ DEFAULT_BUDGET = 12_000      # plan evaluations per episode (about 3 s on one co
 
 def energy_shaping_actions(ep: Episode) -> tuple[np.ndarray, bool, float]:
     """The energy-shaping starter's episode: (actions float32, success, end time s)."""
-    from agents.catalogue import DriveSettings, make_starter
+    # Built as agents/catalogue.py builds "energy_shaping" (not through it: the catalogue also
+    # lists the learned starters, which have nothing to do with the oracle's provenance).
+    from agents.energy_shaping import EnergyShapingStarter
     u = ep.env.unwrapped
-    starter = make_starter("energy_shaping", u.base_config,
-                           DriveSettings(u.commutation, u.control_period_s, ep.window_mm))
+    starter = EnergyShapingStarter(u.base_config, commutation=u.commutation,
+                                   control_period_s=u.control_period_s, window_mm=ep.window_mm)
     obs, info = ep.env.reset(seed=ep.seed)
     starter.reset()
     actions = []
