@@ -8,6 +8,7 @@ bus energy to start, peak and RMS phase current, peak compression pressure, fail
     python evaluate.py                                   # everything, default episodes and seed
     python evaluate.py --agents energy_shaping bang_bang_350n --scenarios nominal --episodes 5
     python evaluate.py --model runs/ppo_seed0/best_model.zip --json out/eval.json --plots out/
+    python evaluate.py --workers 2     # the same table, episodes split over 2 Ray workers
 
 Scenarios are defined in lg_env/scenarios.py (environment, kwargs, description, seed index).
 Seeds: episode k of scenario s resets with seed SeedSequence([--seed, seed index of s, k]), the
@@ -64,7 +65,7 @@ from lg_env.envs import task as K
 from lg_env.optimal.replay_starter import ReplayStarter
 from lg_env.optimal.scores import episode_score, iqm_ci95, success_ci95
 from lg_env.optimal.search import MissingOptimiser
-from lg_env.optimal.solutions import References
+from lg_env.optimal.solutions import References, remember_solved
 from lg_env.plant import layout as L
 
 # name -> (Gymnasium id, what it tests), from lg_env/scenarios.py (which also fixes the seeds).
@@ -100,7 +101,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--plots", type=Path, default=Path("out"), metavar="DIR",
                    help="directory for the PNG plots (default out/)")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="split the agent x scenario x episode work over N Ray workers (default: "
+                   "serial, no Ray; with --address every CPU of the cluster); the same table")
+    p.add_argument("--address", metavar="HOST:PORT",
+                   help="run the workers on this Ray cluster (with --workers alone: "
+                   "$RAY_ADDRESS if set, else an embedded local cluster)")
     args = p.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if not 1 <= args.episodes <= 100_000:
         raise UsageError(f"--episodes must be in [1, 100000], got {args.episodes}")
     if args.seed < 0:
@@ -342,6 +351,104 @@ def optimal_row(env: gym.Env, scenario: str, seeds: list[int], refs: dict[int, d
     return summarise("optimal", scenario, episodes, t_opt, privileged=True, seed=base_seed)
 
 
+# --- Ray workers (--workers N > 1; lg_env.distributed) ---------------------------------------
+_WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model, mtime) -> (env, starter)
+
+
+def drive_settings(u) -> DriveSettings:
+    """What a hand-designed starter is told of a scenario's drive and sensors (its env's
+    ``unwrapped``): commutation, control period, TDC window, observation and its delay."""
+    window = (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3)
+    return DriveSettings(u.commutation, u.control_period_s, window, u.observation,
+                         u.sensing["measurement_delay_periods"])
+
+
+def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_seed: int | None,
+                       seeds: list[int]) -> list[tuple[dict, list | None]]:
+    """In a Ray worker: what the serial loop of main() gives for these seeds of one agent and
+    scenario (the same env and starter reused across episodes), as (episode fields, trace of
+    the trace_seed episode or None)."""
+    key = (env_id, agent, model, None if model is None else Path(model).stat().st_mtime_ns)
+    if key not in _WORKER_CELLS:         # (a policy file rewritten in place is loaded again)
+        env = gym.make(env_id)
+        u = env.unwrapped
+        if model is not None or agent in LEARNED:
+            import torch
+            torch.set_num_threads(1)
+            starter = make_model_starter(model) if model is not None else make_starter(
+                agent, None, None)
+        else:
+            starter = make_starter(agent, u.base_config, drive_settings(u))
+        _WORKER_CELLS[key] = (env, starter)
+    env, starter = _WORKER_CELLS[key]
+    out = []
+    for seed in seeds:
+        trace = [] if seed == trace_seed else None
+        out.append((asdict(run_episode(env, starter, seed, trace)), trace))
+    return out
+
+
+_WORKER_REFERENCES: list[References] = []   # one per worker
+
+
+def solve_references_chunk(scenario: str, env_id: str, oracle_env_kwargs: dict | None,
+                           seeds: list[int]) -> list[dict | None]:
+    """In a Ray worker: per seed, the oracle entry solved here where the shipped one does not
+    match the code or episode, None where it does (the driver checks and uses that)."""
+    if not _WORKER_REFERENCES:
+        _WORKER_REFERENCES.append(References(note=lambda message: None))
+    references, out = _WORKER_REFERENCES[0], []
+    for seed in seeds:
+        before = references.recomputed
+        entry = references.get(scenario, env_id, seed, oracle_env_kwargs)
+        out.append(entry if references.recomputed > before else None)
+    return out
+
+
+def adopt_worker_references(on_workers, scenario: str, seeds: list[int],
+                            references: References) -> None:
+    """The oracle entries the workers solved for a scenario, for references.get to use."""
+    spec = scenario_registry.get(scenario)
+    solved = [(seed, entry) for seed, entry in
+              zip(seeds, on_workers.results(("references", scenario))) if entry is not None]
+    for seed, entry in solved:
+        remember_solved(spec.env_id, spec.oracle_env_kwargs, seed, entry)
+    if solved:
+        print(f"note: {len(solved)} oracle solutions of scenario {scenario} solved on the "
+              "workers (the shipped ones do not match this code / episode)", file=sys.stderr)
+    references.recomputed += len(solved)
+
+
+def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
+                        agent_names: list[str], learned: list):
+    """Every scenario's oracle references and every starter's episodes started on Ray workers
+    in chunks (lg_env.distributed); ``.results(("episodes", scenario, agent name))`` waits for
+    one cell: [(episode fields, trace or None)]; see adopt_worker_references."""
+    from lg_env import distributed
+
+    cluster = distributed.connect(args.address, args.workers)
+    distributed.warm_every_node()
+    # (row name, catalogue name or None, policy file or None, loaded learned starter or None),
+    # as main() builds them: catalogue learned starters first, then the --model files
+    hand = [(n, n, None, None) for n in agent_names if n in HAND_DESIGNED]
+    catalogue_learned = [n for n in agent_names if n in LEARNED]
+    learned_specs = [(a.name, n, None, a) for n, a in zip(catalogue_learned, learned)] + [
+        (m.name, None, str(m.path), m) for m in learned[len(catalogue_learned):]]
+    jobs = {}    # in the order main() takes them up: each scenario's oracle, then its cells
+    for sc in scenarios:
+        spec = scenario_registry.get(sc)
+        jobs[("references", sc)] = distributed.Job(
+            "solve_references_chunk", (sc, spec.env_id, spec.oracle_env_kwargs), seeds[sc],
+            chunk=2)
+        observation = gym.make(spec.env_id).unwrapped.observation
+        trace_seed = seeds[sc][0] if sc == "nominal" else None
+        for name, agent, model, starter in hand + learned_specs:
+            if starter is None or runs_on(starter, observation):
+                jobs[("episodes", sc, name)] = distributed.Job(
+                    "run_episodes_chunk", (spec.env_id, agent, model, trace_seed), seeds[sc])
+    return distributed.ScriptChunks(Path(__file__).resolve(), jobs, cluster.workers)
+
+
 # --- main ----------------------------------------------------------------------------------------
 def scenario_record(sc: str, env: gym.Env) -> dict:
     """What a scenario's episodes ran on: its own id, kwargs, nominal plant, randomisation and
@@ -405,13 +512,14 @@ def main(argv: list[str] | None = None) -> int:
     rows, traces, policies, window, scenario_info = [], {}, {}, (34.0, 35.5), {}
     references = References()
     try:
+        on_workers = (episodes_on_workers(args, scenarios, seeds, agent_names, learned)
+                      if (args.workers or 1) > 1 or args.address else None)
         for sc in scenarios:
             spec = scenario_registry.get(sc)
             env = gym.make(spec.env_id)
             u = env.unwrapped
-            window = (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3)
-            drive = DriveSettings(u.commutation, u.control_period_s, window, u.observation,
-                                  u.sensing["measurement_delay_periods"])
+            drive = drive_settings(u)
+            window = drive.window_mm
             # Hand-designed starters get the scenario's nominal data (before randomisation) and
             # what the engineer knows of its sensors (the observation and its delay).
             starters = [make_starter(n, u.base_config, drive)
@@ -423,6 +531,8 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"note: {agent.name} acts on the full observation; scenario {sc} "
                           f"observes {u.observation!r}: skipped", file=sys.stderr)
             scenario_info[sc] = scenario_record(sc, env)
+            if on_workers is not None:
+                adopt_worker_references(on_workers, sc, seeds[sc], references)
             refs = {seed: references.get(sc, spec.env_id, seed, spec.oracle_env_kwargs)
                     for seed in seeds[sc]}
             t_opt = {seed: ref["t_opt_s"] for seed, ref in refs.items()}
@@ -432,17 +542,23 @@ def main(argv: list[str] | None = None) -> int:
                     policies[agent.name] = {"path": str(agent.path), "sha256": hashlib.sha256(
                         agent.path.read_bytes()).hexdigest()}
                 t0 = time.perf_counter()
+                cell = (None if on_workers is None else
+                        on_workers.results(("episodes", sc, agent.name)))
                 episodes = []
                 for k, seed in enumerate(seeds[sc]):
                     trace = [] if (sc == "nominal" and k == 0) else None
-                    episodes.append(run_episode(env, agent, seed, trace))
+                    if cell is None:
+                        episodes.append(run_episode(env, agent, seed, trace))
+                    else:
+                        fields, trace = cell[k]
+                        episodes.append(Episode(**fields))
                     if trace is not None:
                         traces[agent.name] = np.array(trace)
                 rows.append(summarise(agent.name, sc, episodes, t_opt, seed=args.seed))
                 print(f"  {agent.name:22s} {sc:12s} {rows[-1]['successes']:4d}/{len(episodes)} "
                       f"started  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
             env.close()
-    except (PolicyLoadError, ValueError, MissingOptimiser) as err:
+    except (PolicyLoadError, ValueError, MissingOptimiser, RuntimeError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
 

@@ -4,6 +4,10 @@ numba's on-disk cache checks only the timestamp of the file that defines a funct
 caller compiled against an edited callee in another module (the integrator calls the drive,
 the task calls the integrator) would be served stale. Naming the cache folder by a hash of every
 ``lg_env`` source file makes any edit start a fresh cache. A user's own NUMBA_CACHE_DIR wins.
+
+The folder is lg_env/__pycache__/numba-<hash>, or $FREEPISTONSTART_NUMBA_CACHE_ROOT/numba-<hash>
+if that is set: lg_env.distributed sets it to a local temporary folder for the workers of a
+Ray cluster, so that a checkout shared between machines does not share one cache between them.
 """
 
 from __future__ import annotations
@@ -26,11 +30,49 @@ def source_hash() -> str:
     return h.hexdigest()[:16]
 
 
+CACHE_ROOT_VARIABLE = "FREEPISTONSTART_NUMBA_CACHE_ROOT"
+
+
 def configure() -> None:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    folder = PACKAGE / "__pycache__" / f"numba-{source_hash()}"
+    root = Path(os.environ.get(CACHE_ROOT_VARIABLE) or PACKAGE / "__pycache__")
+    folder = root / f"numba-{source_hash()}"
     numba.config.CACHE_DIR = str(folder)
     for old in folder.parent.glob("numba-*"):       # caches of earlier source states
         if old != folder:
             shutil.rmtree(old, ignore_errors=True)
+
+
+def cache_folder() -> Path:
+    """The folder numba reads and writes the compiled core in, in this process."""
+    return Path(numba.config.CACHE_DIR or PACKAGE / "__pycache__")
+
+
+def warm() -> dict[str, object]:
+    """Compile (first time on a machine) or load from the cache every compiled function a
+    training or evaluation run calls: the single and the batched step and the oracle's replay.
+    Returns what it cost: seconds, the cache folder and whether it held compiled code before."""
+    import time
+
+    import gymnasium as gym
+    import numpy as np
+
+    import lg_env  # noqa: F401  (registers the environments)
+
+    folder = cache_folder()
+    had_cache = any(folder.rglob("*.nbi")) if folder.is_dir() else False
+    t0 = time.perf_counter()
+    env = gym.make("FreePistonStart-v0")
+    env.reset(seed=0)
+    env.step(np.zeros(1, dtype=np.float32))
+    venv = gym.make_vec("FreePistonStart-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 1), dtype=np.float32))
+    from lg_env.optimal import rollout
+    from lg_env.optimal.episode import make_episode
+
+    ep = make_episode("FreePistonStart-v0", 0)
+    rollout.replay(ep.S0, ep.P, ep.T, ep.n_substeps, np.zeros(1), np.zeros(rollout.N_STATS))
+    return {"seconds": round(time.perf_counter() - t0, 3), "cache_dir": str(folder),
+            "had_cache": had_cache, "pid": os.getpid()}

@@ -1,0 +1,291 @@
+"""Fanning work out over Ray: a local embedded cluster or a running one, the compiled core
+warmed on every node first, tasks run at most ``workers`` at a time, failures kept per task.
+
+Used by ``train.py --seeds`` (lg_env.sweep), ``evaluate.py --workers`` and ``lg_env.tune``.
+Ray is an optional dependency (the ``sweep`` extra); without it :func:`connect` raises
+:class:`RayUnavailable` with the install command.
+
+Connecting: ``address`` (``--address HOST:PORT``), else ``$RAY_ADDRESS``, else an embedded
+local cluster of ``workers`` CPUs (default: every core) started in this process and stopped
+with it. A process that already called ``ray.init`` (a test module, a notebook) keeps its
+cluster.
+
+numba: the compiled core's cache is a folder per source hash (lg_env.compiled_cache). In the
+embedded local cluster the workers share the driver's (lg_env/__pycache__/numba-<hash>); on a
+cluster every node's workers use a node-local one, $TMPDIR/freepistonstart-numba/numba-<hash>
+(set through the job's runtime_env, FREEPISTONSTART_NUMBA_CACHE_ROOT), so that a checkout on a
+shared filesystem does not share a cache between machines. :func:`warm_every_node` runs
+:func:`lg_env.compiled_cache.warm` once on every alive node, one task per node, and waits for
+all of them before any work is submitted: each machine compiles once, and no two workers race
+to write the same cache (measured by lg_env.bench_sweep: without it, every fresh worker on a
+cold cache compiled for itself).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import socket
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Callable, Sequence
+
+from lg_env.compiled_cache import CACHE_ROOT_VARIABLE
+
+INSTALL_HINT = 'pip install -e ".[sweep]"'
+
+
+class RayUnavailable(RuntimeError):
+    """Ray is not installed, or the cluster cannot be reached: one line for the user."""
+
+
+@dataclass(frozen=True)
+class Cluster:
+    address: str | None        # None: the embedded local cluster
+    workers: int               # tasks run at a time
+    nodes: int
+    cpus: float
+    connect_s: float           # time to start or join the cluster
+
+
+def node_local_cache_root() -> str:
+    """Where a cluster's workers keep the compiled core: a local temporary folder (the same path
+    on every node, each its own disk)."""
+    return os.environ.get(CACHE_ROOT_VARIABLE) or str(Path(tempfile.gettempdir())
+                                                      / "freepistonstart-numba")
+
+
+def import_ray() -> ModuleType:
+    try:
+        import ray
+    except ImportError:
+        raise RayUnavailable(f"Ray is not installed; sweeps need the sweep extra: "
+                             f"{INSTALL_HINT}") from None
+    return ray
+
+
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A HOST:PORT (or ray://HOST:PORT) that nothing listens on fails here in seconds, not in
+    Ray's minutes of retries. "auto" and other forms are left to Ray."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as err:
+        raise RayUnavailable(f"no Ray cluster at {address} ({err.strerror or err}); start one "
+                             "with `ray start --head`, or leave out --address for a local "
+                             "one") from None
+
+
+def connect(address: str | None = None, workers: int | None = None) -> Cluster:
+    """Start or join a Ray cluster; ``workers`` defaults to its CPU count."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")   # no reports home unless asked
+    ray = import_ray()
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    t0 = time.perf_counter()
+    if not ray.is_initialized():
+        if address:
+            check_reachable(address)
+        try:
+            if address:
+                node_local = {CACHE_ROOT_VARIABLE: node_local_cache_root()}
+                ray.init(address=address, log_to_driver=True,
+                         runtime_env={"env_vars": node_local})
+            else:
+                ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
+                         log_to_driver=True)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            where = address or "a local cluster"
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise RayUnavailable(f"cannot start or join Ray at {where}: {first}") from None
+    nodes = worker_nodes(ray)
+    cpus = float(ray.cluster_resources().get("CPU", 0))
+    return Cluster(address, workers or max(int(cpus), 1), len(nodes), cpus,
+                   round(time.perf_counter() - t0, 3))
+
+
+def process_age_s() -> float | None:
+    """Seconds since this process started (Linux /proc; None elsewhere)."""
+    try:
+        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+    return round(uptime - ticks / os.sysconf("SC_CLK_TCK"), 3)
+
+
+def _warm() -> dict[str, Any]:
+    """Runs in a worker: warm the compiled core; what it cost, and the worker's age after it
+    (for a fresh worker: its whole start-up, interpreter, Ray, imports and numba)."""
+    from lg_env import compiled_cache
+    return {**compiled_cache.warm(), "node": os.uname().nodename,
+            "worker_age_s": process_age_s()}
+
+
+def warm_every_node() -> list[dict[str, Any]]:
+    """One warming task pinned to each node that runs tasks, all finished before this
+    returns."""
+    ray = import_ray()
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    task = ray.remote(num_cpus=1, max_retries=0)(_warm)
+    pending = [task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(
+        n["NodeID"], soft=False)).remote() for n in worker_nodes(ray)]
+    return ray.get(pending)
+
+
+def worker_nodes(ray: ModuleType) -> list[dict[str, Any]]:
+    """The alive nodes that can run a task of one CPU (a head started with --num-cpus=0 runs
+    none, and a task pinned to it would wait for ever)."""
+    return [n for n in ray.nodes()
+            if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) >= 1]
+
+
+@dataclass
+class TaskOutcome:
+    index: int                 # position in the submitted list
+    value: Any = None          # the function's return value, if it returned
+    error: str | None = None   # one line: what went wrong, if it did not
+    wall_s: float = 0.0        # from submission to result (queueing included)
+
+
+def describe_failure(err: BaseException) -> str:
+    """One line for a failed task: the task's own exception, or how its worker died."""
+    ray = import_ray()
+    if isinstance(err, ray.exceptions.RayTaskError):
+        cause = err.cause if getattr(err, "cause", None) is not None else err
+        text = str(cause).strip().splitlines()
+        return f"{type(cause).__name__}: {text[-1] if text else ''}".rstrip(": ")
+    if isinstance(err, (ray.exceptions.WorkerCrashedError, ray.exceptions.ActorDiedError)):
+        return "worker died (killed, out of memory or crashed) before the task finished"
+    text = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
+              on_result: Callable[[TaskOutcome], None] | None = None,
+              cpus_per_task: int = 1) -> list[TaskOutcome]:
+    """fn(*a) for each a in args as Ray tasks of ``cpus_per_task`` CPUs (at most the largest
+    node's, or a task would wait for ever), at most ``workers`` in flight; results in the order
+    of ``args``. A task that raises or whose worker dies gets its error and the others go on;
+    no retries (a retried run would start over in a half-written folder)."""
+    ray = import_ray()
+    largest = max((int(n["Resources"]["CPU"]) for n in worker_nodes(ray)), default=1)
+    remote = ray.remote(num_cpus=min(cpus_per_task, largest), max_retries=0)(fn)
+    outcomes: list[TaskOutcome | None] = [None] * len(args)
+    queue = list(enumerate(args))
+    in_flight: dict[Any, tuple[int, float]] = {}
+    while queue or in_flight:
+        while queue and len(in_flight) < max(workers, 1):
+            index, a = queue.pop(0)
+            in_flight[remote.remote(*a)] = (index, time.perf_counter())
+        done, _ = ray.wait(list(in_flight), num_returns=1)
+        for ref in done:
+            index, t_submit = in_flight.pop(ref)
+            outcome = TaskOutcome(index)
+            try:
+                outcome.value = ray.get(ref)
+            except Exception as err:  # noqa: BLE001  (every failure is the task's to report)
+                outcome.error = describe_failure(err)
+            outcome.wall_s = round(time.perf_counter() - t_submit, 3)
+            outcomes[index] = outcome
+            if on_result is not None:
+                on_result(outcome)
+    return [o for o in outcomes if o is not None]
+
+
+# Scripts (train.py, evaluate.py) loaded by path in a worker, once per worker process.
+_SCRIPTS: dict[str, ModuleType] = {}
+
+
+def load_script(path: str | Path) -> ModuleType:
+    """The module of a script file (train.py, evaluate.py are not part of the installed package):
+    the driver passes its path, which names the same checkout on every node."""
+    key = str(Path(path).resolve())
+    if key not in _SCRIPTS:
+        name = f"_script_{Path(key).stem}"
+        spec = importlib.util.spec_from_file_location(name, key)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot load {key}")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        _SCRIPTS[key] = module
+    return _SCRIPTS[key]
+
+
+def call_script(path: str, function: str, *args: Any) -> Any:
+    """Runs in a worker: ``function(*args)`` from the script at ``path``."""
+    return getattr(load_script(path), function)(*args)
+
+
+def chunk_sizes(n_jobs: int, items_per_job: int, workers: int, tasks_per_worker: int = 64) -> int:
+    """Items per task so that there are about ``tasks_per_worker`` tasks per worker (load balance
+    against per-task overhead), at most a whole job per task."""
+    total = n_jobs * items_per_job
+    return max(1, min(items_per_job, -(-total // max(workers * tasks_per_worker, 1))))
+
+
+@dataclass(frozen=True)
+class Job:
+    """``function(*arguments, chunk)`` from a script over consecutive chunks of ``items``;
+    ``chunk``: items per task (None: chosen by :func:`chunk_sizes`)."""
+    function: str
+    arguments: tuple
+    items: list
+    chunk: int | None = None
+
+
+class ScriptChunks:
+    """Jobs (key -> :class:`Job`) from ``script`` as Ray tasks of a chunk of items each, at most
+    ``workers`` at a time, submitted in job order from a background thread as soon as this is
+    made; :meth:`results` waits for one job's chunks only, so the caller can work through
+    finished jobs while the rest run."""
+
+    def __init__(self, script: str | Path, jobs: dict[Any, Job], workers: int) -> None:
+        auto = chunk_sizes(len(jobs), max((len(j.items) for j in jobs.values()), default=1),
+                           workers)
+        self._plan = [(key, first, job.chunk or auto) for key, job in jobs.items()
+                      for first in range(0, len(job.items), job.chunk or auto)]
+        self._outcomes: dict[int, TaskOutcome] = {}
+        self._failure: BaseException | None = None
+        self._ready = threading.Condition()
+        args = [(str(script), jobs[key].function, *jobs[key].arguments,
+                 jobs[key].items[first:first + size]) for key, first, size in self._plan]
+        self._thread = threading.Thread(target=self._run, args=(args, workers), daemon=True)
+        self._thread.start()
+
+    def _run(self, args: list[tuple], workers: int) -> None:
+        try:
+            run_tasks(call_script, args, workers, self._store)
+        except BaseException as err:  # noqa: BLE001  (handed to the waiting caller)
+            with self._ready:
+                self._failure = err
+                self._ready.notify_all()
+
+    def _store(self, outcome: TaskOutcome) -> None:
+        with self._ready:
+            self._outcomes[outcome.index] = outcome
+            self._ready.notify_all()
+
+    def results(self, key: Any) -> list:
+        """The job's results in item order; RuntimeError naming the job if a chunk failed (a
+        table with holes is no table)."""
+        indices = [i for i, (k, _, _) in enumerate(self._plan) if k == key]
+        with self._ready:
+            self._ready.wait_for(lambda: self._failure is not None
+                                 or all(i in self._outcomes for i in indices))
+            if self._failure is not None:
+                raise RuntimeError(f"Ray failed: {self._failure}") from self._failure
+        out: list = []
+        for i in indices:
+            if self._outcomes[i].error is not None:
+                raise RuntimeError(f"{key}: {self._outcomes[i].error}")
+            out.extend(self._outcomes[i].value)
+        return out
