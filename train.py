@@ -71,7 +71,15 @@ PPO_KEYS: dict[str, type | tuple[type, ...]] = {
     "max_grad_norm": float, "target_kl": (float, type(None)), "use_sde": bool,
     "sde_sample_freq": int, "normalize_advantage": bool, "policy_kwargs": dict,
 }
+# DAgger (algo: dagger, agents/imitation.py): a student MlpPolicy distilled from a starter.
+DAGGER_KEYS: dict[str, type | tuple[type, ...]] = {
+    "expert": str, "expert_view": str, "rounds": int, "episodes_per_round": int, "beta0": float,
+    "epochs": int, "batch_size": int, "learning_rate": float, "lr_decay": float,
+}
+ALGOS = ("ppo", "dagger")
 SCHEMA: dict[str, Any] = {
+    "algo": str,                 # "ppo" (default) or "dagger" (imitation of a starter)
+    "dagger": DAGGER_KEYS,
     "env_id": str,
     "env_kwargs": dict,          # passed to gym.make; the env validates names and ranges
     "n_envs": int,
@@ -136,12 +144,26 @@ def load_config(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
     if not isinstance(raw, dict):
         raise ConfigError(f"{path} must hold a mapping of config keys")
     check_section(raw, SCHEMA, "")
-    missing = [k for k in ("env_id", "total_steps", "n_envs", "seed", "ppo", "eval") if k not in raw]
+    algo = raw.get("algo", "ppo")
+    if algo not in ALGOS:
+        raise ConfigError(f"'algo' must be one of {', '.join(ALGOS)}, got {algo!r}")
+    required = (("env_id", "total_steps", "n_envs", "seed", "ppo", "eval") if algo == "ppo"
+                else ("env_id", "seed", "dagger", "eval"))
+    missing = [k for k in required if k not in raw]
     if missing:
         raise ConfigError(f"{path}: missing required key(s) {', '.join(missing)}")
-    cfg = {"env_kwargs": {}, "vec_env": "batched", "lr_schedule": "constant", "torch_threads": 1,
-           "normalize": False, "frame_stack": 1, "progress_bar": True,
-           "checkpoint_every_steps": 100_000, **raw}
+    if algo == "dagger":
+        for key in ("total_steps", "n_envs"):
+            if overrides.get(key) is not None:
+                raise ConfigError(f"--{key.replace('_', '-')} does not apply to algo: dagger "
+                                  "(it counts dagger.rounds of dagger.episodes_per_round)")
+        view = raw["dagger"].get("expert_view", "same")
+        if view not in ("same", "full_state"):
+            raise ConfigError(f"'dagger.expert_view' must be same or full_state, got {view!r}")
+    cfg = {"algo": "ppo", "env_kwargs": {}, "vec_env": "batched", "lr_schedule": "constant",
+           "torch_threads": 1, "normalize": False, "frame_stack": 1, "progress_bar": True,
+           "checkpoint_every_steps": 100_000, "ppo": {},
+           **({"total_steps": 1, "n_envs": 1} if algo == "dagger" else {}), **raw}
     cfg["eval"] = {"env_id": cfg["env_id"], "env_kwargs": {}, "every_steps": 50_000,
                    "seed_start": 10_000, "n_episodes": 100, "deterministic": True, **raw["eval"]}
     cfg.update({k: v for k, v in overrides.items() if v is not None})
@@ -359,6 +381,8 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
     if (run_dir / "record.json").exists():
         raise ConfigError(f"{run_dir} already holds a finished run; pick another --run-name")
     torch.set_num_threads(cfg["torch_threads"])
+    if cfg["algo"] == "dagger":
+        return dagger_run(cfg, run_dir, name, t_launch, cpu_launch)
     ev = cfg["eval"]
     val_seeds = list(range(ev["seed_start"], ev["seed_start"] + ev["n_episodes"]))
     try:     # an error here is the config's (env or PPO arguments)
@@ -415,6 +439,47 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
     print(f"{name}: {model.num_timesteps} steps, learn {learn_wall:.0f} s, total {total_wall:.0f} s "
           f"wall; final validation success {final['success_rate']:.0%}, median start {start}; "
           f"best {best['success_rate']:.0%} at step {best['step']} -> {run_dir}", flush=True)
+    return record
+
+
+def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
+               cpu_launch: float = 0.0) -> dict[str, Any]:
+    """algo: dagger: agents/imitation.py's DAgger from the config's expert; the best round's
+    student is final_model.zip (and best_model.zip, the same weights), validated like PPO's."""
+    from agents.imitation import train_from_config
+    t_learn, cpu_learn = time.perf_counter(), time.process_time()
+    try:
+        model, history = train_from_config(cfg, log=lambda line: print(line, flush=True))
+    except SETUP_ERRORS as err:
+        raise ConfigError(str(err)) from err
+    learn_wall, learn_cpu = time.perf_counter() - t_learn, time.process_time() - cpu_learn
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    for stem in ("final_model", "best_model"):
+        save_safe_policy(model, run_dir / f"{stem}.zip")
+    ev = cfg["eval"]
+    best = max(history, key=lambda r: (r["success_rate"], -(r["median_start_s"] or 1e9)))
+    total_wall = time.perf_counter() - t_launch
+    record = {
+        "run_name": name, "algo": "DAgger", "seed": cfg["seed"], "config": cfg,
+        "versions": package_versions(), "plant_commit": git_commit("configs/plant/paper.yaml"),
+        "code_commit": git_commit("lg_env", "agents", "configs", "train.py"),
+        "samples": history[-1]["samples"],
+        "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall, 1)},
+        "cpu_s": {"learn": round(learn_cpu, 1),
+                  "total_process": round(time.process_time() - cpu_launch, 1)},
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                    "load_avg_end": list(os.getloadavg())},
+        "validation": {"seeds": [ev["seed_start"], ev["seed_start"] + ev["n_episodes"] - 1],
+                       "deterministic": True, "env_id": ev["env_id"],
+                       "env_kwargs": ev["env_kwargs"]},
+        "best_validation": best, "final_validation": best, "rounds": history,
+    }
+    (run_dir / "record.json").write_text(json.dumps(record, indent=1))
+    start = "-" if best["median_start_s"] is None else f"{best['median_start_s'] * 1e3:.0f} ms"
+    print(f"{name}: DAgger, {len(history)} rounds, {record['samples']} samples, learn "
+          f"{learn_wall:.0f} s; kept round {best['round']}: validation success "
+          f"{best['success_rate']:.0%}, median start {start} -> {run_dir}", flush=True)
     return record
 
 

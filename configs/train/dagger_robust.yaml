@@ -18,8 +18,6 @@ env_kwargs:
     phase_inductance: [1.5, 2.5]
     current_loop_time_constant: [0.4, 0.6]
   time_limit_s: 0.6     # a start takes 0.1-0.3 s; a short horizon wastes fewer steps on stuck episodes
-n_envs: 1
-total_steps: 0          # DAgger counts rounds and episodes, not environment steps
 seed: 0
 torch_threads: 1
 frame_stack: 4
@@ -38,7 +36,6 @@ ppo:                    # the student is an SB3 PPO MlpPolicy (saved and loaded 
 eval:
   env_id: FreePistonStartRandomized-v0   # the randomised, unshaped task with its 2 s limit
   env_kwargs: {}
-  every_steps: 1        # unused by DAgger: it validates after every round
   seed_start: 10000
-  n_episodes: 50
+  n_episodes: 50        # after every round
   deterministic: true
