@@ -270,3 +270,61 @@ def test_shipped_policy_comes_from_the_default_config_and_starts_the_engine() ->
             runs.append((info["is_success"], info["sim_time_s"]))
         assert runs[0][0], f"the shipped policy did not start seed {seed}"
         assert runs[0] == runs[1]
+
+
+TINY_DAGGER = {
+    "algo": "dagger",
+    "env_id": "FreePistonStart-v0",
+    "env_kwargs": {"time_limit_s": 0.3},
+    "seed": 5,
+    "frame_stack": 2,
+    "dagger": {"rounds": 2, "episodes_per_round": 2, "epochs": 2},
+    "ppo": {"policy_kwargs": {"net_arch": [16, 16]}},
+    "eval": {"n_episodes": 2, "seed_start": 700, "env_kwargs": {"time_limit_s": 0.3}},
+}
+
+
+def test_dagger_run_is_reproducible_and_loads_as_a_starter(tmp_path: Path) -> None:
+    """algo: dagger writes the same files as a PPO run; the same seed gives the same weights;
+    the student loads as a starter with its frame stack, and its first round (beta = 1) was
+    trained on the expert's own episodes (as many samples as the expert's episodes had steps)."""
+    config = write_config(tmp_path, TINY_DAGGER)
+    runs = []
+    for name in ("a", "b"):
+        cfg = train.load_config(config, {})
+        train.train_run(cfg, tmp_path / name, name, 0.0)
+        runs.append(tmp_path / name)
+    for run in runs:
+        assert {p.name for p in run.iterdir()} >= {"final_model.zip", "best_model.zip",
+                                                   "config.yaml", "record.json"}
+    a, b = (read_state_dict(r / "final_model.zip") for r in runs)
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    record = json.loads((runs[0] / "record.json").read_text())
+    assert record["algo"] == "DAgger" and [r["beta"] for r in record["rounds"]] == [1.0, 0.5]
+    from agents.catalogue import DriveSettings, make_starter
+    env = gym.make("FreePistonStart-v0", time_limit_s=0.3)
+    expert = make_starter("energy_shaping", env.unwrapped.base_config, DriveSettings())
+    steps = 0
+    for seed in (2_000_000 + 100_000 * 5, 2_000_000 + 100_000 * 5 + 1):   # round 0's seeds
+        obs, info = env.reset(seed=seed)
+        expert.reset()
+        while True:
+            obs, _, te, tr, info = env.step(expert.act(obs, info))
+            steps += 1
+            if te or tr:
+                break
+    assert record["rounds"][0]["samples"] == steps
+    starter = PPOStarter(runs[0] / "final_model.zip")
+    assert starter.frame_stack == 2
+    assert run_episode(starter, 1, time_limit_s=0.3)["time_s"] > 0.0
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"algo": "sac"}, "'algo' must be one of ppo, dagger"),
+    ({"dagger": {"expert_view": "oracle"}}, "'dagger.expert_view' must be same or full_state"),
+    ({"dagger": {"round": 3}}, "unknown key 'dagger.round'"),
+])
+def test_bad_dagger_config_names_the_field(tmp_path: Path, change, message) -> None:
+    cfg = {**TINY_DAGGER, **change}
+    with pytest.raises(train.ConfigError, match=message.replace("(", r"\(")):
+        train.load_config(write_config(tmp_path, cfg), {})
