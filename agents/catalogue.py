@@ -97,6 +97,12 @@ LEARNED: dict[str, tuple[str, Path, str]] = {
     "ppo": ("the shipped PPO policy, agents/policies/ppo_default.zip", DEFAULT_POLICY, "full"),
     "ppo_encoder": ("PPO on the encoder alone (16 stacked positions), "
                     "agents/policies/ppo_encoder_stacked.zip", ENCODER_POLICY, "encoder"),
+    "learned_robust": ("the best learned starter on the full observation: DAgger from energy "
+                       "shaping on wide randomisation (configs/train/dagger_robust.yaml)",
+                       DEFAULT_POLICY.with_name("learned_robust.zip"), "full"),
+    "learned_rig": ("the best learned starter on the rig's sensors: DAgger from a privileged "
+                    "teacher (configs/train/dagger_rig.yaml)",
+                    DEFAULT_POLICY.with_name("learned_rig.zip"), "rig"),
 }
 ALL_NAMES: tuple[str, ...] = (*HAND_DESIGNED, *LEARNED)
 DEFAULT_NAMES: tuple[str, ...] = tuple(n for n in ALL_NAMES if n not in ABLATIONS)
@@ -118,6 +124,8 @@ def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | N
         _, path, observation = LEARNED[name]
         if observation == "encoder":
             return PositionOnly(PPOStarter(path, name=name, observation_size=1))
+        if observation == "rig":      # [encoder position, measured current, last command]
+            return PPOStarter(path, name=name, observation_size=3)
         return PPOStarter(path, name=name)
     raise ValueError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
 

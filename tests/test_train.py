@@ -328,3 +328,20 @@ def test_bad_dagger_config_names_the_field(tmp_path: Path, change, message) -> N
     cfg = {**TINY_DAGGER, **change}
     with pytest.raises(train.ConfigError, match=message.replace("(", r"\(")):
         train.load_config(write_config(tmp_path, cfg), {})
+
+
+@pytest.mark.parametrize("name, config", [("learned_robust", "dagger_robust.yaml"),
+                                          ("learned_rig", "dagger_rig.yaml")])
+def test_shipped_learned_starters_come_from_their_configs(name: str, config: str) -> None:
+    """agents/policies/learned_robust.zip and learned_rig.zip: train.py runs (seed 0, chosen
+    before any evaluation) of their configs, kept at a validation of >= 95 %, with the record's
+    weights' frame stack."""
+    from agents.catalogue import LEARNED, make_starter
+    path = LEARNED[name][1]
+    record = json.loads(path.with_suffix(".json").read_text())
+    cfg = train.load_config(ROOT / "configs" / "train" / config, {})
+    for key in ("algo", "env_id", "env_kwargs", "seed", "dagger", "ppo", "eval", "frame_stack"):
+        assert record["config"][key] == cfg[key], key
+    assert record["seed"] == 0
+    assert record["final_validation"]["success_rate"] >= 0.95
+    assert make_starter(name, None, None).frame_stack == cfg["frame_stack"]
