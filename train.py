@@ -464,7 +464,11 @@ def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
         "run_name": name, "algo": "DAgger", "seed": cfg["seed"], "config": cfg,
         "versions": package_versions(), "plant_commit": git_commit("configs/plant/paper.yaml"),
         "code_commit": git_commit("lg_env", "agents", "configs", "train.py"),
-        "samples": history[-1]["samples"],
+        "samples": history[-1]["samples"], "timesteps": history[-1]["samples"],
+        # a sweep's learning curves (lg_env/sweep.py) read this; for DAgger "step" is the round
+        "eval_history": [{"step": r["round"] + 1, "success_rate": r["success_rate"],
+                          "median_start_s": r["median_start_s"], "mean_task_return": None}
+                         for r in history],
         "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall, 1)},
         "cpu_s": {"learn": round(learn_cpu, 1),
                   "total_process": round(time.process_time() - cpu_launch, 1)},
