@@ -16,6 +16,7 @@ from agents.bang_bang import BangBangStarter
 from agents.base import Starter
 from agents.encoder_observer import EncoderObserver, PositionOnly, RigObserver
 from agents.energy_shaping import EnergyShapingStarter
+from agents.policy_file import read_policy
 from agents.ppo import DEFAULT_POLICY, PPOStarter
 from lg_env.config import PlantConfig
 
@@ -150,4 +151,10 @@ def make_model_starter(path: str | Path) -> Starter:
     path = Path(path)
     generic = path.stem in ("final_model", "best_model") or path.stem.startswith("rl_model")
     label = f"{path.parent.name}/{path.stem}" if generic and path.parent.name else path.stem
-    return PPOStarter(path, name=f"model:{label}")
+    # The observation it was trained on, from its input size per stacked frame: 6 the full
+    # observation, 3 the rig's, 1 the encoder's (the position of any observation).
+    policy = read_policy(path)
+    size = policy.input_size // policy.frame_stack
+    if size == 1:
+        return PositionOnly(PPOStarter(path, name=f"model:{label}", observation_size=1))
+    return PPOStarter(path, name=f"model:{label}", observation_size=size if size == 3 else 6)
