@@ -16,6 +16,7 @@ from agents.bang_bang import BangBangStarter
 from agents.base import Starter
 from agents.encoder_observer import EncoderObserver, PositionOnly, RigObserver
 from agents.energy_shaping import EnergyShapingStarter
+from agents.policy_file import read_policy
 from agents.ppo import DEFAULT_POLICY, PPOStarter
 from lg_env.config import PlantConfig
 
@@ -97,6 +98,12 @@ LEARNED: dict[str, tuple[str, Path, str]] = {
     "ppo": ("the shipped PPO policy, agents/policies/ppo_default.zip", DEFAULT_POLICY, "full"),
     "ppo_encoder": ("PPO on the encoder alone (16 stacked positions), "
                     "agents/policies/ppo_encoder_stacked.zip", ENCODER_POLICY, "encoder"),
+    "learned_robust": ("the best learned starter on the full observation: DAgger from energy "
+                       "shaping on wide randomisation (configs/train/dagger_robust.yaml)",
+                       DEFAULT_POLICY.with_name("learned_robust.zip"), "full"),
+    "learned_rig": ("the best learned starter on the rig's sensors: DAgger from a privileged "
+                    "teacher (configs/train/dagger_rig.yaml)",
+                    DEFAULT_POLICY.with_name("learned_rig.zip"), "rig"),
 }
 ALL_NAMES: tuple[str, ...] = (*HAND_DESIGNED, *LEARNED)
 DEFAULT_NAMES: tuple[str, ...] = tuple(n for n in ALL_NAMES if n not in ABLATIONS)
@@ -118,6 +125,8 @@ def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | N
         _, path, observation = LEARNED[name]
         if observation == "encoder":
             return PositionOnly(PPOStarter(path, name=name, observation_size=1))
+        if observation == "rig":      # [encoder position, measured current, last command]
+            return PPOStarter(path, name=name, observation_size=3)
         return PPOStarter(path, name=name)
     raise ValueError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
 
@@ -142,4 +151,10 @@ def make_model_starter(path: str | Path) -> Starter:
     path = Path(path)
     generic = path.stem in ("final_model", "best_model") or path.stem.startswith("rl_model")
     label = f"{path.parent.name}/{path.stem}" if generic and path.parent.name else path.stem
-    return PPOStarter(path, name=f"model:{label}")
+    # The observation it was trained on, from its input size per stacked frame: 6 the full
+    # observation, 3 the rig's, 1 the encoder's (the position of any observation).
+    policy = read_policy(path)
+    size = policy.input_size // policy.frame_stack
+    if size == 1:
+        return PositionOnly(PPOStarter(path, name=f"model:{label}", observation_size=1))
+    return PPOStarter(path, name=f"model:{label}", observation_size=size if size == 3 else 6)
