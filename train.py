@@ -419,8 +419,7 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
     best = {k: v for k, v in evaluator.best.items() if k != "key"}
     record = {
         "run_name": name, "algo": "PPO", "seed": cfg["seed"], "config": cfg,
-        "versions": package_versions(), "plant_commit": git_commit("configs/plant/paper.yaml"),
-        "code_commit": git_commit("lg_env", "agents", "configs", "train.py"),
+        **code_provenance(),
         "timesteps": int(model.num_timesteps),
         "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall, 1)},
         "cpu_s": {"learn": round(learn_cpu, 1),
@@ -434,11 +433,28 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
         "final_validation_episodes": final["episodes"],
         "eval_history": evaluator.history,
     }
+    return write_record(run_dir, record,
+                        f"{name}: {model.num_timesteps} steps, learn {learn_wall:.0f} s, total "
+                        f"{total_wall:.0f} s wall; final validation success "
+                        f"{final['success_rate']:.0%}, median start {start_text(final)}; best "
+                        f"{best['success_rate']:.0%} at step {best['step']} -> {run_dir}")
+
+
+def code_provenance() -> dict[str, Any]:
+    """What a run record says about the code and packages it ran on."""
+    return {"versions": package_versions(), "plant_commit": git_commit("configs/plant/paper.yaml"),
+            "code_commit": git_commit("lg_env", "agents", "configs", "train.py")}
+
+
+def start_text(validation: dict[str, Any]) -> str:
+    t = validation["median_start_s"]
+    return "-" if t is None else f"{t * 1e3:.0f} ms"
+
+
+def write_record(run_dir: Path, record: dict[str, Any], summary: str) -> dict[str, Any]:
+    """record.json into run_dir, and the run's one-line summary on stdout."""
     (run_dir / "record.json").write_text(json.dumps(record, indent=1))
-    start = "-" if final["median_start_s"] is None else f"{final['median_start_s'] * 1e3:.0f} ms"
-    print(f"{name}: {model.num_timesteps} steps, learn {learn_wall:.0f} s, total {total_wall:.0f} s "
-          f"wall; final validation success {final['success_rate']:.0%}, median start {start}; "
-          f"best {best['success_rate']:.0%} at step {best['step']} -> {run_dir}", flush=True)
+    print(summary, flush=True)
     return record
 
 
@@ -462,8 +478,7 @@ def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
     total_wall = time.perf_counter() - t_launch
     record = {
         "run_name": name, "algo": "DAgger", "seed": cfg["seed"], "config": cfg,
-        "versions": package_versions(), "plant_commit": git_commit("configs/plant/paper.yaml"),
-        "code_commit": git_commit("lg_env", "agents", "configs", "train.py"),
+        **code_provenance(),
         "samples": history[-1]["samples"], "timesteps": history[-1]["samples"],
         # a sweep's learning curves (lg_env/sweep.py) read this; for DAgger "step" is the round
         "eval_history": [{"step": r["round"] + 1, "success_rate": r["success_rate"],
@@ -479,12 +494,11 @@ def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
                        "env_kwargs": ev["env_kwargs"]},
         "best_validation": best, "final_validation": best, "rounds": history,
     }
-    (run_dir / "record.json").write_text(json.dumps(record, indent=1))
-    start = "-" if best["median_start_s"] is None else f"{best['median_start_s'] * 1e3:.0f} ms"
-    print(f"{name}: DAgger, {len(history)} rounds, {record['samples']} samples, learn "
-          f"{learn_wall:.0f} s; kept round {best['round']}: validation success "
-          f"{best['success_rate']:.0%}, median start {start} -> {run_dir}", flush=True)
-    return record
+    return write_record(run_dir, record,
+                        f"{name}: DAgger, {len(history)} rounds, {record['samples']} samples, "
+                        f"learn {learn_wall:.0f} s; kept round {best['round']}: validation "
+                        f"success {best['success_rate']:.0%}, median start {start_text(best)} "
+                        f"-> {run_dir}")
 
 
 def sweep_run(cfg: dict[str, Any], run_dir: str, name: str) -> dict[str, Any]:
