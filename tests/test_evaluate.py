@@ -162,14 +162,20 @@ def test_missing_matplotlib_is_reported_before_the_run(monkeypatch, capsys):
 
 
 def test_every_named_agent_runs_and_is_recorded(tmp_path):
-    """All of the catalogue (ablations and encoder-only starters too) through the whole command,
-    JSON record included; learned starters name their policy file and its hash."""
+    """All of the catalogue (ablations, encoder-only and rig starters too) through the whole
+    command, JSON record included: on the nominal scenario every starter but the rig's (it
+    observes the rig's sensors only), on the rig scenario every starter that can observe it;
+    learned starters name their policy file and its hash."""
     from agents.catalogue import ALL_NAMES, LEARNED
     out = tmp_path / "all.json"
-    assert evaluate.main(["--agents", *ALL_NAMES, "--scenarios", "nominal", "--episodes", "1",
-                          "--no-plots", "--json", str(out)]) == 0
+    assert evaluate.main(["--agents", *ALL_NAMES, "--scenarios", "nominal", "rig", "--episodes",
+                          "1", "--no-plots", "--json", str(out)]) == 0
     record = json.loads(out.read_text())
-    assert [r["agent"] for r in record["results"]] == ["optimal", *ALL_NAMES]
+    rows = {sc: [r["agent"] for r in record["results"] if r["scenario"] == sc]
+            for sc in ("nominal", "rig")}
+    assert rows["nominal"] == ["optimal", *[n for n in ALL_NAMES if n != "learned_rig"]]
+    full_only = {n for n, (_, _, obs) in LEARNED.items() if obs == "full"}
+    assert rows["rig"] == ["optimal", *[n for n in ALL_NAMES if n not in full_only]]
     assert set(record["agents"]) == set(ALL_NAMES) | {"optimal"}
     for name in LEARNED:
         assert record["policies"][name]["path"] == str(LEARNED[name][1])
