@@ -42,6 +42,18 @@ def configure() -> None:
     for old in folder.parent.glob("numba-*"):       # caches of earlier source states
         if old != folder:
             shutil.rmtree(old, ignore_errors=True)
+    announce_first_compile(folder)
+
+
+def announce_first_compile(folder: Path) -> None:
+    """Say, on a terminal, that the first run compiles for a while (otherwise it sits silent
+    for ~40 s). Only on a terminal: scripted runs and their one-line error contracts see
+    nothing."""
+    import sys
+    if sys.stderr.isatty() and not (folder.is_dir() and any(folder.rglob("*.nbi"))):
+        print("lg_env: the first run on this machine and source version compiles the physics "
+              f"core (about 40 s on 2 cores) into {folder}; later runs load it in ~1 s",
+              file=sys.stderr, flush=True)
 
 
 def cache_folder() -> Path:

@@ -58,3 +58,23 @@ def test_the_package_does_not_import_the_agents_or_the_scripts(path):
         return
     bad = {m for m in imported_modules(path) if m.split(".")[0] in ("agents", "train", "evaluate")}
     assert not bad, f"lg_env/{rel} imports {sorted(bad)}"
+
+
+def test_the_first_compile_is_announced_on_a_terminal_only(tmp_path, monkeypatch, capsys):
+    """A fresh checkout compiles for ~40 s: on a terminal it says so once, while the cache is
+    empty; with a filled cache, or off a terminal (scripts, CI, the one-line error contracts),
+    it says nothing."""
+    import sys
+
+    from lg_env.compiled_cache import announce_first_compile
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    announce_first_compile(tmp_path / "numba-empty")
+    assert "compiles the physics core" in capsys.readouterr().err
+    filled = tmp_path / "numba-filled"
+    filled.mkdir()
+    (filled / "integrator.advance-1.py311.nbi").write_bytes(b"")
+    announce_first_compile(filled)
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    announce_first_compile(tmp_path / "numba-empty")
+    assert capsys.readouterr().err == ""
