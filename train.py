@@ -474,7 +474,7 @@ def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
     for stem in ("final_model", "best_model"):
         save_safe_policy(model, run_dir / f"{stem}.zip")
     ev = cfg["eval"]
-    best = max(history, key=lambda r: (r["success_rate"], -(r["median_start_s"] or 1e9)))
+    best = next(r for r in history if r.get("kept"))
     total_wall = time.perf_counter() - t_launch
     record = {
         "run_name": name, "algo": "DAgger", "seed": cfg["seed"], "config": cfg,

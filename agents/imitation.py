@@ -157,7 +157,7 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
            teacher_observation: Callable[[gym.Env], np.ndarray] | None = None
            ) -> list[dict[str, Any]]:
     """Train ``model.policy`` (an SB3 PPO model) by DAgger; leaves the best round's weights in
-    it and returns the per-round history."""
+    it and returns the per-round history (that round's row marked ``kept``)."""
     rng = np.random.default_rng(seed)
     policy = model.policy
     policy.set_training_mode(True)
@@ -165,7 +165,7 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
     val_seeds = list(range(settings.validation_seed_start,
                            settings.validation_seed_start + settings.validation_episodes))
     xs, ys, history = [], [], []
-    best_key, best_state = None, None
+    best_key, best_state, kept = None, None, 0
     for r in range(settings.rounds):
         t0 = time.perf_counter()
         first = settings.train_seed_start + 100_000 * seed + r * settings.episodes_per_round
@@ -189,8 +189,9 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
         if best_key is None or key > best_key:
             best_key = key
             best_state = {k: v.detach().clone() for k, v in policy.state_dict().items()}
-            row["best"] = True
+            kept = r
     policy.load_state_dict(best_state)
+    history[kept]["kept"] = True        # the round whose weights the model now holds
     return history
 
 
