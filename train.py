@@ -157,6 +157,16 @@ def load_config(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
             if overrides.get(key) is not None:
                 raise ConfigError(f"--{key.replace('_', '-')} does not apply to algo: dagger "
                                   "(it counts dagger.rounds of dagger.episodes_per_round)")
+        for key in ("rounds", "episodes_per_round", "epochs", "batch_size"):
+            if raw["dagger"].get(key, 1) < 1:
+                raise ConfigError(f"'dagger.{key}' must be >= 1, got {raw['dagger'][key]}")
+        for key, lo, hi in (("beta0", 0.0, 1.0), ("lr_decay", 0.0, 1.0)):
+            if not lo <= raw["dagger"].get(key, hi) <= hi:
+                raise ConfigError(f"'dagger.{key}' must be in [{lo}, {hi}], "
+                                  f"got {raw['dagger'][key]}")
+        if not raw["dagger"].get("learning_rate", 1e-3) > 0.0:
+            raise ConfigError("'dagger.learning_rate' must be > 0, got "
+                              f"{raw['dagger']['learning_rate']}")
         view = raw["dagger"].get("expert_view", "same")
         if view not in ("same", "full_state"):
             raise ConfigError(f"'dagger.expert_view' must be same or full_state, got {view!r}")

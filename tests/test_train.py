@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import zipfile
@@ -323,10 +324,12 @@ def test_dagger_run_is_reproducible_and_loads_as_a_starter(tmp_path: Path) -> No
     ({"algo": "sac"}, "'algo' must be one of ppo, dagger"),
     ({"dagger": {"expert_view": "oracle"}}, "'dagger.expert_view' must be same or full_state"),
     ({"dagger": {"round": 3}}, "unknown key 'dagger.round'"),
+    ({"dagger": {"rounds": 0}}, "'dagger.rounds' must be >= 1, got 0"),
+    ({"dagger": {"beta0": 1.5}}, "'dagger.beta0' must be in [0.0, 1.0], got 1.5"),
 ])
 def test_bad_dagger_config_names_the_field(tmp_path: Path, change, message) -> None:
     cfg = {**TINY_DAGGER, **change}
-    with pytest.raises(train.ConfigError, match=message.replace("(", r"\(")):
+    with pytest.raises(train.ConfigError, match=re.escape(message)):
         train.load_config(write_config(tmp_path, cfg), {})
 
 
