@@ -62,11 +62,15 @@ def episode_hash(env_id: str, env_kwargs: dict[str, Any], S0: np.ndarray, P: np.
     return h.hexdigest()
 
 
+def combined_hash(episode: str, code: str) -> str:
+    """The ``config_hash`` of an episode hash and a code hash."""
+    return hashlib.sha256((episode + code).encode()).hexdigest()
+
+
 def fingerprint(env_id: str, env_kwargs: dict[str, Any], S0, P, T) -> dict[str, str]:
     ep = episode_hash(env_id, env_kwargs, S0, P, T)
     code = code_hash()
-    return {"episode": ep, "code": code,
-            "config_hash": hashlib.sha256((ep + code).encode()).hexdigest()}
+    return {"episode": ep, "code": code, "config_hash": combined_hash(ep, code)}
 
 
 def versions() -> dict[str, str | None]:

@@ -1,0 +1,146 @@
+"""Carry the shipped oracle solutions across a code change that moves no number.
+
+    python -m lg_env.optimal.restamp                 # check every entry, re-stamp if all hold
+    python -m lg_env.optimal.restamp --resolve 2     # and re-solve 2 episodes per scenario
+
+A solution's fingerprint hashes the source of every file that can move it
+(:data:`lg_env.optimal.provenance.CODE_FILES`), so a rename or a restructuring of the plant or
+the task refuses all 600 shipped solutions, and regenerating them costs about an hour of two
+cores. A refactor that leaves the compiled numbers bit for bit as they were is shown so here,
+per entry, before the new code hash is written:
+
+1. the episode: ``env.reset(seed)`` leaves the same start state, packed plant and task arrays
+   (the ``episode`` part of the fingerprint is unchanged);
+2. the answer: the stored actions, replayed through ``env.step``, start the engine at exactly
+   the stored time with the stored strokes, largest turning point and peak pressure;
+3. the search's starting point: the energy-shaping starter's episode ends at the stored time
+   (or fails, as stored);
+4. the lower bound: recomputed, the stored value exactly;
+5. the search itself, on a sample: ``--resolve N`` episodes per scenario solved again from
+   scratch give the stored entry (wall time aside).
+
+One difference anywhere and nothing is written: the change moved a number, and the solutions
+must be recomputed (``python -m lg_env.optimal.regenerate``). This is for refactors only; a
+physics change fails check 2 by design.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Iterator
+
+from lg_env.optimal.bound import lower_bound
+from lg_env.optimal.episode import make_episode
+from lg_env.optimal.provenance import code_hash, combined_hash, fingerprint, versions
+from lg_env.optimal.solutions import DATA_FILE, ENTRY_KEYS, entry_of, load_file
+from lg_env.optimal.solve import energy_shaping_actions, replay_in_env, solve_episode
+
+# Entry keys a fresh solve must reproduce (wall time and the fingerprint's code part differ).
+RESOLVE_KEYS = tuple(k for k in ENTRY_KEYS if k not in ("wall_s", "fingerprint"))
+
+
+def _entries(data: dict[str, Any]) -> Iterator[tuple[str, str, dict[str, Any]]]:
+    for scenario, entries in data.get("scenarios", {}).items():
+        for seed, entry in entries.items():
+            yield scenario, seed, entry
+
+
+def check_entry(scenario: str, seed: int, entry: dict[str, Any]) -> list[str]:
+    """What differs between the stored entry and the present code (empty: nothing)."""
+    from lg_env.scenarios import SCENARIOS
+    spec = SCENARIOS[scenario]
+    env_id, kwargs = spec.env_id, dict(spec.oracle_env_kwargs or {})
+    ep = make_episode(env_id, seed, kwargs)
+    problems = []
+    fp = fingerprint(env_id, kwargs, ep.S0, ep.P, ep.T)
+    if fp["episode"] != entry["fingerprint"]["episode"]:
+        problems.append("episode arrays (reset state, packed plant or task) differ")
+    if entry["actions"] is not None:
+        got = replay_in_env(ep, entry["actions"])
+        want = {"success": True, "time_s": entry["t_opt_s"], "strokes": entry["strokes"],
+                "max_turning_point_mm": entry["max_turning_point_mm"],
+                "peak_pressure_bar": entry["peak_pressure_bar"]}
+        problems += [f"replay {k}: {got[k]!r} != stored {v!r}" for k, v in want.items()
+                     if got[k] != v]
+    _, es_ok, es_t = energy_shaping_actions(ep)
+    if (es_t if es_ok else None) != entry["energy_shaping_t_s"]:
+        problems.append(f"energy shaping {es_t if es_ok else None!r} != stored "
+                        f"{entry['energy_shaping_t_s']!r}")
+    u = ep.env.unwrapped
+    lo, hi = ep.window_mm
+    bound = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3))
+    if bound.t_lb_s != entry["t_lower_bound_s"]:
+        problems.append(f"lower bound {bound.t_lb_s!r} != stored {entry['t_lower_bound_s']!r}")
+    ep.env.close()
+    return problems
+
+
+def resolve_matches(scenario: str, seed: int, entry: dict[str, Any]) -> list[str]:
+    """Solve the episode again from scratch; what differs from the stored entry."""
+    from lg_env.scenarios import SCENARIOS
+    spec = SCENARIOS[scenario]
+    fresh = entry_of(solve_episode(spec.env_id, seed, spec.oracle_env_kwargs or None))
+    return [f"re-solved {k}: {fresh[k]!r} != stored {entry[k]!r}" for k in RESOLVE_KEYS
+            if k != "actions" and fresh[k] != entry[k]] + (
+        ["re-solved actions differ"] if fresh["actions"] != entry["actions"] else [])
+
+
+def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
+            say=lambda m: print(m, file=sys.stderr, flush=True)) -> bool:
+    """Check every entry of the solutions file at path; if all hold, write the new code hash."""
+    data = load_file(path)
+    code = code_hash()
+    failures = 0
+    checked = 0
+    for scenario, seed, entry in _entries(data):
+        problems = check_entry(scenario, int(seed), entry)
+        checked += 1
+        if problems:
+            failures += 1
+            say(f"  {scenario} {seed}: " + "; ".join(problems))
+    say(f"checked {checked} entries: {failures} differ")
+    per_scenario: dict[str, int] = {}
+    for scenario, seed, entry in _entries(data):
+        if per_scenario.get(scenario, 0) >= resolve:
+            continue
+        per_scenario[scenario] = per_scenario.get(scenario, 0) + 1
+        problems = resolve_matches(scenario, int(seed), entry)
+        say(f"  re-solved {scenario} {seed}: " + ("; ".join(problems) or "as stored"))
+        failures += bool(problems)
+    if failures:
+        say("not re-stamped: this change moves oracle results; recompute them with "
+            "`python -m lg_env.optimal.regenerate --only solutions --jobs 2`")
+        return False
+    if write:
+        for _, _, entry in _entries(data):
+            fp = entry["fingerprint"]
+            fp["code"] = code
+            fp["config_hash"] = combined_hash(fp["episode"], code)
+        data.update({"code": code, "versions": versions(),
+                     "restamped": {"command": "python -m lg_env.optimal.restamp"
+                                              + (f" --resolve {resolve}" if resolve else ""),
+                                   "entries_checked": checked,
+                                   "episodes_resolved": sum(per_scenario.values())}})
+        path.write_text(json.dumps(data, separators=(",", ":")))
+        say(f"re-stamped {path} with code {code[:12]}")
+    return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m lg_env.optimal.restamp",
+                                description=__doc__.split("\n")[0])
+    p.add_argument("--resolve", type=int, default=0, metavar="N",
+                   help="also solve N episodes per scenario again from scratch (about 10 s each)")
+    p.add_argument("--check", action="store_true", help="check only, write nothing")
+    p.add_argument("--file", type=Path, default=DATA_FILE)
+    args = p.parse_args(argv)
+    if args.resolve < 0:
+        p.error(f"--resolve must be >= 0, got {args.resolve}")
+    return 0 if restamp(args.file, args.resolve, write=not args.check) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
