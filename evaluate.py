@@ -62,12 +62,10 @@ from lg_env.run_record import package_versions
 from agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
                               make_model_starter, make_starter)
 from agents.ppo import PolicyLoadError
-from lg_env.envs import task as K
 from lg_env.optimal.replay_starter import ReplayStarter
 from lg_env.optimal.scores import episode_score, iqm_ci95, success_ci95
 from lg_env.optimal.search import MissingOptimiser
 from lg_env.optimal.solutions import References, remember_solved
-from lg_env.plant import layout as L
 
 # name -> (Gymnasium id, what it tests), from lg_env/scenarios.py (which also fixes the seeds).
 SCENARIOS: dict[str, tuple[str, str]] = {
@@ -173,10 +171,7 @@ def run_episode(env: gym.Env, agent, seed: int, trace: list | None = None) -> Ep
                           *info["pressure_bar"]))
         if terminated or truncated:
             break
-    t = info["sim_time_s"]
-    # The plant integrates (i_a^2 + i_b^2 + i_c^2) dt (state slot S_I2): the RMS phase current
-    # over the episode is the root of its mean over the three phases and the episode's time.
-    rms = math.sqrt(float(env.unwrapped.S[L.S_I2]) / (3.0 * t)) if t > 0 else 0.0
+    t, rms = info["sim_time_s"], info["rms_current_a"]
     outcome = "success" if info["is_success"] else (info["failure"] or "timeout")
     return Episode(seed, outcome, t, info["turning_points"], info["bus_energy_j"], peak_i, rms,
                    peak_p, max_tp, peak_v)
@@ -340,7 +335,7 @@ def optimal_row(env: gym.Env, scenario: str, seeds: list[int], refs: dict[int, d
     pressure (lg_env.optimal)."""
     starter = ReplayStarter()
     episodes = []
-    limit = float(env.unwrapped.T[K.T_TIME_LIMIT])
+    limit = env.unwrapped.time_limit_s
     for seed in seeds:
         ref = refs[seed]
         if ref["actions"] is None:
@@ -359,8 +354,7 @@ _WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model, mtime) -> (env
 def drive_settings(u) -> DriveSettings:
     """What a hand-designed starter is told of a scenario's drive and sensors (its env's
     ``unwrapped``): commutation, control period, TDC window, observation and its delay."""
-    window = (u.T[K.T_WIN_LO] * 1e3, u.T[K.T_WIN_HI] * 1e3)
-    return DriveSettings(u.commutation, u.control_period_s, window, u.observation,
+    return DriveSettings(u.commutation, u.control_period_s, u.tdc_window_mm, u.observation,
                          u.sensing["measurement_delay_periods"])
 
 

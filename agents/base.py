@@ -19,14 +19,14 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from lg_env.config import PlantConfig
+from lg_env.envs.fields import obs_index, obs_scales, obs_size
 
-# Scales of FreePistonStart-v0's "full" observation (see the environment's docstring,
-# "Observation Space"): [x / tdc_amplitude, v / 5 m/s, i / current_limit, p1 / 20 bar,
-# p2 / 20 bar, last turning point / tdc_amplitude]. tests/test_agents.py checks the decoding
-# below against the environment's info dict, so a change of scale there fails a test here.
-VELOCITY_SCALE_M_S = 5.0
-PRESSURE_SCALE_PA = 20e5
-FULL_OBSERVATION_SIZE = 6
+# FreePistonStart-v0's "full" observation, as declared in lg_env/envs/fields.py: [x / tdc_amplitude,
+# v / 5 m/s, i / current_limit, p1 / 20 bar, p2 / 20 bar, last turning point / tdc_amplitude].
+# tests/test_agents.py checks the decoding below against the environment's info dict.
+FULL_OBSERVATION_SIZE = obs_size("full")
+_FULL = {name: obs_index("full", name) for name in
+         ("position", "velocity", "current", "p1", "p2", "last_turning_point")}
 
 
 @runtime_checkable
@@ -60,9 +60,7 @@ class ObservationDecoder:
     """Turns the normalised "full" observation back into engineers' quantities (SI)."""
 
     def __init__(self, config: PlantConfig) -> None:
-        si = config.si
-        self.x_scale_m = si["tdc_amplitude"]
-        self.current_scale_a = si["current_limit"]
+        self.scales = obs_scales("full", config.si)
 
     def __call__(self, obs: np.ndarray) -> Reading:
         o = np.asarray(obs, dtype=np.float64).reshape(-1)
@@ -70,9 +68,11 @@ class ObservationDecoder:
             raise ValueError(
                 f"hand-designed starters need the 'full' observation ({FULL_OBSERVATION_SIZE} "
                 f"values), got {o.size}; make the environment with observation='full'")
-        return Reading(x_m=o[0] * self.x_scale_m, v_m_s=o[1] * VELOCITY_SCALE_M_S,
-                       current_a=o[2] * self.current_scale_a, p1_pa=o[3] * PRESSURE_SCALE_PA,
-                       p2_pa=o[4] * PRESSURE_SCALE_PA, last_turning_point_m=o[5] * self.x_scale_m)
+        v = (o * self.scales).tolist()
+        f = _FULL
+        return Reading(x_m=v[f["position"]], v_m_s=v[f["velocity"]],
+                       current_a=v[f["current"]], p1_pa=v[f["p1"]], p2_pa=v[f["p2"]],
+                       last_turning_point_m=v[f["last_turning_point"]])
 
 
 def current_action(current_a: float, current_limit_a: float) -> np.ndarray:

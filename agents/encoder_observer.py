@@ -53,9 +53,14 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import PRESSURE_SCALE_PA, VELOCITY_SCALE_M_S, Starter
+from agents.base import Starter
 from agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig
+from lg_env.envs import fields
+
+_X = fields.obs_index("encoder", "position")
+_RIG_X = fields.obs_index("rig", "position")
+_RIG_I = fields.obs_index("rig", "current")
 
 
 class EncoderObserver:
@@ -71,6 +76,7 @@ class EncoderObserver:
         self.name = name or f"{starter.name}_encoder"
         si = config.si
         self.x_scale_m, self.i_max = si["tdc_amplitude"], si["current_limit"]
+        self.full_scales = fields.obs_scales("full", si)
         self.dt = control_period_s
         self.lag = 1.0 - math.exp(-control_period_s / si["current_loop_time_constant"])
         self.gas = StrokeModel(config)          # geometry, port position, polytropic law
@@ -84,10 +90,10 @@ class EncoderObserver:
         self._u = 0.0                           # last set point, A
         self._tp = 0.0                          # last turning point, m (0 before the first)
         self._m: dict[int, float | None] = {+1: None, -1: None}   # trapped gas, kg (None: open)
-        self.estimate = np.zeros(6)             # the rebuilt observation, SI (for tests/plots)
+        self.estimate = np.zeros(fields.obs_size("full"))   # the rebuilt observation, SI
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
-        x = float(np.asarray(obs).reshape(-1)[0]) * self.x_scale_m
+        x = float(np.asarray(obs).reshape(-1)[_X]) * self.x_scale_m
         v = self._track(x)
         self._i += (self._u - self._i) * self.lag
         return self._act_on(x, v, self._i, len(self._x) == 1)
@@ -105,10 +111,10 @@ class EncoderObserver:
     def _act_on(self, x: float, v: float, i: float, first: bool) -> np.ndarray:
         """The pressures at x, the rebuilt full observation, and the wrapped starter's action."""
         p1, p2 = self._pressure(x, +1, first), self._pressure(x, -1, first)
-        self.estimate = np.array([x, v, i, p1, p2, self._tp])
-        full = np.array([x / self.x_scale_m, v / VELOCITY_SCALE_M_S, i / self.i_max,
-                         p1 / PRESSURE_SCALE_PA, p2 / PRESSURE_SCALE_PA, self._tp / self.x_scale_m],
-                        dtype=np.float32)
+        values = {"position": x, "velocity": v, "current": i, "p1": p1, "p2": p2,
+                  "last_turning_point": self._tp}
+        self.estimate = np.array([values[f.name] for f in fields.OBSERVATIONS["full"]])
+        full = (self.estimate / self.full_scales).astype(np.float32)
         action = self.starter.act(full, None)
         self._u = float(np.asarray(action).reshape(-1)[0]) * self.i_max
         return action
@@ -162,9 +168,10 @@ class RigObserver(EncoderObserver):
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float64).reshape(-1)
-        if o.size != 3:
-            raise ValueError(f"RigObserver needs the 'rig' observation (3 values), got {o.size}")
-        x_d, i_d = o[0] * self.x_scale_m, o[1] * self.i_max
+        if o.size != fields.obs_size("rig"):
+            raise ValueError(f"RigObserver needs the 'rig' observation "
+                             f"({fields.obs_size('rig')} values), got {o.size}")
+        x_d, i_d = o[_RIG_X] * self.x_scale_m, o[_RIG_I] * self.i_max
         first = not self._x
         v_d = self._track(x_d)
         ahead = self.delay if self.predict else 0

@@ -31,7 +31,6 @@ too), with the peer measured interleaved with ours. PPO runs are timed once each
 from __future__ import annotations
 
 import argparse
-import functools
 import importlib.util
 import json
 import os
@@ -47,7 +46,7 @@ import gymnasium as gym
 import numpy as np
 
 import lg_env  # noqa: F401  (registers the environments)
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.run_record import machine_info
 
 PARTS = ("single", "vector", "ppo", "oracle")
@@ -117,7 +116,7 @@ def rk4_steps_per_step(n: int, n_iters: int, seed: int, **env_kwargs: Any) -> fl
     total = 0.0
     for a in [envs.action_space.sample() for _ in range(n_iters)]:
         envs.step(a)
-        total += float(envs.unwrapped.S[:, L.S_RK4].sum())
+        total += float(envs.unwrapped.S[:, layout.S_RK4].sum())
     return total / (n_iters * n)
 
 
@@ -180,22 +179,16 @@ def bench_vector(args) -> dict[str, Any]:
     return {"repeats": args.repeats, "results": rows}
 
 
-@functools.lru_cache(maxsize=1)
-def train_script():
-    """The repository's train.py as a module: the PPO runs are built by its own load_config,
-    make_training_env and make_model, so the benchmark measures exactly what training runs."""
-    import importlib.util as util
-    path = TRAIN_CONFIGS.parents[1] / "train.py"
-    if not path.is_file():
-        raise ValueError(f"the ppo part needs the repository checkout: {path} not found")
-    spec = util.spec_from_file_location("train", path)
-    module = util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def training_module():
+    """The training library (agents.training): the PPO runs are built by train.py's own
+    load_config, make_training_env and make_model, so the benchmark measures exactly what
+    training runs."""
+    from agents import training
+    return training
 
 
 def ppo_setup(train, path: Path, seed: int, quick: bool) -> dict[str, Any]:
-    """The resolved training config (train.py's load_config) with the bench's seed; "config" is
+    """The resolved training config (agents.training.load_config, as train.py) with the bench's seed; "config" is
     its path. --quick shrinks the rollout to a smoke test (n_envs / 8 envs, at least 2;
     2048 / 64 = 32 frames per rollout) keeping the layout's shape."""
     cfg = train.load_config(path, {"seed": seed})
@@ -227,7 +220,7 @@ def bench_ppo(args) -> dict[str, Any]:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
-    train = train_script()
+    train = training_module()
 
     class PhaseTimer(BaseCallback):
         """Wall time inside collect_rollouts (env steps + policy inference) vs the rest."""
@@ -335,13 +328,12 @@ def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
     """Success fraction, median time to start and mean return of the first episodes of
     `episodes` seeded sub-envs of the nominal task (deterministic policy).
 
-    Capped at the time limit plus 10 % in steps, so that an episode that never ends (as one did
-    before the integrator's event search was fixed) counts as a failure instead of hanging.
+    Capped at the time limit plus 10 % in steps, so that an episode that never ends (an
+    integrator fault) counts as a failure instead of hanging.
     """
-    from lg_env.envs import task as K
     from lg_env.envs.sb3_vec import make_sb3_vec_env
     env = make_sb3_vec_env("FreePistonStart-v0", episodes, seed=seed, monitor=False)
-    cap = int(1.1 * env.get_attr("T")[0][K.T_TIME_LIMIT] / env.get_attr("control_period_s")[0])
+    cap = int(1.1 * env.get_attr("time_limit_s")[0] / env.get_attr("control_period_s")[0])
     obs = env.reset()
     result, returns, times = np.full(episodes, np.nan), np.zeros(episodes), np.full(episodes, np.nan)
     for _ in range(cap):
@@ -480,7 +472,7 @@ def main(argv: list[str] | None = None) -> int:
         for flag, path in (("--ppo-config", args.ppo_config),
                            ("--ppo-wide-config", args.ppo_wide_config)):
             try:
-                train_script().load_config(path, {})
+                training_module().load_config(path, {})
             except ValueError as e:
                 print(f"error: {flag} {path}: {e}", file=sys.stderr)
                 return 2

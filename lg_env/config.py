@@ -10,14 +10,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Mapping
 
 import numpy as np
 import yaml
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 
 # Engineers' unit -> factor to SI.
 UNIT_TO_SI: dict[str, float] = {
@@ -40,7 +42,7 @@ UNIT_TO_SI: dict[str, float] = {
 }
 
 # The order here is the order of the first entries of the packed array (layout.P_*).
-PARAMETER_NAMES: tuple[str, ...] = L.PARAMETER_NAMES
+PARAMETER_NAMES: tuple[str, ...] = layout.PARAMETER_NAMES
 
 DEFAULT_PLANT_FILE = "plant/paper.yaml"
 
@@ -110,7 +112,7 @@ class PlantConfig:
 
     def pack(self) -> np.ndarray:
         """The float64 array the compiled core reads (SI, plus derived constants)."""
-        return L.pack_parameters(self.si)
+        return layout.pack_parameters(self.si)
 
 
 def _check_value(name: str, value: Any, unit: str, low: float, high: float) -> float:
@@ -199,9 +201,24 @@ def load_plant_config(path: str | Path | None = None,
     if path is None:
         path = configs_dir() / DEFAULT_PLANT_FILE
     path = Path(path)
-    raw = read_yaml(path, "plant config")
-    base = _parse_table(raw, str(path))
+    try:
+        stamp = path.stat()
+    except OSError:
+        stamp = None
+    if stamp is None:
+        base = _parse_table(read_yaml(path, "plant config"), str(path))  # the error names it
+    else:
+        base = _parsed_table(str(path), stamp.st_mtime_ns, stamp.st_size)
     return _build(base, dict(overrides or {}), str(path))
+
+
+@lru_cache(maxsize=8)
+def _parsed_table(path: str, mtime_ns: int, size: int) -> Mapping[str, Parameter]:
+    """The parsed parameter table of a file, by path and modification stamp: parsing the YAML
+    was 99 % of gym.make's 0.13 s, and evaluate.py and the oracle make thousands of envs. An
+    edited file has another stamp and is read again. Parameters are frozen; callers copy the
+    mapping before changing it."""
+    return MappingProxyType(_parse_table(read_yaml(Path(path), "plant config"), path))
 
 
 def markdown_table(config: PlantConfig) -> str:

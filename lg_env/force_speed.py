@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig, load_plant_config
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.commutation import force_constant, pattern_norm, phase_constants
 from lg_env.plant.integrator import advance, reset_state
 from lg_env.plant.model import pack
@@ -43,9 +43,9 @@ def _run_at_speed(S, P, command, n_run_in, n_measure):
     peak = 0.0
     for k in range(n_measure):
         advance(S, P, command, 1)
-        ka, kb, kc = phase_constants(S[L.S_X], P)
-        forces[k] = ka * S[L.S_IA] + kb * S[L.S_IB] + kc * S[L.S_IC]
-        peak = max(peak, S[L.S_PEAK_I])
+        ka, kb, kc = phase_constants(S[layout.S_X], P)
+        forces[k] = ka * S[layout.S_IA] + kb * S[layout.S_IB] + kc * S[layout.S_IC]
+        peak = max(peak, S[layout.S_PEAK_I])
     return forces, peak
 
 
@@ -53,7 +53,7 @@ def drive_params(config: PlantConfig, commutation: str, feed_forward: bool,
                  sample_s: float = SAMPLE_S) -> np.ndarray:
     """Packed parameters for a constant-speed run (fine substep, prescribed motion)."""
     P = pack(config.replace(substep=sample_s * 1e6), "current", commutation, feed_forward)
-    P[L.P_PRESCRIBED] = 1.0
+    P[layout.P_PRESCRIBED] = 1.0
     return P
 
 
@@ -67,17 +67,17 @@ def force_at_speed(config: PlantConfig, speed_m_s: float, commutation: str = "si
     if not speed_m_s > 0.0:
         raise ValueError(f"speed_m_s must be > 0, got {speed_m_s}")
     P = drive_params(config, commutation, feed_forward, sample_s)
-    command = float(P[L.P_IMAX]) if current_a is None else float(current_a)
-    S = np.zeros(L.N_STATE)
+    command = float(P[layout.P_IMAX]) if current_a is None else float(current_a)
+    S = np.zeros(layout.N_STATE)
     reset_state(S, P, 0.0)
-    S[L.S_V], S[L.S_STUCK], S[L.S_DIR] = speed_m_s, 0.0, 1.0
-    period = 2.0 * P[L.P_POLE] / speed_m_s                  # one electrical period, s
+    S[layout.S_V], S[layout.S_STUCK], S[layout.S_DIR] = speed_m_s, 0.0, 1.0
+    period = 2.0 * P[layout.P_POLE] / speed_m_s                  # one electrical period, s
     n_period = max(int(round(period / sample_s)), 60)
-    n_run_in = max(2 * n_period, int(10 * P[L.P_TAU_I] / sample_s))
+    n_run_in = max(2 * n_period, int(10 * P[layout.P_TAU_I] / sample_s))
     _run_at_speed(S, P, command, n_run_in, 0)
-    x0, w0 = S[L.S_X], S[L.S_WMOT]
+    x0, w0 = S[layout.S_X], S[layout.S_WMOT]
     forces, peak = _run_at_speed(S, P, command, 0, n_period)
-    mean = (S[L.S_WMOT] - w0) / (S[L.S_X] - x0)
+    mean = (S[layout.S_WMOT] - w0) / (S[layout.S_X] - x0)
     return {"mean_force_n": float(mean), "ripple_n": float(forces.max() - forces.min()),
             "min_force_n": float(forces.min()), "max_force_n": float(forces.max()),
             "peak_phase_current_a": float(peak)}
@@ -86,10 +86,10 @@ def force_at_speed(config: PlantConfig, speed_m_s: float, commutation: str = "si
 def averaged_force(config: PlantConfig, speed_m_s: float, commutation: str = "six_step") -> float:
     """Mean force of the DC-equivalent (L -> 0) drive at constant speed, N."""
     P = pack(config, "current", commutation)
-    x = np.linspace(0.0, 2.0 * P[L.P_POLE], 6001)[:-1]
+    x = np.linspace(0.0, 2.0 * P[layout.P_POLE], 6001)[:-1]
     k = np.array([force_constant(xi, P) for xi in x])
-    r_eq = pattern_norm(int(P[L.P_COMM])) * P[L.P_R]
-    i = np.minimum(P[L.P_IMAX], (P[L.P_VBUS] - k * speed_m_s) / r_eq)
+    r_eq = pattern_norm(int(P[layout.P_COMM])) * P[layout.P_R]
+    i = np.minimum(P[layout.P_IMAX], (P[layout.P_VBUS] - k * speed_m_s) / r_eq)
     return float(np.mean(k * i))
 
 
@@ -110,9 +110,9 @@ def force_map(config: PlantConfig, commutation: str = "six_step", feed_forward: 
     Speed 0 is included with ratio 1.
     """
     P = pack(config, "current", commutation, feed_forward)
-    x = np.linspace(0.0, 2.0 * P[L.P_POLE], 6001)[:-1]
+    x = np.linspace(0.0, 2.0 * P[layout.P_POLE], 6001)[:-1]
     k_mean = float(np.mean([force_constant(xi, P) for xi in x]))
-    i_max = float(P[L.P_IMAX])
+    i_max = float(P[layout.P_IMAX])
     speeds = np.array((0.0,) + MAP_SPEEDS_M_S)
     ratio = np.ones((len(MAP_FRACTIONS), len(speeds)))
     for a, frac in enumerate(MAP_FRACTIONS):

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.integrator import advance, reset_state
 from lg_env.plant.model import pack
 
@@ -31,27 +31,27 @@ def _run_constant_force(S, P, force, n_steps, ctl, x_out, tp_t, tp_x):
     between the substep ends around the reversal). ctl = [d_last, moved] carries the switch
     state between calls. Returns (steps run, turning points recorded).
     """
-    h = P[L.P_H]
+    h = P[layout.P_H]
     d, moved = ctl[0], ctl[1] > 0.5
-    count = S[L.S_TP_COUNT]
+    count = S[layout.S_TP_COUNT]
     n_tp = 0
     for k in range(n_steps):
-        v0, t0 = S[L.S_V], S[L.S_T]
+        v0, t0 = S[layout.S_V], S[layout.S_T]
         if v0 != 0.0:
             d, moved = (1.0 if v0 > 0.0 else -1.0), True
         elif moved:
             d = -d
         advance(S, P, force * d, 1)
-        x_out[k] = S[L.S_X]
-        if S[L.S_TP_COUNT] > count:
-            count = S[L.S_TP_COUNT]
-            v1 = S[L.S_V]
+        x_out[k] = S[layout.S_X]
+        if S[layout.S_TP_COUNT] > count:
+            count = S[layout.S_TP_COUNT]
+            v1 = S[layout.S_V]
             frac = v0 / (v0 - v1) if v0 != v1 else 1.0
             if n_tp < tp_t.shape[0]:
                 tp_t[n_tp] = t0 + min(max(frac, 0.0), 1.0) * h
-                tp_x[n_tp] = S[L.S_TP_LAST]
+                tp_x[n_tp] = S[layout.S_TP_LAST]
                 n_tp += 1
-        if S[L.S_HEAD] > 0.5:
+        if S[layout.S_HEAD] > 0.5:
             ctl[0], ctl[1] = d, 1.0
             return k + 1, n_tp
     ctl[0], ctl[1] = d, 1.0 if moved else 0.0
@@ -131,23 +131,23 @@ def constant_force_run(cfg: PlantConfig, force_n: float, duration_s: float = 1.5
     if not (force_n > 0.0 and duration_s > 0.0):
         raise ValueError(f"force_n and duration_s must be > 0, got {force_n}, {duration_s}")
     P = pack(cfg, drive="force")
-    S = np.zeros(L.N_STATE)
+    S = np.zeros(layout.N_STATE)
     reset_state(S, P, 0.0)
-    n = int(round(duration_s / P[L.P_H]))
+    n = int(round(duration_s / P[layout.P_H]))
     x = np.zeros(n)
     tp_t, tp_x = np.zeros(4096), np.zeros(4096)
     ctl = np.array([1.0, 0.0])
     if stop_after_full:       # run in chunks and stop once full amplitude and 2 more are seen
-        done, n_tp, chunk = 0, 0, int(round(0.05 / P[L.P_H]))
+        done, n_tp, chunk = 0, 0, int(round(0.05 / P[layout.P_H]))
         while done < n:
             m = min(chunk, n - done)
             k, n_new = _run_constant_force(S, P, force_n, m, ctl, x[done:], tp_t[n_tp:], tp_x[n_tp:])
             done, n_tp = done + k, n_tp + n_new
             full = np.nonzero(np.abs(tp_x[:n_tp]) >= FULL_AMPLITUDE_MM * 1e-3)[0]
-            if S[L.S_HEAD] > 0.5 or (full.size and n_tp >= full[0] + 3):
+            if S[layout.S_HEAD] > 0.5 or (full.size and n_tp >= full[0] + 3):
                 break
     else:
         done, n_tp = _run_constant_force(S, P, force_n, n, ctl, x, tp_t, tp_x)
-    t = (np.arange(done) + 1) * P[L.P_H]
+    t = (np.arange(done) + 1) * P[layout.P_H]
     return ResonanceRun(force_n, t, x[:done] * 1e3, tp_t[:n_tp].copy(), tp_x[:n_tp] * 1e3,
-                        bool(S[L.S_HEAD] > 0.5))
+                        bool(S[layout.S_HEAD] > 0.5))

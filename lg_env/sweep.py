@@ -1,15 +1,19 @@
-"""Seed sweeps of train.py on Ray: ``python train.py --seeds 0 1 2 3 [--workers N]``.
+"""Seed and config sweeps of train.py on Ray:
+``python train.py [--config A.yaml [B.yaml ...]] --seeds 0 1 2 3 [--workers N]``.
 
 One training run per seed, each a Ray task (lg_env.distributed) running train.py's own
 ``train_run`` with the seed set: the run folder OUT/NAME/seed<N>/ is what
 ``python train.py --seed N --out OUT/NAME --run-name seed<N>`` writes, with the same weights
-and the same validations. The sweep adds, in OUT/NAME/:
+and the same validations. With several configs every config runs every seed, each config's runs
+under OUT/NAME/<config file stem>/seed<N>/ (the stems must differ). The sweep adds, in OUT/NAME/:
 
-    summary.json        "runs": per seed its status (ok / kept / failed), error, run_dir,
-                        final and best validation, steps, wall time; "aggregates": across the
-                        seeds that finished, the interquartile mean of the final validation's
+    summary.json        "runs": per run its seed, config (file stem), status (ok / kept /
+                        failed), error, run_dir, final and best validation, steps, wall time;
+                        "aggregates": counts, and per config ("by_config") across its seeds
+                        that finished the interquartile mean of the final validation's
                         success rate, median start and task return with 95 % bootstrap
-                        intervals (lg_env.optimal.scores, scipy.stats); "sweep": how it ran
+                        intervals (lg_env.optimal.scores, scipy.stats; configs never pooled);
+                        "sweep": how it ran
     summary.md          the same as tables
     learning_curves.png validation success and median start against steps: the median over
                         seeds, the interquartile band, each seed thin
@@ -27,6 +31,7 @@ import shutil
 import sys
 import time
 import warnings
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
@@ -80,11 +85,12 @@ def prepare_folder(sweep_dir: Path, overwrite: bool) -> None:
     sweep_dir.mkdir(parents=True, exist_ok=True)
 
 
-def check_kept_configs(sweep_dir: Path, configs: dict[int, dict[str, Any]]) -> None:
+def check_kept_configs(jobs: list["Job"]) -> None:
     """--resume: a finished run trained with another config than this sweep's is an error."""
     ignore = {"progress_bar"}
-    for seed, cfg in configs.items():
-        record_file = sweep_dir / seed_dir_name(seed) / "record.json"
+    for job in jobs:
+        cfg = job.cfg
+        record_file = job.run_dir / "record.json"
         if not record_file.is_file():
             continue
         kept_cfg = json.loads(record_file.read_text())["config"]
@@ -106,10 +112,10 @@ def kept_record(run_dir: Path) -> dict[str, Any] | None:
     return None
 
 
-def run_entry(seed: int, run_dir: Path, status: str, record: dict[str, Any] | None,
+def run_entry(job: "Job", status: str, record: dict[str, Any] | None,
               error: str | None = None, task_wall_s: float | None = None) -> dict[str, Any]:
-    entry: dict[str, Any] = {"seed": seed, "run_dir": str(run_dir), "status": status,
-                             "error": error}
+    entry: dict[str, Any] = {"seed": job.seed, "config": job.label, "run_dir": str(job.run_dir),
+                             "status": status, "error": error}
     if record is not None:
         entry |= {"final_validation": record["final_validation"],
                   "best_validation": record["best_validation"],
@@ -120,6 +126,16 @@ def run_entry(seed: int, run_dir: Path, status: str, record: dict[str, Any] | No
     if task_wall_s is not None:
         entry["task_wall_s"] = task_wall_s
     return entry
+
+
+def aggregates_by_config(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Counts over every run, and per config (in the order given) the aggregates of its runs:
+    runs of different configs are never pooled."""
+    labels = list(dict.fromkeys(r["config"] for r in runs))
+    return {"runs_finished": sum(bool(r.get("final_validation")) for r in runs),
+            "runs_failed": sum(r["status"] == "failed" for r in runs),
+            "by_config": {label: aggregates([r for r in runs if r["config"] == label])
+                          for label in labels}}
 
 
 def aggregates(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -138,58 +154,73 @@ def aggregates(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def markdown_summary(summary: dict[str, Any]) -> str:
     sweep = summary["sweep"]
+    several = len(sweep["configs"]) > 1
     lines = [f"# Sweep {sweep['name']}", "",
-             f"`{' '.join(sweep['command'])}`: {len(summary['runs'])} runs of {sweep['config']}, "
-             f"{sweep['workers']} at a time on {sweep['nodes']} node(s); "
-             f"wall {sweep.get('wall_s', '-')} s.", "",
-             "| seed | status | final success | final median start (s) | best success (step) "
-             "| steps | learn wall (s) | error |", "|---|---|---|---|---|---|---|---|"]
+             f"`{' '.join(sweep['command'])}`: {len(summary['runs'])} runs of "
+             f"{', '.join(sweep['configs'])}, {sweep['workers']} at a time on {sweep['nodes']} "
+             f"node(s); wall {sweep.get('wall_s', '-')} s.", "",
+             ("| config " if several else "") + "| seed | status | final success | final median "
+             "start (s) | best success (step) | steps | learn wall (s) | error |",
+             ("|---" if several else "") + "|---|---|---|---|---|---|---|---|"]
     for r in summary["runs"]:
         fv, bv = r.get("final_validation"), r.get("best_validation")
         success = "-" if not fv else f"{fv['success_rate']:.0%}"
         start = "-" if not fv or fv["median_start_s"] is None else f"{fv['median_start_s']:.3f}"
         best = "-" if not bv else f"{bv['success_rate']:.0%} ({bv['step']})"
         learn = r["wall_s"]["learn"] if r.get("wall_s") else "-"
-        lines.append(f"| {r['seed']} | {r['status']} | {success} | {start} | {best} "
+        lines.append((f"| {r['config']} " if several else "")
+                     + f"| {r['seed']} | {r['status']} | {success} | {start} | {best} "
                      f"| {r.get('timesteps', '-')} | {learn} | {r['error'] or '-'} |")
     agg = summary["aggregates"]
-    lines += ["", f"Across the {agg['runs_finished']} finished runs (interquartile mean, 95 % "
-              "bootstrap interval; lg_env.optimal.scores):", "",
-              "| final validation | IQM | 95 % CI | runs |", "|---|---|---|---|"]
-    for name in AGGREGATED:
-        a = agg[name]
-        ci = "-" if a["ci95"] is None else f"[{a['ci95'][0]:.3f}, {a['ci95'][1]:.3f}]"
-        point = "-" if a["iqm"] is None else f"{a['iqm']:.3f}"
-        lines.append(f"| {name.removeprefix('final_')} | {point} | {ci} | {a['n']} |")
-    lines += ["", "Learning curves: learning_curves.png (median over seeds, interquartile band)."]
+    lines += ["", f"Across the {agg['runs_finished']} finished runs, per config (interquartile "
+              "mean, 95 % bootstrap interval; lg_env.optimal.scores):", "",
+              "| config | final validation | IQM | 95 % CI | runs |", "|---|---|---|---|---|"]
+    for label, per in agg["by_config"].items():
+        for name in AGGREGATED:
+            a = per[name]
+            ci = "-" if a["ci95"] is None else f"[{a['ci95'][0]:.3f}, {a['ci95'][1]:.3f}]"
+            point = "-" if a["iqm"] is None else f"{a['iqm']:.3f}"
+            lines.append(f"| {label} | {name.removeprefix('final_')} | {point} | {ci} "
+                         f"| {a['n']} |")
+    lines += ["", "Learning curves: learning_curves.png (median over seeds, interquartile band"
+              + (", one colour per config)." if several else ").")]
     return "\n".join(lines) + "\n"
 
 
 def plot_learning_curves(runs: list[dict[str, Any]], path: Path) -> Path | None:
     """Validation success and median start against steps, across seeds."""
-    curves = [r["eval_history"] for r in runs if r.get("eval_history")]
-    if not curves:
+    groups = {}
+    for r in runs:
+        if r.get("eval_history"):
+            groups.setdefault(r["config"], []).append(r["eval_history"])
+    if not groups:
         return None
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = sorted(set.intersection(*[{h["step"] for h in c} for c in curves]))
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
-    for ax, key, label in ((axes[0], "success_rate", "validation success rate"),
-                           (axes[1], "median_start_s", "validation median start (s)")):
-        table = np.array([[next(h[key] for h in c if h["step"] == s) for s in steps]
-                          for c in curves], dtype=float)   # None -> nan
-        for row in table:
-            ax.plot(steps, row, lw=0.6, color="tab:blue", alpha=0.35)
-        if steps and not np.all(np.isnan(table)):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)   # steps where no seed started
-                lo, mid, hi = np.nanpercentile(table, [25, 50, 75], axis=0)
-            ax.fill_between(steps, lo, hi, color="tab:blue", alpha=0.2,
-                            label="interquartile range over seeds")
-            ax.plot(steps, mid, color="tab:blue", lw=1.8, label=f"median of {len(curves)} seeds")
-        else:
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (label, curves) in enumerate(groups.items()):
+        colour = colours[k % len(colours)]
+        name = f"{label}: " if len(groups) > 1 else ""
+        steps = sorted(set.intersection(*[{h["step"] for h in c} for c in curves]))
+        for ax, key in ((axes[0], "success_rate"), (axes[1], "median_start_s")):
+            table = np.array([[next(h[key] for h in c if h["step"] == s) for s in steps]
+                              for c in curves], dtype=float)   # None -> nan
+            for row in table:
+                ax.plot(steps, row, lw=0.6, color=colour, alpha=0.35)
+            if steps and not np.all(np.isnan(table)):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)  # steps where no seed started
+                    lo, mid, hi = np.nanpercentile(table, [25, 50, 75], axis=0)
+                ax.fill_between(steps, lo, hi, color=colour, alpha=0.2,
+                                label=f"{name}interquartile range over seeds")
+                ax.plot(steps, mid, color=colour, lw=1.8,
+                        label=f"{name}median of {len(curves)} seeds")
+    for ax, label in ((axes[0], "validation success rate"),
+                      (axes[1], "validation median start (s)")):
+        if not ax.lines:
             ax.text(0.5, 0.5, "no validation start yet", transform=ax.transAxes, ha="center")
         ax.set_xlabel("environment steps")
         ax.set_ylabel(label)
@@ -202,68 +233,100 @@ def plot_learning_curves(runs: list[dict[str, Any]], path: Path) -> Path | None:
 
 
 def write_summary(sweep_dir: Path, summary: dict[str, Any]) -> None:
-    summary["aggregates"] = aggregates(summary["runs"])
+    summary["aggregates"] = aggregates_by_config(summary["runs"])
     (sweep_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     (sweep_dir / "summary.md").write_text(markdown_summary(summary))
 
 
+@dataclass(frozen=True)
+class Job:
+    """One run of a sweep: a config (its label names its folder) and a seed."""
+
+    label: str
+    seed: int
+    cfg: dict[str, Any]
+    run_dir: Path
+
+
+def config_labels(paths: list[Path]) -> list[str]:
+    """The file stems of the configs; several configs need distinct stems (their folders)."""
+    labels = [Path(p).stem for p in paths]
+    if len(set(labels)) != len(labels):
+        raise SweepUsageError(f"--config files need distinct names (each names a folder of the "
+                              f"sweep), got {' '.join(map(str, paths))}")
+    return labels
+
+
+def make_jobs(args: argparse.Namespace, train, sweep_dir: Path) -> list[Job]:
+    """Every (config, seed) run, configs in the order given; one config keeps the folder
+    OUT/NAME/seed<N>/, several put each under OUT/NAME/<config stem>/seed<N>/."""
+    paths = list(args.config)
+    labels = config_labels(paths)
+    jobs = []
+    for path, label in zip(paths, labels):
+        base = sweep_dir if len(paths) == 1 else sweep_dir / label
+        for seed in args.seeds:
+            try:
+                cfg = train.load_config(path, {"seed": seed, "total_steps": args.total_steps,
+                                               "n_envs": args.n_envs})
+            except train.ConfigError as err:
+                raise SweepUsageError(str(err) if len(paths) == 1 else f"{path}: {err}") from None
+            cfg["progress_bar"] = False          # several runs share the terminal
+            jobs.append(Job(label, seed, cfg, base / seed_dir_name(seed)))
+    return jobs
+
+
 def run_sweep(args: argparse.Namespace, train_script: Path,
               say: Callable[[str], None] = lambda m: print(m, flush=True)) -> dict[str, Any]:
-    """The sweep of args.seeds; returns the summary (also written to OUT/NAME/)."""
+    """The sweep of args.config x args.seeds; returns the summary (also written to OUT/NAME/)."""
     check_arguments(args)
     train = load_script(train_script)
-    try:
-        configs = {seed: train.load_config(args.config, {
-            "seed": seed, "total_steps": args.total_steps, "n_envs": args.n_envs})
-            for seed in args.seeds}
-    except train.ConfigError as err:
-        raise SweepUsageError(str(err)) from None
-    for cfg in configs.values():
-        cfg["progress_bar"] = False          # several runs share the terminal
     name = args.run_name or ("ppo_sweep_" + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S"))
     sweep_dir = args.out / name
+    jobs = make_jobs(args, train, sweep_dir)
     check_folder(sweep_dir, args.resume, args.overwrite)
     if args.resume:
-        check_kept_configs(sweep_dir, configs)
+        check_kept_configs(jobs)
 
     t0 = time.perf_counter()
     cluster: Cluster = connect(args.address, args.workers)
     prepare_folder(sweep_dir, args.overwrite)
-    kept = {seed: kept_record(sweep_dir / seed_dir_name(seed)) for seed in configs}
+    kept = [kept_record(job.run_dir) for job in jobs]
     warm = warm_every_node()
     warm_s = ", ".join(f"{w['seconds']:.1f} s" for w in warm)
-    say(f"{PROG}: sweep {name}: {len(args.seeds)} seeds, {cluster.workers} at a time on "
-        f"{cluster.nodes} node(s) ({cluster.cpus:.0f} CPUs); compiled core ready on every node "
-        f"({warm_s})")
+    configs = [str(p) for p in args.config]
+    say(f"{PROG}: sweep {name}: {len(configs)} config(s) x {len(args.seeds)} seeds, "
+        f"{cluster.workers} at a time on {cluster.nodes} node(s) ({cluster.cpus:.0f} CPUs); "
+        f"compiled core ready on every node ({warm_s})")
     summary: dict[str, Any] = {
-        "sweep": run_record(name=name, command=[PROG, *sys.argv[1:]], config=str(args.config),
-                            seeds=args.seeds, workers=cluster.workers, nodes=cluster.nodes,
-                            cluster_cpus=cluster.cpus, address=cluster.address,
-                            connect_s=cluster.connect_s, numba_warm=warm),
-        "runs": [run_entry(seed, sweep_dir / seed_dir_name(seed), "kept", record)
-                 if record is not None else
-                 run_entry(seed, sweep_dir / seed_dir_name(seed), "pending", None)
-                 for seed, record in kept.items()],
+        "sweep": run_record(name=name, command=[PROG, *sys.argv[1:]], config=configs[0],
+                            configs=configs, seeds=args.seeds, workers=cluster.workers,
+                            nodes=cluster.nodes, cluster_cpus=cluster.cpus,
+                            address=cluster.address, connect_s=cluster.connect_s,
+                            numba_warm=warm),
+        "runs": [run_entry(job, "kept", record) if record is not None else
+                 run_entry(job, "pending", None) for job, record in zip(jobs, kept)],
     }
     write_summary(sweep_dir, summary)
-    todo = [seed for seed in args.seeds if kept[seed] is None]
+    todo = [k for k, record in enumerate(kept) if record is None]
 
     def finished(outcome: TaskOutcome) -> None:
-        seed = todo[outcome.index]
-        run_dir = sweep_dir / seed_dir_name(seed)
-        entry = (run_entry(seed, run_dir, "ok", outcome.value, task_wall_s=outcome.wall_s)
+        k = todo[outcome.index]
+        job = jobs[k]
+        entry = (run_entry(job, "ok", outcome.value, task_wall_s=outcome.wall_s)
                  if outcome.error is None else
-                 run_entry(seed, run_dir, "failed", None, outcome.error, outcome.wall_s))
-        summary["runs"][args.seeds.index(seed)] = entry
+                 run_entry(job, "failed", None, outcome.error, outcome.wall_s))
+        summary["runs"][k] = entry
         write_summary(sweep_dir, summary)
-        say(f"{PROG}: seed {seed}: {entry['status']}"
+        what = f"{job.label} seed {job.seed}" if len(configs) > 1 else f"seed {job.seed}"
+        say(f"{PROG}: {what}: {entry['status']}"
             + (f" ({outcome.error})" if outcome.error else
                f", final validation success {entry['final_validation']['success_rate']:.0%}"))
 
-    run_tasks(call_script, [(str(train_script), "sweep_run", configs[seed],
-                             str(sweep_dir / seed_dir_name(seed)), seed_dir_name(seed))
-                            for seed in todo], cluster.workers, finished,
-              cpus_per_task=max(cfg["torch_threads"] for cfg in configs.values()))
+    run_tasks(call_script, [(str(train_script), "sweep_run", jobs[k].cfg, str(jobs[k].run_dir),
+                             seed_dir_name(jobs[k].seed)) for k in todo],
+              cluster.workers, finished,
+              cpus_per_task=max(job.cfg["torch_threads"] for job in jobs))
     summary["sweep"]["wall_s"] = round(time.perf_counter() - t0, 1)
     write_summary(sweep_dir, summary)
     plot_learning_curves(summary["runs"], sweep_dir / "learning_curves.png")
@@ -279,11 +342,14 @@ def main(args: argparse.Namespace, train_script: Path) -> int:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2
     agg = summary["aggregates"]
-    sweep_dir = Path(summary["runs"][0]["run_dir"]).parent
-    rate = agg["final_success_rate"]
-    ci = "" if rate["ci95"] is None else f" [{rate['ci95'][0]:.2f}, {rate['ci95'][1]:.2f}]"
-    iqm = "-" if rate["iqm"] is None else f"{rate['iqm']:.3f}"
+    sweep_dir = args.out / summary["sweep"]["name"]
+    rates = []
+    for label, per in agg["by_config"].items():
+        rate = per["final_success_rate"]
+        ci = "" if rate["ci95"] is None else f" [{rate['ci95'][0]:.2f}, {rate['ci95'][1]:.2f}]"
+        iqm = "-" if rate["iqm"] is None else f"{rate['iqm']:.3f}"
+        rates.append((f"{label} " if len(agg["by_config"]) > 1 else "") + f"{iqm}{ci}")
     print(f"{PROG}: sweep done: {agg['runs_finished']} finished, {agg['runs_failed']} failed; "
-          f"final validation success IQM {iqm}{ci}; wall {summary['sweep']['wall_s']} s "
+          f"final validation success IQM {'; '.join(rates)}; wall {summary['sweep']['wall_s']} s "
           f"-> {sweep_dir}/summary.md")
     return 0 if agg["runs_failed"] == 0 else 1

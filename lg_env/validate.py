@@ -36,7 +36,7 @@ from lg_env.calibrate import (FIG9_CPM, FIG9_REDUCTION, FIG13_FORCES, FIG13_WIND
 from lg_env.resonance import FULL_AMPLITUDE_MM, ResonanceRun, constant_force_run
 from lg_env.run_record import package_versions
 from lg_env.config import PlantConfig, load_plant_config
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.cranking import (cranked_pressures, ideal_peak_pressure,
                                    required_starting_force, single_stroke, sinusoid)
 
@@ -60,7 +60,7 @@ def fig9_data(cfg: PlantConfig) -> dict:
     prof = sinusoid(cfg.si["tdc_amplitude"], FIG9_CPM, 2)
     last = prof.t >= prof.t[-1] - 60.0 / FIG9_CPM
     P = cfg.pack()
-    vol_cm3 = P[L.P_AREA] * (P[L.P_XTDC] + P[L.P_CLEAR] - prof.x[last]) * 1e6
+    vol_cm3 = P[layout.P_AREA] * (P[layout.P_XTDC] + P[layout.P_CLEAR] - prof.x[last]) * 1e6
     p_leak, _ = cranked_pressures(cfg, prof)
     p_ideal, _ = cranked_pressures(cfg.replace(leak_area=0.0), prof)
     return {"x_mm": prof.x[last] * 1e3, "volume_cm3": vol_cm3,
@@ -94,7 +94,7 @@ def fig12_data(cfg: PlantConfig) -> dict:
         prof = single_stroke(cfg.si["tdc_amplitude"], cpm)
         p1, _ = cranked_pressures(cfg, prof)
         f_req = required_starting_force(cfg, prof)
-        area = cfg.pack()[L.P_AREA]
+        area = cfg.pack()[layout.P_AREA]
         out[cpm] = {"t": prof.t, "x_mm": prof.x * 1e3,
                     "compression_n": area * (p1 - cfg.si["ambient_pressure"]), "f_req_n": f_req}
     return out

@@ -16,7 +16,7 @@ from agents.energy_shaping import EnergyShapingStarter
 from agents.ppo import PolicyLoadError, PPOStarter
 from agents.stroke_model import StrokeModel
 from lg_env.config import load_plant_config
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.model import Plant
 
 SEEDS = (0, 1, 2)
@@ -248,16 +248,16 @@ def test_stroke_model_predicts_the_leak_free_turning_point(amplitude_mm):
     cfg = load_plant_config(overrides={"leak_area": 0.0})
     plant, model = Plant(cfg, drive="force"), StrokeModel(cfg)
     plant.reset(0.0)
-    plant.S[L.S_X] = amplitude_mm * 1e-3
+    plant.S[layout.S_X] = amplitude_mm * 1e-3
     xp = cfg.si["exhaust_port_from_bdc"] - cfg.si["tdc_amplitude"]
-    plant.S[L.S_M1] = plant.P[L.P_RHO_A] * plant.P[L.P_AREA] * (
+    plant.S[layout.S_M1] = plant.P[layout.P_RHO_A] * plant.P[layout.P_AREA] * (
         cfg.si["tdc_amplitude"] + cfg.si["clearance_length"] - xp)   # ambient gas trapped at the port
-    plant.S[L.S_STUCK] = 0.0
-    plant.S[L.S_DIR] = -1.0
+    plant.S[layout.S_STUCK] = 0.0
+    plant.S[layout.S_DIR] = -1.0
     p1 = plant.pressures_bar[0] * 1e5
-    m1 = model.trapped_mass(plant.S[L.S_X], +1, p1)
-    m2 = model.trapped_mass(plant.S[L.S_X], -1, 1.01325e5)
-    predicted = model.turning_point(plant.S[L.S_X], -1e-9, m1, m2, -1)
+    m1 = model.trapped_mass(plant.S[layout.S_X], +1, p1)
+    m2 = model.trapped_mass(plant.S[layout.S_X], -1, 1.01325e5)
+    predicted = model.turning_point(plant.S[layout.S_X], -1e-9, m1, m2, -1)
     while plant.turning_points_mm[2] == 0 and plant.time_s < 0.1:
         plant.step(0.0, 2e-4)
     assert plant.turning_points_mm[2] == 1

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from lg_env.config import PARAMETER_NAMES, configs_dir, load_plant_config
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 
 PAPER_YAML = configs_dir() / "plant" / "paper.yaml"
 
@@ -41,12 +41,12 @@ def test_paper_values_and_fitted_sources(cfg):
 
 def test_si_and_pack(cfg):
     P = cfg.pack()
-    assert P.shape == (L.N_PARAMS,)
-    assert P[L.P_BORE] == pytest.approx(0.076)
-    assert P[L.P_AREA] == pytest.approx(math.pi / 4 * 0.076 ** 2)
-    assert P[L.P_XPORT] == pytest.approx(-0.0105)        # port 24 mm above BDC at -34.5 mm
-    assert P[L.P_LEAK] == pytest.approx(cfg.values["leak_area"] * 1e-6)
-    assert P[L.P_H] == pytest.approx(cfg.values["substep"] * 1e-6)
+    assert P.shape == (layout.N_PARAMS,)
+    assert P[layout.P_BORE] == pytest.approx(0.076)
+    assert P[layout.P_AREA] == pytest.approx(math.pi / 4 * 0.076 ** 2)
+    assert P[layout.P_XPORT] == pytest.approx(-0.0105)        # port 24 mm above BDC at -34.5 mm
+    assert P[layout.P_LEAK] == pytest.approx(cfg.values["leak_area"] * 1e-6)
+    assert P[layout.P_H] == pytest.approx(cfg.values["substep"] * 1e-6)
 
 
 @pytest.mark.parametrize("overrides, field, rng", [
@@ -86,13 +86,13 @@ def test_stiff_electrics_are_split_not_refused(cfg):
     """The integrator splits a substep into P_NSPLIT RK4 steps so that h (1/tau_i + R/L) stays
     <= STIFF_HL: 1 for the shipped plant (0.45), more for stiff corners of the valid ranges,
     which the config accepts (they used to give NaN or a wrong steady state)."""
-    assert cfg.pack()[L.P_NSPLIT] == 1.0
+    assert cfg.pack()[layout.P_NSPLIT] == 1.0
     stiff = cfg.replace(current_loop_time_constant=0.05)             # 0.2 ms x 20250 /s = 4.05
-    assert stiff.pack()[L.P_NSPLIT] == 9.0
+    assert stiff.pack()[layout.P_NSPLIT] == 9.0
     worst = cfg.replace(phase_inductance=0.05, phase_resistance=10.0, substep=500.0,
                         current_loop_time_constant=0.05)
-    n = worst.pack()[L.P_NSPLIT]
-    assert 500e-6 / n * (1 / 0.05e-3 + 10.0 / 0.05e-3) <= L.STIFF_HL < 500e-6 / (n - 1) * (
+    n = worst.pack()[layout.P_NSPLIT]
+    assert 500e-6 / n * (1 / 0.05e-3 + 10.0 / 0.05e-3) <= layout.STIFF_HL < 500e-6 / (n - 1) * (
         1 / 0.05e-3 + 10.0 / 0.05e-3)
 
 def test_unknown_parameter_lists_the_known_ones(cfg):
@@ -155,3 +155,20 @@ def test_calibration_writes_only_the_fitted_value_and_source_lines(tmp_path):
     assert (c.values["leak_area"], c.values["translator_mass"], c.values["coulomb_friction"]) \
         == (3.0, 6.0, 100.0)
     assert c.ranges() == load_plant_config().ranges()
+
+
+def test_an_edited_plant_file_is_read_again(tmp_path):
+    """load_plant_config caches the parsed file by its modification stamp: an edit shows."""
+    import os
+    src = configs_dir() / "plant" / "paper.yaml"
+    path = tmp_path / "plant.yaml"
+    text = src.read_text()
+    path.write_text(text)
+    first = load_plant_config(path).values["translator_mass"]
+    assert load_plant_config(path).values["translator_mass"] == first      # from the cache
+    edited = text.replace(f"value: {first}", "value: 4.9", 1)
+    assert edited != text
+    path.write_text(edited)
+    stat = path.stat()
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))   # a later edit
+    assert load_plant_config(path).values["translator_mass"] == 4.9

@@ -183,13 +183,13 @@ def test_over_compression_by_continuous_full_current():
 def _just_before_a_turning_point(env, v0_m_s=5.0, lead_substeps=5):
     """Reset to mid-stroke at v0 (0 A), then coast to lead_substeps substeps before the first
     turning point (found on a copy of the state)."""
-    from lg_env.plant import layout as L
+    from lg_env.plant import layout
     from lg_env.plant.integrator import advance
     u = env.unwrapped
     env.reset(seed=0, options={"x0_mm": 0.0})
-    u.S[L.S_V], u.S[L.S_STUCK] = v0_m_s, 0.0
+    u.S[layout.S_V], u.S[layout.S_STUCK] = v0_m_s, 0.0
     probe, n = u.S.copy(), 0
-    while probe[L.S_TP_COUNT] == 0:
+    while probe[layout.S_TP_COUNT] == 0:
         advance(probe, u.P, 0.0, 1)
         n += 1
     for _ in range(n - lead_substeps):
@@ -200,7 +200,7 @@ def test_an_over_compression_followed_by_a_turning_point_in_the_window_in_one_pe
     """A 20-ms control period can hold two turning points. The first one past the window ends
     the episode as an over-compression even when the second, later in the same period, lands
     in the window (classifying only the last two turning points of the period missed it)."""
-    from lg_env.plant import layout as L
+    from lg_env.plant import layout
     from lg_env.plant.integrator import advance
     # The plant's own turning points in one 20-ms period pushed at -34 A from 1 ms before the
     # first one: it turns past +37 mm, then the push brings it round to about -36.4 mm.
@@ -209,10 +209,10 @@ def test_an_over_compression_followed_by_a_turning_point_in_the_window_in_one_pe
     S, P = probe.unwrapped.S, probe.unwrapped.P
     tps = []
     for _ in range(100):
-        count = S[L.S_TP_COUNT]
+        count = S[layout.S_TP_COUNT]
         advance(S, P, -34.0, 1)
-        if S[L.S_TP_COUNT] > count:
-            tps.append(abs(S[L.S_TP_LAST]) * 1e3)
+        if S[layout.S_TP_COUNT] > count:
+            tps.append(abs(S[layout.S_TP_LAST]) * 1e3)
     first, second = tps
     window = (second - 0.2, 0.5 * (first + second))     # second inside, first past the top
     env = gym.make("FreePistonStart-v0", control_period_ms=20.0, tdc_window_mm=window)
@@ -263,8 +263,8 @@ def test_info_keys_and_units():
     keys = {"is_success", "sim_time_s", "position_mm", "velocity_m_s", "current_a",
             "pressure_bar", "last_turning_point_mm", "bus_energy_j", "cost", "failure",
             "peak_current_a", "peak_pressure_bar", "turning_points", "reward_task",
-            "reward_shaping"}
-    assert keys <= set(info0)
+            "reward_shaping", "rms_current_a"}
+    assert keys == set(info0)
     infos = bang_bang(env, amp=0.4, max_steps=60)
     assert infos[0]["sim_time_s"] == pytest.approx(0.002)
     assert infos[-1]["sim_time_s"] == pytest.approx(0.002 * len(infos))

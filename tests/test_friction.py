@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lg_env.config import load_plant_config
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.cogging import cogging_force
 from lg_env.plant.dynamics import external_force
 from lg_env.plant.model import Plant
@@ -22,20 +22,22 @@ def test_stiction_holds_exactly(cfg, x0_mm, current_a):
     plant.reset(x0_mm)
     P = plant.P
     f_cog = cogging_force(x0_mm * 1e-3, P)        # ambient gas: no net gas force at reset
-    assert abs(f_cog) < P[L.P_FS] and abs(f_cog) + P[L.P_KF] * abs(current_a) < P[L.P_FS]
+    assert abs(f_cog) < P[layout.P_BREAKAWAY]
+    assert abs(f_cog) + P[layout.P_FORCE_CONST] * abs(current_a) < P[layout.P_BREAKAWAY]
     for _ in range(500):
         plant.step(current_a, 1e-3)
         assert plant.position_mm == x0_mm and plant.velocity_m_s == 0.0
-        assert plant.S[L.S_STUCK] == 1.0
+        assert plant.S[layout.S_STUCK] == 1.0
     assert plant.turning_points_mm[2] == 0
     assert plant.current_a == pytest.approx(current_a, rel=1e-6)     # the current is really there
-    assert plant.S[L.S_WFRIC] == 0.0
+    assert plant.S[layout.S_WFRIC] == 0.0
 
 
 def test_breakaway_above_static_friction(cfg):
     plant = Plant(cfg, drive="current")
     plant.reset(0.0)
-    current = 1.2 * plant.P[L.P_FS] / plant.P[L.P_KF]     # 20 % over the breakaway force
+    # 20 % over the breakaway force
+    current = 1.2 * plant.P[layout.P_BREAKAWAY] / plant.P[layout.P_FORCE_CONST]
     plant.step(current, 5e-3)
     assert plant.position_mm > 0.0 and plant.velocity_m_s > 0.0
     plant.reset(0.0)
@@ -61,9 +63,10 @@ def test_comes_to_rest_and_stays(cfg):
         assert plant.position_mm == x_rest and plant.velocity_m_s == 0.0
     assert plant.turning_points_mm[2] == n_tp
     S, P = plant.S, plant.P
-    f = external_force(S[L.S_X], 0.0, S[L.S_M1], S[L.S_M2], S[L.S_IA], S[L.S_IB], S[L.S_IC],
-                       S[L.S_Z], 0.0, S[L.S_SECTOR], S[L.S_OFF], False, P)
-    assert abs(f) <= P[L.P_FS]
+    f = external_force(S[layout.S_X], 0.0, S[layout.S_M1], S[layout.S_M2], S[layout.S_IA],
+                       S[layout.S_IB], S[layout.S_IC], S[layout.S_Z], 0.0, S[layout.S_SECTOR],
+                       S[layout.S_OFF], False, P)
+    assert abs(f) <= P[layout.P_BREAKAWAY]
 
 
 def test_friction_work_balances_the_energy(cfg):
@@ -73,13 +76,13 @@ def test_friction_work_balances_the_energy(cfg):
     plant = Plant(c, drive="force")
     plant.reset(3.0)
     e0 = plant.energy_j
-    h = plant.P[L.P_H]
+    h = plant.P[layout.P_H]
     xs = [plant.position_mm]
     for k in range(2000):                       # 0.4 s at one substep per call
         plant.step(30.0 if (k // 250) % 2 == 0 else -30.0, h)
         xs.append(plant.position_mm)
     assert np.max(np.abs(xs)) < 10.5            # both cylinders stay closed
-    w_motor, w_fric = plant.S[L.S_EBUS], plant.S[L.S_WFRIC]
+    w_motor, w_fric = plant.S[layout.S_EBUS], plant.S[layout.S_WFRIC]
     assert w_fric < 0.0
     assert plant.energy_j - e0 == pytest.approx(w_motor + w_fric, abs=1e-6)
     path_m = np.sum(np.abs(np.diff(xs))) * 1e-3
@@ -92,5 +95,5 @@ def test_viscous_friction_dissipates(cfg):
     plant.reset(4.0)
     e0 = plant.energy_j
     plant.step(0.0, 0.2)
-    assert plant.S[L.S_WFRIC] < -1e-3
-    assert plant.energy_j - e0 == pytest.approx(plant.S[L.S_WFRIC], abs=1e-6)
+    assert plant.S[layout.S_WFRIC] < -1e-3
+    assert plant.energy_j - e0 == pytest.approx(plant.S[layout.S_WFRIC], abs=1e-6)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lg_env.config import load_plant_config
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.cranking import (Profile, cranked_peak_pressure, cranked_pressures,
                                    ideal_peak_pressure, required_starting_force, single_stroke,
                                    sinusoid)
@@ -21,32 +21,34 @@ def cfg():
 
 def test_polytropic_law_p_v_k_constant(cfg):
     P = cfg.pack()
-    m = P[L.P_RHO_A] * volume(0.0, 1.0, P)
+    m = P[layout.P_RHO_A] * volume(0.0, 1.0, P)
     for x in (-0.01, 0.0, 0.02, 0.034):
         v = volume(x, 1.0, P)
-        assert pressure(m, v, P) * v ** P[L.P_K] == pytest.approx(
-            P[L.P_PA] * volume(0.0, 1.0, P) ** P[L.P_K], rel=1e-12)
+        assert pressure(m, v, P) * v ** P[layout.P_K] == pytest.approx(
+            P[layout.P_PA] * volume(0.0, 1.0, P) ** P[layout.P_K], rel=1e-12)
 
 
 def test_volumes_mirror_and_clearance(cfg):
     P = cfg.pack()
     assert volume(0.012, 1.0, P) == volume(-0.012, -1.0, P)
-    assert volume(P[L.P_XTDC], 1.0, P) == pytest.approx(P[L.P_AREA] * P[L.P_CLEAR], rel=1e-12)
+    assert volume(P[layout.P_XTDC], 1.0, P) == pytest.approx(
+        P[layout.P_AREA] * P[layout.P_CLEAR], rel=1e-12)
 
 
 def test_leak_direction_and_choked_rate(cfg):
     P = cfg.pack()
     vol = volume(0.0, 1.0, P)
-    m_a = P[L.P_RHO_A] * vol
+    m_a = P[layout.P_RHO_A] * vol
     p, dm = pressure_and_leak(m_a, vol, P)
-    assert p == pytest.approx(P[L.P_PA], rel=1e-12) and dm == pytest.approx(0.0, abs=1e-15)
+    assert p == pytest.approx(P[layout.P_PA], rel=1e-12) and dm == pytest.approx(0.0, abs=1e-15)
     _, dm_hi = pressure_and_leak(3.0 * m_a, vol, P)       # above ambient: gas leaks out
     _, dm_lo = pressure_and_leak(0.3 * m_a, vol, P)       # below ambient: air leaks in
     assert dm_hi < 0.0 < dm_lo
     # far above the critical ratio the flow is choked: mdot = Cd A sqrt(p rho) psi*
     m = 10.0 * m_a
     p, dm = pressure_and_leak(m, vol, P)
-    assert -dm == pytest.approx(P[L.P_CDA] * math.sqrt(p * m / vol) * P[L.P_PSI_CHOKED], rel=1e-12)
+    assert -dm == pytest.approx(
+        P[layout.P_CDA] * math.sqrt(p * m / vol) * P[layout.P_PSI_CHOKED], rel=1e-12)
     P0 = cfg.replace(leak_area=0.0).pack()
     assert pressure_and_leak(m, vol, P0)[1] == 0.0
 
@@ -55,25 +57,25 @@ def test_potential_energy_is_the_gas_force(cfg):
     """-dU/dx equals the net gas force on piston 1, A (p_a - p1)."""
     P = cfg.pack()
     x, h = 0.02, 1e-7
-    m = P[L.P_RHO_A] * volume(-0.0105, 1.0, P)
-    vp = volume(P[L.P_XPORT], 1.0, P)
+    m = P[layout.P_RHO_A] * volume(-0.0105, 1.0, P)
+    vp = volume(P[layout.P_XPORT], 1.0, P)
     dU = (potential_energy(m, volume(x + h, 1.0, P), vp, True, P)
           - potential_energy(m, volume(x - h, 1.0, P), vp, True, P)) / (2 * h)
-    assert -dU == pytest.approx(P[L.P_AREA] * (P[L.P_PA] - pressure(m, volume(x, 1.0, P), P)),
-                                rel=1e-6)
+    assert -dU == pytest.approx(
+        P[layout.P_AREA] * (P[layout.P_PA] - pressure(m, volume(x, 1.0, P), P)), rel=1e-6)
 
 
 def test_ports_open_means_ambient_and_closing_traps_ambient(cfg):
     P = cfg.pack()
     prof = sinusoid(cfg.si["tdc_amplitude"], 440.0, 2)
     p1, p2 = cranked_pressures(cfg, prof)
-    open1 = prof.x <= P[L.P_XPORT]
-    open2 = prof.x >= -P[L.P_XPORT]
-    assert np.all(p1[open1] == P[L.P_PA]) and np.all(p2[open2] == P[L.P_PA])
+    open1 = prof.x <= P[layout.P_XPORT]
+    open2 = prof.x >= -P[layout.P_XPORT]
+    assert np.all(p1[open1] == P[layout.P_PA]) and np.all(p2[open2] == P[layout.P_PA])
     # just after closing, the pressure is (nearly) ambient: no jump at a closing port
     just_closed = np.nonzero(~open1[1:] & open1[:-1])[0] + 1
     assert just_closed.size >= 2
-    assert np.allclose(p1[just_closed], P[L.P_PA], rtol=2e-3)
+    assert np.allclose(p1[just_closed], P[layout.P_PA], rtol=2e-3)
 
 
 def test_leak_free_cranking_reaches_the_closed_form_peak(cfg):
@@ -136,7 +138,7 @@ def test_required_force_inverts_the_dynamics(cfg):
     f = required_starting_force(c, Profile(t, x, v, a))
     assert x[-1] > 0.02       # a long stroke: suction, both port events, cogging, compression
     # finite differences cannot follow the force step where port 2 opens on sub-ambient gas
-    smooth = np.abs(x + c.pack()[L.P_XPORT]) > 0.5e-3
+    smooth = np.abs(x + c.pack()[layout.P_XPORT]) > 0.5e-3
     smooth[:3] = smooth[-3:] = False
     # central differences err by ~1e-4 of M a near TDC, where a is largest: allow 1e-3 of it
     tol = 1.0 + 1e-3 * np.max(np.abs(c.values["translator_mass"] * a[smooth]))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lg_env.config import load_plant_config
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.integrator import advance, advance_batch, reset_state
 from lg_env.plant.observables import mechanical_energy
 from lg_env.plant.gas_spring import volume
@@ -137,7 +137,7 @@ def test_convergence_in_the_substep(cfg):
 def test_batch_equals_single(cfg):
     """advance_batch runs the very same code as advance: identical numbers."""
     P = np.stack([pack(cfg, "current"), pack(cfg.replace(translator_mass=5.0), "current")])
-    S = np.zeros((2, L.N_STATE))
+    S = np.zeros((2, layout.N_STATE))
     for e in range(2):
         reset_state(S[e], P[e], 0.0)
     singles = S.copy()
@@ -155,15 +155,15 @@ def test_rk4_counter_counts_the_integrators_work(cfg):
     from lg_env.plant.commutation import sector_index
     plant = Plant(cfg)
     plant.step(0.0, 1e-3)                     # at rest, held by stiction: no events
-    assert plant.S[L.S_RK4] == 5
+    assert plant.S[layout.S_RK4] == 5
     crossings = 0
     for _ in range(100):
-        x0 = plant.S[L.S_X]
+        x0 = plant.S[layout.S_X]
         plant.step(34.0 if plant.velocity_m_s >= 0.0 else -34.0, 1e-3)
-        assert plant.S[L.S_RK4] >= 5
-        if sector_index(x0, plant.P) != sector_index(plant.S[L.S_X], plant.P):
+        assert plant.S[layout.S_RK4] >= 5
+        if sector_index(x0, plant.P) != sector_index(plant.S[layout.S_X], plant.P):
             crossings += 1
-            assert plant.S[L.S_RK4] >= 7
+            assert plant.S[layout.S_RK4] >= 7
     assert crossings > 10
 
 
@@ -184,22 +184,22 @@ def test_port_event_then_turning_point_in_one_substep(cfg):
     plant = Plant(cfg)
     plant.reset(0.0)
     S, P = plant.S, plant.P
-    xp = P[L.P_XPORT]                    # cylinder 1 is closed for x > xp (xp = -10.5 mm)
+    xp = P[layout.P_XPORT]                    # cylinder 1 is closed for x > xp (xp = -10.5 mm)
     # Moving in slowly against the full current: it turns within ~40 us and is back across the
     # port before the 200 us substep ends.
-    S[L.S_X], S[L.S_V], S[L.S_DIR] = xp + 1e-13, 0.0079, 1.0
-    S[L.S_SECTOR] = sector_index(S[L.S_X], P)
-    w = pattern(S[L.S_SECTOR], P)
-    S[L.S_IA], S[L.S_IB], S[L.S_IC] = -34.0 * w[0], -34.0 * w[1], -34.0 * w[2]
-    S[L.S_STUCK] = 0.0
-    S[L.S_M1] = P[L.P_RHO_A] * volume(xp, 1.0, P)
-    t0, n0 = S[L.S_T], S[L.S_TP_COUNT]
+    S[layout.S_X], S[layout.S_V], S[layout.S_DIR] = xp + 1e-13, 0.0079, 1.0
+    S[layout.S_SECTOR] = sector_index(S[layout.S_X], P)
+    w = pattern(S[layout.S_SECTOR], P)
+    S[layout.S_IA], S[layout.S_IB], S[layout.S_IC] = -34.0 * w[0], -34.0 * w[1], -34.0 * w[2]
+    S[layout.S_STUCK] = 0.0
+    S[layout.S_M1] = P[layout.P_RHO_A] * volume(xp, 1.0, P)
+    t0, n0 = S[layout.S_T], S[layout.S_TP_COUNT]
     advance(S, P, -34.0, 10)             # 2 ms, pushing back toward -x (current rising from 0)
-    assert S[L.S_T] == pytest.approx(t0 + 10 * P[L.P_H], abs=1e-12)
-    assert S[L.S_UNRESOLVED] == 0.0
-    assert S[L.S_TP_COUNT] == n0 + 1     # the turning point was registered
-    assert S[L.S_X] < xp                 # and the piston went back out past its port,
-    assert S[L.S_P1] == P[L.P_PA]        # which opened the cylinder
+    assert S[layout.S_T] == pytest.approx(t0 + 10 * P[layout.P_H], abs=1e-12)
+    assert S[layout.S_UNRESOLVED] == 0.0
+    assert S[layout.S_TP_COUNT] == n0 + 1     # the turning point was registered
+    assert S[layout.S_X] < xp                 # and the piston went back out past its port,
+    assert S[layout.S_P1] == P[layout.P_PA]        # which opened the cylinder
 
 
 @pytest.mark.parametrize("env_id", ["FreePistonStart-v0", "FreePistonStartRandomized-v0",
@@ -225,6 +225,6 @@ def test_time_always_advances_under_random_actions(env_id):
         head = np.array([f == "head_strike" for f in info["failure"]])
         moved = (t - t_prev) > dt * (1 - 1e-9)
         assert np.all(done | head | moved), "simulated time stopped advancing"
-        assert not base.S[:, L.S_UNRESOLVED].any()
+        assert not base.S[:, layout.S_UNRESOLVED].any()
         done, t_prev = term | trunc, t
     env.close()

@@ -15,7 +15,7 @@ import pytest
 from scipy import stats
 
 import lg_env  # noqa: F401
-from lg_env.envs import task as K
+from lg_env.envs import task
 from lg_env.optimal import rollout as R
 from lg_env.optimal.bound import lower_bound, peak_force_n
 from lg_env.optimal.cli import main as cli_main
@@ -24,7 +24,7 @@ from lg_env.optimal.scores import episode_score, iqm, iqm_ci95, success_ci95
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, load_file
 from lg_env.optimal.solve import solve_episode
 from lg_env.optimal.toy import SpringMass, search_minimum_time
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -195,7 +195,8 @@ def test_leak_allowance_holds_on_fast_and_slow_starts(nominal_solution):
     ep = make_episode("FreePistonStart-v0", 0)
     env, u = ep.env, ep.env.unwrapped
     P = ep.P
-    port_charge = P[L.P_RHO_A] * P[L.P_AREA] * (P[L.P_XTDC] + P[L.P_CLEAR] - P[L.P_XPORT])
+    port_charge = P[layout.P_RHO_A] * P[layout.P_AREA] * (
+        P[layout.P_XTDC] + P[layout.P_CLEAR] - P[layout.P_XPORT])
     drive = DriveSettings(u.commutation, u.control_period_s, ep.window_mm)
     oracle = iter(nominal_solution["actions"])
     players = {"optimal": lambda obs, info: np.array([next(oracle, 0.0)], np.float32),
@@ -204,13 +205,13 @@ def test_leak_allowance_holds_on_fast_and_slow_starts(nominal_solution):
     for name, act in players.items():
         obs, info = env.reset(seed=0)
         S = u.S
-        charge = [S[L.S_M1], S[L.S_M2]]
-        closed = [S[L.S_X] > P[L.P_XPORT], -S[L.S_X] > P[L.P_XPORT]]
+        charge = [S[layout.S_M1], S[layout.S_M2]]
+        closed = [S[layout.S_X] > P[layout.P_XPORT], -S[layout.S_X] > P[layout.P_XPORT]]
         worst = 0.0
         while True:
             obs, _, terminated, truncated, info = env.step(act(obs, info))
-            for j, (slot, s) in enumerate(((L.S_M1, 1.0), (L.S_M2, -1.0))):
-                now = s * S[L.S_X] > P[L.P_XPORT]
+            for j, (slot, s) in enumerate(((layout.S_M1, 1.0), (layout.S_M2, -1.0))):
+                now = s * S[layout.S_X] > P[layout.P_XPORT]
                 if now and not closed[j]:
                     charge[j] = port_charge          # ambient gas trapped at the port
                 if now:
@@ -298,5 +299,6 @@ def test_replay_kernel_matches_env_step_outcomes():
         _, _, term, trunc, info = env.step(np.array([1.0], dtype=np.float32))
         if term or trunc:
             break
-    assert steps == k + 1 and outcome == K.OVER_COMPRESSION and info["failure"] == "over_compression"
+    assert steps == k + 1 and outcome == task.OVER_COMPRESSION
+    assert info["failure"] == "over_compression"
     assert stats_out[R.ST_PEAK_P_BAR] >= info["peak_pressure_bar"]

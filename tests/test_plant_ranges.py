@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from lg_env.config import load_plant_config
 from lg_env.envs.freepiston_start import START_BAND, START_JITTER_M, FreePistonStartEnv
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.model import Plant
 
 BASE = load_plant_config()
@@ -74,7 +74,7 @@ def test_accepted_plants_start_strictly_inside_the_stroke(draw, seed):
     tdc, clearance = config.si["tdc_amplitude"], config.si["clearance_length"]
     for episode in range(5):
         obs, info = env.reset(seed=seed + episode)
-        x0 = env.S[L.S_X]
+        x0 = env.S[layout.S_X]
         assert abs(x0) <= START_BAND * tdc + START_JITTER_M, (x0, draw)
         assert tdc + clearance - abs(x0) > 0.0                    # both gas volumes positive
         assert np.isfinite(obs).all() and all(map(math.isfinite, numeric_info(info)))
@@ -137,7 +137,7 @@ def test_a_substep_that_would_pass_zero_gas_volume_ends_at_the_head():
     plant = Plant(config, drive="force")
     x_head_mm = config.values["tdc_amplitude"] + config.values["head_gap"]
     plant.reset(x0_mm=x_head_mm - 0.2)
-    plant.S[L.S_V], plant.S[L.S_STUCK], plant.S[L.S_DIR] = 3.0, 0.0, 1.0
+    plant.S[layout.S_V], plant.S[layout.S_STUCK], plant.S[layout.S_DIR] = 3.0, 0.0, 1.0
     plant.step(0.0, 500e-6)
-    assert np.isfinite(plant.S[:L.S_TP_LAST]).all()
+    assert np.isfinite(plant.S[:layout.S_TP_LAST]).all()
     assert plant.head_strike and plant.position_mm == pytest.approx(x_head_mm)

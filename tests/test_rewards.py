@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import lg_env  # noqa: F401  (registers the environments)
-from lg_env.envs import task as K
-from lg_env.plant import layout as L
+from lg_env.envs import task
+from lg_env.plant import layout
 
 TIME_PENALTY, BONUS, PENALTY = 3.0, 2.5, 4.0          # none of them the default 1
 
@@ -64,12 +64,12 @@ def test_terminal_bonus_and_penalty_with_their_weights(ending, kwargs, policy):
         ending == "success", ending if ending not in ("success", "truncation") else None)
     assert terminated == (ending != "truncation")
     dt = np.diff([i["sim_time_s"] for i in infos])
-    task = [i["reward_task"] for i in infos[1:]]
-    np.testing.assert_allclose(task[:-1], -TIME_PENALTY * dt[:-1], rtol=1e-12)
+    task_r = [i["reward_task"] for i in infos[1:]]
+    np.testing.assert_allclose(task_r[:-1], -TIME_PENALTY * dt[:-1], rtol=1e-12)
     terminal = {"success": BONUS, "truncation": 0.0}.get(ending, -PENALTY)
-    assert task[-1] == pytest.approx(-TIME_PENALTY * dt[-1] + terminal, rel=1e-12)
-    assert sum(task) == pytest.approx(-TIME_PENALTY * last["sim_time_s"] + terminal, rel=1e-12)
-    assert rewards == pytest.approx(task, rel=1e-12)                    # no shaping by default
+    assert task_r[-1] == pytest.approx(-TIME_PENALTY * dt[-1] + terminal, rel=1e-12)
+    assert sum(task_r) == pytest.approx(-TIME_PENALTY * last["sim_time_s"] + terminal, rel=1e-12)
+    assert rewards == pytest.approx(task_r, rel=1e-12)                    # no shaping by default
 
 
 # --- potential-based shaping ------------------------------------------------------------------------
@@ -90,13 +90,13 @@ def test_shaping_telescopes_to_the_potential_difference(gamma, ending, time_limi
     policy = AlongTheMotion(amp)
 
     def record_and_act(obs, info):
-        phis.append(K.potential(u.S, u.P, u.T))
+        phis.append(task.potential(u.S, u.P, u.T))
         return policy(obs, info)
 
     rewards, infos, terminated = episode(env, record_and_act)
     assert infos[-1]["failure"] == (ending if ending != "truncation" else None)
     assert terminated == (ending != "truncation")
-    phi_end = 0.0 if terminated else K.potential(u.S, u.P, u.T)
+    phi_end = 0.0 if terminated else task.potential(u.S, u.P, u.T)
     shaping = [i["reward_shaping"] for i in infos[1:]]
     assert -1.1 < phis[0] < 0.0 and (terminated or phi_end != 0.0)
     n = len(shaping)
@@ -104,28 +104,28 @@ def test_shaping_telescopes_to_the_potential_difference(gamma, ending, time_limi
     assert discounted == pytest.approx(weight * (gamma**n * phi_end - phis[0]), rel=1e-9, abs=1e-12)
     for t in range(n - 1):                                   # and step by step
         assert shaping[t] == pytest.approx(weight * (gamma * phis[t + 1] - phis[t]), rel=1e-12)
-    task = [i["reward_task"] for i in infos[1:]]
-    assert rewards == pytest.approx([a + b for a, b in zip(task, shaping)], rel=1e-12)
+    task_r = [i["reward_task"] for i in infos[1:]]
+    assert rewards == pytest.approx([a + b for a, b in zip(task_r, shaping)], rel=1e-12)
 
 
 # --- cost -----------------------------------------------------------------------------------------
 def _cost(peak_current_a: float, outcome: int, current_limit_a: float = 34.0) -> float:
-    S, P = np.zeros(L.N_STATE), np.zeros(L.N_PARAMS)
-    P[L.P_IMAX], S[L.S_PEAK_I] = current_limit_a, peak_current_a
-    M = np.zeros((K.N_INFO, 1))
-    K.write_info(S, P, outcome, 0.0, 0.0, M, 0)
-    return float(M[K.I_COST, 0])
+    S, P = np.zeros(layout.N_STATE), np.zeros(layout.N_PARAMS)
+    P[layout.P_IMAX], S[layout.S_PEAK_I] = current_limit_a, peak_current_a
+    M = np.zeros((task.N_INFO, 1))
+    task.write_info(S, P, outcome, 0.0, 0.0, M, 0)
+    return float(M[task.I_COST, 0])
 
 
 def test_cost_counts_a_step_above_the_current_limit_and_an_over_compression():
-    assert _cost(34.0, K.RUNNING) == 0.0                 # at the limit is within it
-    assert _cost(34.0 * (1 + 1e-6), K.RUNNING) == 1.0
-    assert _cost(12.0, K.OVER_COMPRESSION) == 1.0
-    assert _cost(50.0, K.OVER_COMPRESSION) == 2.0
-    for outcome in (K.SUCCESS, K.HEAD_STRIKE, K.OVERCURRENT_TRIP, K.TRUNCATED):
+    assert _cost(34.0, task.RUNNING) == 0.0                 # at the limit is within it
+    assert _cost(34.0 * (1 + 1e-6), task.RUNNING) == 1.0
+    assert _cost(12.0, task.OVER_COMPRESSION) == 1.0
+    assert _cost(50.0, task.OVER_COMPRESSION) == 2.0
+    for outcome in (task.SUCCESS, task.HEAD_STRIKE, task.OVERCURRENT_TRIP, task.TRUNCATED):
         assert _cost(12.0, outcome) == 0.0
         assert _cost(50.0, outcome) == 1.0
-    assert _cost(50.0, K.RUNNING, current_limit_a=60.0) == 0.0       # the plant's own limit
+    assert _cost(50.0, task.RUNNING, current_limit_a=60.0) == 0.0       # the plant's own limit
 
 
 def test_cost_flags_the_steps_where_diode_braking_exceeds_the_limit():

@@ -90,9 +90,12 @@ def test_summary_has_every_run_aggregates_and_plot(sweep: Path) -> None:
         assert run["status"] == "ok" and run["error"] is None
         assert run["final_validation"] == record["final_validation"]
         assert [h["step"] for h in run["eval_history"]] == [512, 1024]
-    agg = summary["aggregates"]
+    assert summary["aggregates"]["runs_finished"] == 2
+    assert summary["aggregates"]["runs_failed"] == 0
+    assert list(summary["aggregates"]["by_config"]) == ["tiny"]
+    agg = summary["aggregates"]["by_config"]["tiny"]
     rates = [r["final_validation"]["success_rate"] for r in summary["runs"]]
-    assert agg["runs_finished"] == 2 and agg["runs_failed"] == 0
+    assert agg["runs_finished"] == 2
     assert agg["final_success_rate"]["values"] == rates
     low, high = agg["final_success_rate"]["ci95"]
     assert low <= agg["final_success_rate"]["iqm"] <= high
@@ -150,6 +153,26 @@ def test_a_failed_run_is_reported_and_the_others_kept(tiny_config, tmp_path) -> 
     assert "worker died" in (tmp_path / "f" / "summary.md").read_text()
 
 
+def test_a_config_sweep_runs_every_config_with_every_seed(tiny_config, tmp_path) -> None:
+    """Two configs x one seed: each config's runs in its own folder, aggregated apart; a run is
+    the one its config gives alone."""
+    other = tmp_path / "tiny_lr.yaml"
+    other.write_text(yaml.safe_dump({**TINY, "ppo": {**TINY["ppo"], "learning_rate": 1.0e-4}}))
+    assert train.main(["--config", str(tiny_config), str(other), "--seeds", "3",
+                       "--workers", "2", "--out", str(tmp_path), "--run-name", "c"]) == 0
+    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert [(r["config"], r["seed"], r["status"]) for r in summary["runs"]] == [
+        ("tiny", 3, "ok"), ("tiny_lr", 3, "ok")]
+    assert list(summary["aggregates"]["by_config"]) == ["tiny", "tiny_lr"]
+    assert all(a["runs_finished"] == 1 for a in summary["aggregates"]["by_config"].values())
+    for label, lr in (("tiny", None), ("tiny_lr", 1.0e-4)):
+        record = json.loads((tmp_path / "c" / label / "seed3" / "record.json").read_text())
+        assert record["config"]["ppo"].get("learning_rate") == lr
+        assert record["config"]["seed"] == 3
+    text = (tmp_path / "c" / "summary.md").read_text()
+    assert "| tiny_lr | 3 | ok |" in text and "| tiny_lr | success_rate |" in text
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--seeds", "1", "1"], "--seeds must be distinct"),
     (["--seeds", "1", "--workers", "0"], "--workers must be >= 1"),
@@ -157,6 +180,10 @@ def test_a_failed_run_is_reported_and_the_others_kept(tiny_config, tmp_path) -> 
     (["--seeds", "1", "--resume", "--overwrite"], "--resume and --overwrite"),
     (["--workers", "2"], "--workers needs --seeds"),
     (["--overwrite"], "--overwrite needs --seeds"),
+    (["--config", "configs/train/ppo.yaml", "configs/train/ppo_wide.yaml"],
+     "several --config files need --seeds"),
+    (["--config", "configs/train/ppo.yaml", "configs/train/ppo.yaml", "--seeds", "1"],
+     "--config files need distinct names"),
 ])
 def test_bad_sweep_arguments_are_one_line_and_exit_2(argv, message, tmp_path, capsys) -> None:
     assert train.main(argv + ["--out", str(tmp_path)]) == 2

@@ -14,7 +14,7 @@ from gymnasium.vector.utils import batch_space
 
 import lg_env  # noqa: F401  (registers the environments)
 from lg_env.envs.vector import FreePistonStartVectorEnv
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 
 RTOL = 1e-9
 N_ENVS = 5
@@ -206,7 +206,7 @@ def test_x0_option_and_disabled_autoreset():
     mask = np.array([True, False, True])
     _, info = vec.reset(options={"reset_mask": mask})
     np.testing.assert_array_equal(info["_sim_time_s"], mask)
-    times = [S[L.S_T] for S in vec.get_attr("S")]
+    times = [S[layout.S_T] for S in vec.get_attr("S")]
     assert times[0] == times[2] == info["sim_time_s"][0] == 0.0 and times[1] > 0.0
 
 

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from lg_env.config import load_plant_config
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.integrator import advance, reset_state
 from lg_env.plant.model import pack
 
@@ -28,7 +28,7 @@ def step_cost_us(drive: str, steps: int = 20000, repeats: int = 5, seed: int = 0
     scale = cfg.si["current_limit"] if drive == "current" else (
         cfg.si["current_limit"] * cfg.si["force_constant"])
     actions = np.random.default_rng(seed).uniform(-1.0, 1.0, steps) * scale
-    S = np.zeros(L.N_STATE)
+    S = np.zeros(layout.N_STATE)
     reset_state(S, P, 0.0)
     advance(S, P, 1.0, 5)                         # compile outside the timing
     best = float("inf")
@@ -37,7 +37,7 @@ def step_cost_us(drive: str, steps: int = 20000, repeats: int = 5, seed: int = 0
         t0 = time.perf_counter()
         for a in actions:
             advance(S, P, a, 5)
-            if S[L.S_HEAD] > 0.5:
+            if S[layout.S_HEAD] > 0.5:
                 reset_state(S, P, 0.0)
         best = min(best, time.perf_counter() - t0)
     return best / steps * 1e6

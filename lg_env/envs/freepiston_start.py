@@ -10,17 +10,20 @@ import numpy as np
 from gymnasium import spaces
 
 from lg_env.config import PlantConfig, load_plant_config
-from lg_env.envs import task as K
+from lg_env.envs import fields
+from lg_env.envs import task
 from lg_env.envs.sensing import Sensors
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.integrator import reset_state
 from lg_env.plant.observables import mechanical_energy
 from lg_env.plant.model import pack, substeps_for
 
-_env_step = K.env_step
-_FAILURE_NAMES = K.FAILURE_NAMES
-_TERMINAL = frozenset((K.SUCCESS, K.OVER_COMPRESSION, K.HEAD_STRIKE, K.OVERCURRENT_TRIP))
-_SUCCESS, _TRUNCATED = K.SUCCESS, K.TRUNCATED
+_env_step = task.env_step
+_FAILURE_NAMES = task.FAILURE_NAMES
+_single_info = fields.single_info
+_TERMINAL = frozenset((task.SUCCESS, task.OVER_COMPRESSION, task.HEAD_STRIKE,
+                       task.OVERCURRENT_TRIP))
+_SUCCESS, _TRUNCATED = task.SUCCESS, task.TRUNCATED
 
 _OPTIONS = {
     "drive": ("current", "voltage", "force"),
@@ -112,6 +115,10 @@ class FreePistonStartEnv(gym.Env):
     (|x| = 38.5 mm) or on an overcurrent trip (voltage drive). Truncated at 2 s simulated.
     ``info["failure"]`` names the failure, ``info["is_success"]`` the success.
 
+    ## Info
+    Every key with its unit and meaning: ``lg_env.envs.fields.INFO_FIELDS`` (README,
+    "The environment").
+
     ## Arguments
     ``gym.make("FreePistonStart-v0", plant={...}, drive=..., commutation=..., action_type=...,
     observation=..., encoder_resolution_um=0.0, measurement_delay_periods=0,
@@ -127,6 +134,9 @@ class FreePistonStartEnv(gym.Env):
     * v0, FreePistonStart 0.2.0: realistic sensing options (``encoder_resolution_um``,
       ``measurement_delay_periods``, ``current_noise_a``, ``current_offset_a``) and the
       ``observation="rig"`` preset (issue #13). Defaults are ideal: every earlier result holds.
+    * v0, later: ``info["rms_current_a"]`` (RMS phase current since reset) and the read-only
+      ``tdc_window_mm`` / ``time_limit_s``; the info and observation fields are declared in
+      lg_env/envs/fields.py. Additive: every earlier result holds.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -180,25 +190,18 @@ class FreePistonStartEnv(gym.Env):
         self.action_type, self.observation = action_type, observation
         self.control_period_s = control_period_ms * 1e-3
         self.n_substeps = substeps_for(self.control_period_s, self.base_config.pack())
-        self._window = (lo, hi)
-        self._reward = (time_limit_s, time_penalty, success_bonus, failure_penalty, shaping,
-                        shaping_gamma)
+        self.task = task.TaskSettings((lo, hi), float(time_limit_s), float(time_penalty),
+                                   float(success_bonus), float(failure_penalty), float(shaping),
+                                   float(shaping_gamma))
         self.render_mode = render_mode
         self._human = render_mode == "human"          # step() is the hot path: no string tests
         self._continuous = action_type == "continuous"
         self._renderer = None
 
-        obs_mode = K.OBS_FULL if observation == "full" else K.OBS_ENCODER
+        obs_mode = task.OBS_FULL if observation == "full" else task.OBS_ENCODER
         x_max = x_head / self.base_config.values["tdc_amplitude"] * 1.01
-        if obs_mode == K.OBS_FULL:
-            high = np.array([x_max, 10.0, 10.0, 10.0, 10.0, x_max], dtype=np.float32)
-            low = np.array([-x_max, -10.0, -10.0, 0.0, 0.0, -x_max], dtype=np.float32)
-        elif observation == "rig":
-            high = np.array([x_max, 10.0, 1.0], np.float32)
-            low = np.array([-x_max, -10.0, -1.0], np.float32)
-        else:
-            high, low = np.array([x_max], np.float32), np.array([-x_max], np.float32)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.observation_space = spaces.Box(*fields.obs_bounds(observation, x_max),
+                                            dtype=np.float32)
         # Sensing in engineers' units as given (for records), and its model (SI inside); None
         # when every observed value is exact and current (the compiled step's own observation).
         self.sensing = {"observation": observation, **sensing}
@@ -212,11 +215,11 @@ class FreePistonStartEnv(gym.Env):
             self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         else:
             self.action_space = spaces.Discrete(3)
-        self._raw = np.zeros(K.OBS_SIZES[obs_mode], dtype=np.float32)   # the compiled step's
+        self._raw = np.zeros(task.OBS_SIZES[obs_mode], dtype=np.float32)   # the compiled step's
         self._obs = self._raw if self._sensors is None else np.zeros(
             self.observation_space.shape, dtype=np.float32)
-        self.S = np.zeros(L.N_STATE)
-        self._info_m = np.zeros((K.N_INFO, 1))      # written by the compiled step
+        self.S = np.zeros(layout.N_STATE)
+        self._info_m = np.zeros((task.N_INFO, 1))      # written by the compiled step
         self._info_col = self._info_m[:, 0]
         self._configure(self.base_config)
         reset_state(self.S, self.P, 0.0)
@@ -227,18 +230,25 @@ class FreePistonStartEnv(gym.Env):
         self.config = config
         self.P = pack(config, self.drive, self.commutation)
         if self.drive == "current":
-            cmd_scale = self.P[L.P_IMAX]
+            cmd_scale = self.P[layout.P_IMAX]
         elif self.drive == "voltage":
             cmd_scale = 1.0
         else:
-            cmd_scale = self.P[L.P_KF] * self.P[L.P_IMAX]
-        e_rest, e_target = reference_energies(self.P, self._window)
-        time_limit, penalty, bonus, fail, shaping, gamma = self._reward
-        obs_mode = K.OBS_FULL if self.observation == "full" else K.OBS_ENCODER
-        self.T = K.pack_task(window_mm=self._window, time_limit_s=time_limit,
-                             time_penalty=penalty, success_bonus=bonus, failure_penalty=fail,
-                             shaping=shaping, shaping_gamma=gamma, e_target=e_target,
-                             e_scale=e_target - e_rest, cmd_scale=cmd_scale, obs_mode=obs_mode)
+            cmd_scale = self.P[layout.P_FORCE_CONST] * self.P[layout.P_IMAX]
+        e_rest, e_target = reference_energies(self.P, self.task.tdc_window_mm)
+        obs_mode = task.OBS_FULL if self.observation == "full" else task.OBS_ENCODER
+        self.T = task.pack_task(self.task, e_target=e_target, e_scale=e_target - e_rest,
+                             cmd_scale=cmd_scale, obs_mode=obs_mode)
+
+    @property
+    def tdc_window_mm(self) -> tuple[float, float]:
+        """The TDC window (low, high), mm, as given."""
+        return self.task.tdc_window_mm
+
+    @property
+    def time_limit_s(self) -> float:
+        """Simulated time at which an episode is truncated, s."""
+        return self.task.time_limit_s
 
     # --- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -250,13 +260,13 @@ class FreePistonStartEnv(gym.Env):
         if options and "x0_mm" in options:
             x0 = _check_range("options['x0_mm']", options["x0_mm"], -20.0, 20.0) * 1e-3
         reset_state(self.S, self.P, x0)
-        K.observe(self.S, self.P, self.T, self._raw)
+        task.observe(self.S, self.P, self.T, self._raw)
         if self._sensors is not None:
             self._sensors.reset_rows(self._rows, self._measure(), self._obs[None])
-        K.write_info(self.S, self.P, K.RUNNING, 0.0, 0.0, self._info_m, 0)
+        task.write_info(self.S, self.P, task.RUNNING, 0.0, 0.0, self._info_m, 0)
         if self._human:
             self.render()
-        return self._obs.copy(), self._info(K.RUNNING)
+        return self._obs.copy(), self._info(task.RUNNING)
 
     def step(self, action):
         # Fast path for the common case (a float32 array of shape (1,)); the rest is validated.
@@ -302,26 +312,9 @@ class FreePistonStartEnv(gym.Env):
         return min(max(a, -1.0), 1.0)
 
     def _info(self, outcome: int) -> dict[str, Any]:
-        """The info dict from the values the compiled step wrote (lg_env.envs.task.write_info)."""
-        (t, x_mm, v, i, peak_i, p1, p2, peak_p, tp_mm, n_tp, e_bus, cost, r_task,
-         r_shaping) = self._info_col.tolist()
-        return {
-            "is_success": outcome == _SUCCESS,
-            "failure": _FAILURE_NAMES.get(outcome),
-            "sim_time_s": t,
-            "position_mm": x_mm,
-            "velocity_m_s": v,
-            "current_a": i,
-            "peak_current_a": peak_i,
-            "pressure_bar": (p1, p2),
-            "peak_pressure_bar": peak_p,
-            "last_turning_point_mm": tp_mm,
-            "turning_points": int(n_tp),
-            "bus_energy_j": e_bus,
-            "cost": cost,
-            "reward_task": r_task,
-            "reward_shaping": r_shaping,
-        }
+        """The info dict (lg_env/envs/fields.py) from the values the compiled step wrote."""
+        return _single_info(self._info_col.tolist(), outcome == _SUCCESS,
+                            _FAILURE_NAMES.get(outcome))
 
     def render(self):
         if self.render_mode is None:
@@ -355,20 +348,21 @@ def start_position(rng: np.random.Generator, P: np.ndarray) -> float:
     positive. The same random numbers are drawn either way.
     """
     k = int(rng.integers(-1, 2))
-    period = float(P[L.P_COG_PERIOD])
-    if period + START_JITTER_M > START_BAND * float(P[L.P_XTDC]):
+    period = float(P[layout.P_COG_PERIOD])
+    if period + START_JITTER_M > START_BAND * float(P[layout.P_XTDC]):
         k = 0
     return k * period + float(rng.uniform(-START_JITTER_M, START_JITTER_M))
 
 
 def reference_energies(P: np.ndarray, window_mm: tuple[float, float]) -> tuple[float, float]:
     """(E at rest mid-stroke, E at rest at the TDC-window centre with ambient gas trapped), J."""
-    S = np.zeros(L.N_STATE)
+    S = np.zeros(layout.N_STATE)
     reset_state(S, P, 0.0)
     e_rest = mechanical_energy(S, P)
     x = 0.5 * (window_mm[0] + window_mm[1]) * 1e-3
-    S[L.S_X] = x
-    S[L.S_M1] = P[L.P_RHO_A] * P[L.P_AREA] * (P[L.P_XTDC] + P[L.P_CLEAR] - P[L.P_XPORT])
+    S[layout.S_X] = x
+    S[layout.S_M1] = P[layout.P_RHO_A] * P[layout.P_AREA] * (
+        P[layout.P_XTDC] + P[layout.P_CLEAR] - P[layout.P_XPORT])
     return e_rest, mechanical_energy(S, P)
 
 

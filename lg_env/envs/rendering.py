@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.observables import pressures
 
 W, H = 600, 240
@@ -32,7 +32,7 @@ def draw_frame(S: np.ndarray, P: np.ndarray, window_mm: tuple[float, float]) -> 
     """RGB uint8 array (H, W, 3) of the plant state S."""
     img = np.empty((H, W, 3), dtype=np.uint8)
     img[:] = _BG
-    x_head = P[L.P_XTDC] + P[L.P_CLEAR]              # the gas column ends at the head
+    x_head = P[layout.P_XTDC] + P[layout.P_CLEAR]              # the gas column ends at the head
     scale = (W / 2 - 40) / (x_head + 0.05)           # px per m; 50 mm of piston/shaft each side
     cx, cy = W / 2, H / 2 - 20
 
@@ -43,16 +43,16 @@ def draw_frame(S: np.ndarray, P: np.ndarray, window_mm: tuple[float, float]) -> 
     for side, p in ((1.0, p1), (-1.0, p2)):
         shade = int(255 - min(p / 30e5, 1.0) * 200)   # darker blue: higher pressure
         # Gas column from the piston crown (at x) to the head: its length is V / A.
-        _box(img, px(S[L.S_X]), px(side * x_head), cy - 40, cy + 40, (shade, shade, 255))
+        _box(img, px(S[layout.S_X]), px(side * x_head), cy - 40, cy + 40, (shade, shade, 255))
         _box(img, px(side * x_head), px(side * (x_head + 0.008)), cy - 50, cy + 50, _HEAD)
         for w in window_mm:
             _box(img, px(side * w * 1e-3) - 1, px(side * w * 1e-3) + 1, cy - 50, cy - 42, _WINDOW)
     # Translator, drawn thin so that both gas columns stay visible.
-    x = S[L.S_X]
+    x = S[layout.S_X]
     _box(img, px(x - 0.004), px(x + 0.004), cy - 45, cy + 45, _METAL)
     _box(img, px(x - 0.002), px(x + 0.002), cy - 30, cy + 30, _MAGNET)
     # Current bar.
-    frac = float(np.clip(S[L.S_I] / P[L.P_IMAX], -1.0, 1.0))
+    frac = float(np.clip(S[layout.S_I] / P[layout.P_IMAX], -1.0, 1.0))
     _box(img, cx, cx + frac * (W / 2 - 40), H - 40, H - 25, _CURRENT)
     _box(img, cx - 1, cx + 1, H - 45, H - 20, _HEAD)
     return img
@@ -67,7 +67,7 @@ class Renderer:
         self._clock = None
 
     def draw(self, env) -> np.ndarray | None:
-        frame = draw_frame(env.S, env.P, env._window)
+        frame = draw_frame(env.S, env.P, env.tdc_window_mm)
         if self.mode == "rgb_array":
             return frame
         try:

@@ -26,8 +26,10 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
+from lg_env.envs.fields import info_pairs
 from lg_env.envs.vector import FreePistonStartVectorEnv
 
+_PAIRS = frozenset(info_pairs())
 _VECTOR_ENTRY = f"{FreePistonStartVectorEnv.__module__}:{FreePistonStartVectorEnv.__name__}"
 
 
@@ -38,7 +40,7 @@ def info_rows(info: dict[str, Any], rows: Sequence[int] | None = None) -> list[d
     for key in keys:
         values = info[key] if rows is None else info[key][rows]
         values = values.tolist()
-        if key == "pressure_bar":   # a (p1, p2) tuple in the single env
+        if key in _PAIRS:   # a tuple in the single env, e.g. (p1, p2)
             values = [tuple(v) for v in values]
         columns.append(values)
     return [dict(zip(keys, row)) for row in zip(*columns)]

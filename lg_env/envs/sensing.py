@@ -28,12 +28,11 @@ from typing import Sequence
 
 import numpy as np
 
-from lg_env.plant import layout as L
+from lg_env.envs import fields
+from lg_env.plant import layout
 
-# Where the position and current are in each observation (None: not observed).
-POSITION_INDEX = {"full": 0, "encoder": 0, "rig": 0}
-CURRENT_INDEX = {"full": 2, "encoder": None, "rig": 1}
-MEASURED_SIZE = {"full": 6, "encoder": 1, "rig": 2}     # rig: plus the last command
+# The controller's own channel: reported as commanded, never measured (so never delayed).
+COMMAND_FIELD = "last_command"
 
 
 class Sensors:
@@ -45,8 +44,12 @@ class Sensors:
         self.resolution_m, self.delay = float(resolution_m), int(delay_periods)
         self.noise_a, self.offset_a = float(noise_a), float(offset_a)
         self.rig = observation == "rig"
-        self.m = MEASURED_SIZE[observation]
-        self.i_index = CURRENT_INDEX[observation]
+        # measured channels come first in every observation (lg_env/envs/fields.py)
+        self.m = fields.obs_size(observation) - (fields.obs_index(observation, COMMAND_FIELD)
+                                                  is not None)
+        self.x_index = fields.obs_index(observation, "position")
+        self.i_index = fields.obs_index(observation, "current")
+        self.command_index = fields.obs_index(observation, COMMAND_FIELD)
         # the delay pipeline: row, age (0 = oldest, reported), channel
         self.pipe = np.zeros((n, self.delay + 1, self.m), dtype=np.float32)
         self.last_command = np.zeros(n, dtype=np.float32)
@@ -62,15 +65,15 @@ class Sensors:
         m = np.empty((len(rows), self.m), dtype=np.float32)
         if not self.rig:
             m[:] = raw[rows]
-        x = S[rows, L.S_X]
+        x = S[rows, layout.S_X]
         if self.resolution_m > 0.0:
             x = self.resolution_m * np.round(x / self.resolution_m)
-        m[:, 0] = x / P[rows, L.P_XTDC]
+        m[:, self.x_index] = x / P[rows, layout.P_XTDC]
         if self.i_index is not None:
-            i = S[rows, L.S_I] + self.offset_a
+            i = S[rows, layout.S_I] + self.offset_a
             if self.noise_a > 0.0:
                 i = i + self.noise_a * np.array([rngs[r].standard_normal() for r in rows])
-            m[:, self.i_index] = i / P[rows, L.P_IMAX]
+            m[:, self.i_index] = i / P[rows, layout.P_IMAX]
         return m
 
     def reset_rows(self, rows: np.ndarray, m: np.ndarray, obs: np.ndarray) -> None:
@@ -91,7 +94,7 @@ class Sensors:
     def _emit(self, rows: np.ndarray, obs: np.ndarray) -> None:
         obs[rows, :self.m] = self.pipe[rows, 0]
         if self.rig:
-            obs[rows, self.m] = self.last_command[rows]
+            obs[rows, self.command_index] = self.last_command[rows]
 
     def copy_row(self, dst: int, src: "Sensors", src_row: int = 0) -> None:
         """Row dst takes the pipeline and last command of another model's row (the batched

@@ -27,24 +27,23 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba import njit, prange
 
-from lg_env.envs import task as K
+from lg_env.envs import fields
+from lg_env.envs import task
 from lg_env.envs.freepiston_start import FreePistonStartEnv
 from lg_env.envs.sensing import Sensors
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 
 # outcome code -> info["failure"] (None when the step did not fail)
-_FAILURES = np.array([K.FAILURE_NAMES.get(code) for code in range(K.TRUNCATED + 1)], dtype=object)
-_INFO_KEYS = ("is_success", "failure", "sim_time_s", "position_mm", "velocity_m_s", "current_a",
-              "peak_current_a", "pressure_bar", "peak_pressure_bar", "last_turning_point_mm",
-              "turning_points", "bus_energy_j", "cost", "reward_task", "reward_shaping")
-_MASK_KEYS = tuple("_" + k for k in _INFO_KEYS)
+_FAILURES = np.array([task.FAILURE_NAMES.get(code) for code in range(task.TRUNCATED + 1)],
+                     dtype=object)
+_MASK_KEYS = tuple("_" + k for k in fields.INFO_KEYS)
 # Attributes that differ between sub-environments (get_attr returns the row's value).
 _PER_ENV = ("S", "P", "T", "config", "np_random", "np_random_seed")
 
 # Module globals, so that numba compiles them into step_batch. The info matrix M
-# (K.N_INFO x num_envs) has the single env's info rows (K.I_*).
-task_step = K.task_step
-info_column = K.write_info
+# (task.N_INFO x num_envs) has the single env's info rows (task.I_*).
+task_step = task.task_step
+info_column = task.write_info
 
 # Not cached on disk: numba's cache would not notice changes in task.py or lg_env/plant (it only
 # checks this file), and stale physics would silently break the equality with the single env.
@@ -76,11 +75,11 @@ def _step_batch(S, P, T, actions, active, discrete, n_substeps, obs, outcome, re
         if active[e]:
             o, r_task, r_shaping = task_step(S[e], P[e], T[e], a[e], n_substeps, obs[e])
         else:
-            o, r_task, r_shaping = K.RUNNING, 0.0, 0.0
+            o, r_task, r_shaping = task.RUNNING, 0.0, 0.0
         outcome[e] = o
         rewards[e] = r_task + r_shaping
-        terminated[e] = o != K.RUNNING and o != K.TRUNCATED
-        truncated[e] = o == K.TRUNCATED
+        terminated[e] = o != task.RUNNING and o != task.TRUNCATED
+        truncated[e] = o == task.TRUNCATED
         info_column(S[e], P[e], o, r_task, r_shaping, M, e)
     return -1
 
@@ -143,7 +142,7 @@ class FreePistonStartVectorEnv(VectorEnv):
         self._discrete = tpl.action_type == "discrete"
         self.n_substeps = tpl.n_substeps
 
-        self.S = np.zeros((n, L.N_STATE))
+        self.S = np.zeros((n, layout.N_STATE))
         self.P = np.tile(tpl.P, (n, 1))
         self.T = np.tile(tpl.T, (n, 1))
         self.S[:] = tpl.S
@@ -196,8 +195,8 @@ class FreePistonStartVectorEnv(VectorEnv):
                 row_options["x0_mm"] = x0[i]
             self._reset_row(int(i), seeds[i], row_options or None)
         self._autoreset[mask] = False
-        self._outcome[mask] = K.RUNNING
-        M = np.zeros((K.N_INFO, n))
+        self._outcome[mask] = task.RUNNING
+        M = np.zeros((task.N_INFO, n))
         write_info_rows(self.S, self.P, self._outcome, mask, M)
         return self._obs.copy(), self._info_dict(M, self._outcome.copy(), mask)
 
@@ -210,7 +209,7 @@ class FreePistonStartVectorEnv(VectorEnv):
                                "reset(options={'reset_mask': mask}) before stepping")
         resetting = self._autoreset if mode == AutoresetMode.NEXT_STEP else None
         active = ~resetting if resetting is not None else self._all
-        rewards, M = np.empty(n), np.empty((K.N_INFO, n))
+        rewards, M = np.empty(n), np.empty((task.N_INFO, n))
         terminated, truncated = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
         bad = self._step_batch(self.S, self.P, self.T, raw, active, self._discrete,
                                self.n_substeps, self._raw, self._outcome, rewards, terminated,
@@ -247,7 +246,7 @@ class FreePistonStartVectorEnv(VectorEnv):
         if self.render_mode is None:
             return None
         from lg_env.envs.rendering import draw_frame
-        window = self._template._window
+        window = self._template.tdc_window_mm
         return tuple(draw_frame(self.S[i], self.P[i], window) for i in range(self.num_envs))
 
     def close_extras(self, **kwargs: Any) -> None:
@@ -330,7 +329,7 @@ class FreePistonStartVectorEnv(VectorEnv):
         """Autoreset: each selected sub-env restarts with its own generator (no new seed)."""
         for i in np.flatnonzero(rows):
             self._reset_row(int(i), None, None)
-        self._outcome[rows] = K.RUNNING
+        self._outcome[rows] = task.RUNNING
         write_info_rows(self.S, self.P, self._outcome, rows, M)
 
     def _raw_actions(self, actions: Any) -> np.ndarray:
@@ -348,25 +347,7 @@ class FreePistonStartVectorEnv(VectorEnv):
     @staticmethod
     def _info_dict(M: np.ndarray, outcome: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
         """The single env's info keys as arrays (views of M), each with a '_key' mask."""
-        (time_s, x_mm, v, i, peak_i, _, _, peak_p, tp_mm, tp_count, e_bus, cost, r_task,
-         r_shaping) = M   # unpacking gives row views, cheaper than indexing one by one
-        info = {
-            "is_success": outcome == K.SUCCESS,
-            "failure": _FAILURES[outcome],
-            "sim_time_s": time_s,
-            "position_mm": x_mm,
-            "velocity_m_s": v,
-            "current_a": i,
-            "peak_current_a": peak_i,
-            "pressure_bar": M[K.I_P1:K.I_P2 + 1].T,
-            "peak_pressure_bar": peak_p,
-            "last_turning_point_mm": tp_mm,
-            "turning_points": tp_count.astype(np.int64),
-            "bus_energy_j": e_bus,
-            "cost": cost,
-            "reward_task": r_task,
-            "reward_shaping": r_shaping,
-        }
+        info = fields.batch_info(M, outcome == task.SUCCESS, _FAILURES[outcome])
         if mask.flags.writeable:
             mask = mask.copy()
             mask.flags.writeable = False

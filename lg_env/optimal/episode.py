@@ -15,8 +15,9 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 
+from lg_env.envs import task
+
 import lg_env
-from lg_env.envs import task as K
 
 SEED_RANGE = (0, 2**32 - 1)
 
@@ -42,11 +43,15 @@ class Episode:
 
     @property
     def time_limit_s(self) -> float:
-        return float(self.T[K.T_TIME_LIMIT])
+        return self.env.unwrapped.time_limit_s
 
     @property
     def window_mm(self) -> tuple[float, float]:
-        return float(self.T[K.T_WIN_LO]) * 1e3, float(self.T[K.T_WIN_HI]) * 1e3
+        """The TDC window as the compiled task holds it (m, back to mm: 35.5 reads
+        35.50000000000001). The oracle, its bound and its energy-shaping start were computed
+        from this value; the shipped solutions stay bit for bit reproducible with it."""
+        T = self.T
+        return float(T[task.T_WIN_LO]) * 1e3, float(T[task.T_WIN_HI]) * 1e3
 
     @property
     def max_steps(self) -> int:

@@ -26,14 +26,13 @@ the time limit) report the largest turning point and the peak pressure that the 
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 
-from lg_env.envs import task as K
+from lg_env.envs import task
 from lg_env.optimal import rollout as R
 from lg_env.optimal.episode import Episode
 from lg_env.optimal.search import cma_minimise
@@ -103,13 +102,13 @@ class PlanRunner:
 
     def cost(self, trial: Trial) -> float:
         tps = trial.tp_mm
-        if trial.outcome == K.SUCCESS:
+        if trial.outcome == task.SUCCESS:
             shortfall = self.violation_mm(tps[-1]) + self.violation_mm(tps[-2])
             if shortfall == 0.0:
                 return float(trial.tp_time_s[-1])
             return FAIL_BASE + shortfall
         points = list(tps)
-        if trial.outcome == K.HEAD_STRIKE:
+        if trial.outcome == task.HEAD_STRIKE:
             points.append(trial.head_x_mm)
         if len(points) < 2:
             reach = max((abs(p) for p in points), default=0.0)
@@ -309,7 +308,7 @@ class Oracle:
         env.reset(seed=ep.seed)
         tps, times = [], []
         count, v_prev, peak_p, head = 0, 0.0, 0.0, 0.0
-        outcome, steps = K.RUNNING, 0
+        outcome, steps = task.RUNNING, 0
         for k, a in enumerate(actions):
             _, _, term, trunc, info = env.step(np.array([a], dtype=np.float32))
             steps = k + 1
@@ -324,18 +323,18 @@ class Oracle:
                 tps.append(info["last_turning_point_mm"])
             v_prev = v
             if term or trunc:
-                outcome = (K.SUCCESS if info["is_success"] else
-                           {"over_compression": K.OVER_COMPRESSION, "head_strike": K.HEAD_STRIKE,
-                            "overcurrent_trip": K.OVERCURRENT_TRIP}.get(info["failure"],
-                                                                        K.TRUNCATED))
-                if outcome == K.HEAD_STRIKE:
+                outcome = (task.SUCCESS if info["is_success"] else
+                           {"over_compression": task.OVER_COMPRESSION,
+                            "head_strike": task.HEAD_STRIKE,
+                            "overcurrent_trip": task.OVERCURRENT_TRIP}.get(info["failure"],
+                                                                        task.TRUNCATED))
+                if outcome == task.HEAD_STRIKE:
                     head = info["position_mm"]
                 break
         return Trial(outcome, steps, np.array(tps), np.array(times),
                      max((abs(x) for x in tps), default=0.0), peak_p, head)
 
     def _answer(self, greedy, es_trial, search_wall_s: float) -> dict[str, Any]:
-        ep = self.ep
         starts = [c for c in self.candidates if c.cost < FAIL_BASE]
         # Rank by the environment's own success time (steps), then by the search's cost.
         best = min(starts, key=lambda c: (c.actions.size, c.cost), default=None)

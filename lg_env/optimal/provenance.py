@@ -28,7 +28,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 # The files whose change can move an oracle result, relative to the repository / package root.
 CODE_FILES: tuple[str, ...] = (
-    "lg_env/plant/*.py", "lg_env/envs/task.py", "lg_env/envs/freepiston_start.py",
+    "lg_env/plant/*.py", "lg_env/envs/task.py", "lg_env/envs/fields.py",
+    "lg_env/envs/freepiston_start.py",
     "lg_env/config.py", "lg_env/optimal/rollout.py", "lg_env/optimal/oracle.py",
     "lg_env/optimal/search.py", "lg_env/optimal/bound.py",
     "lg_env/optimal/solve.py", "agents/energy_shaping.py", "agents/stroke_model.py",

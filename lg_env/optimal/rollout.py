@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from lg_env.envs import task as K
+from lg_env.envs import task
 
 # Rows of the turning-point record written by run_stroke_plan.
 TP_POSITION_MM, TP_TIME_S = 0, 1
@@ -58,7 +58,7 @@ def run_stroke_plan(S0, P, T, n_substeps: int, dt: float, first_direction: float
     """
     S = S0.copy()
     obs = np.zeros(8)
-    M = np.zeros((K.N_INFO, 1))
+    M = np.zeros((task.N_INFO, 1))
     d = first_direction
     stroke = 1
     tp_count = 0
@@ -66,7 +66,7 @@ def run_stroke_plan(S0, P, T, n_substeps: int, dt: float, first_direction: float
     v_prev = 0.0
     v_prev2 = 0.0
     switched = False
-    outcome = K.RUNNING
+    outcome = task.RUNNING
     max_tp = 0.0
     peak_p = 0.0
     n_tp_max = tp_out.shape[1]
@@ -89,14 +89,14 @@ def run_stroke_plan(S0, P, T, n_substeps: int, dt: float, first_direction: float
             action = _switch_action(d, tau, t0, dt)
         a32 = float(np.float32(action))
         actions_out[k] = a32
-        outcome = K.env_step(S, P, T, a32, n_substeps, obs, M)
+        outcome = task.env_step(S, P, T, a32, n_substeps, obs, M)
         steps = k + 1
-        v = M[K.I_V, 0]
-        peak_p = max(peak_p, M[K.I_PEAK_P, 0])
-        count = int(M[K.I_TP_COUNT, 0])
+        v = M[task.I_V, 0]
+        peak_p = max(peak_p, M[task.I_PEAK_P, 0])
+        count = int(M[task.I_TP_COUNT, 0])
         if count > tp_count:
             tp_count = count
-            x_tp = M[K.I_TP_LAST, 0]
+            x_tp = M[task.I_TP_LAST, 0]
             denom = abs(v_prev) + abs(v)
             t_tp = t0 + (dt * abs(v_prev) / denom if denom > 0.0 else dt)
             if tp_count <= n_tp_max:
@@ -111,9 +111,9 @@ def run_stroke_plan(S0, P, T, n_substeps: int, dt: float, first_direction: float
         else:
             v_prev2 = v_prev
         v_prev = v
-        if outcome == K.HEAD_STRIKE:
-            stats_out[ST_HEAD_X_MM] = M[K.I_X, 0]
-        if outcome != K.RUNNING or tp_count >= n_strokes:
+        if outcome == task.HEAD_STRIKE:
+            stats_out[ST_HEAD_X_MM] = M[task.I_X, 0]
+        if outcome != task.RUNNING or tp_count >= n_strokes:
             break
     stats_out[ST_MAX_TP_MM] = max_tp
     stats_out[ST_PEAK_P_BAR] = peak_p
@@ -130,21 +130,21 @@ def replay(S0, P, T, n_substeps: int, actions, stats_out) -> tuple:
     """
     S = S0.copy()
     obs = np.zeros(8)
-    M = np.zeros((K.N_INFO, 1))
-    outcome = K.RUNNING
+    M = np.zeros((task.N_INFO, 1))
+    outcome = task.RUNNING
     max_tp = 0.0
     peak_p = 0.0
     steps = 0
     for k in range(actions.shape[0]):
-        outcome = K.env_step(S, P, T, float(np.float32(actions[k])), n_substeps, obs, M)
+        outcome = task.env_step(S, P, T, float(np.float32(actions[k])), n_substeps, obs, M)
         steps = k + 1
-        peak_p = max(peak_p, M[K.I_PEAK_P, 0])
-        if M[K.I_TP_COUNT, 0] > 0:
-            max_tp = max(max_tp, abs(M[K.I_TP_LAST, 0]))
-        if outcome != K.RUNNING:
+        peak_p = max(peak_p, M[task.I_PEAK_P, 0])
+        if M[task.I_TP_COUNT, 0] > 0:
+            max_tp = max(max_tp, abs(M[task.I_TP_LAST, 0]))
+        if outcome != task.RUNNING:
             break
     stats_out[ST_MAX_TP_MM] = max_tp
     stats_out[ST_PEAK_P_BAR] = peak_p
-    stats_out[ST_END_TIME_S] = M[K.I_TIME, 0] if steps > 0 else 0.0
-    return outcome, steps, M[K.I_TIME, 0]
+    stats_out[ST_END_TIME_S] = M[task.I_TIME, 0] if steps > 0 else 0.0
+    return outcome, steps, M[task.I_TIME, 0]
 

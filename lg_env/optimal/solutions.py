@@ -17,7 +17,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from lg_env.envs import task as K
+from lg_env.envs import task
 from lg_env.optimal import rollout as R
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import fingerprint
@@ -58,7 +58,7 @@ def entry_is_current(entry: dict[str, Any] | None, env_id: str, seed: int,
     stats = np.zeros(R.N_STATS)
     outcome, _, t_end = R.replay(ep.S0, ep.P, ep.T, ep.n_substeps,
                                  np.asarray(entry["actions"], dtype=np.float64), stats)
-    return outcome == K.SUCCESS and abs(t_end - entry["t_opt_s"]) < 1e-9
+    return outcome == task.SUCCESS and abs(t_end - entry["t_opt_s"]) < 1e-9
 
 
 # Episodes solved afresh in this process (env_id, kwargs, seed) -> entry: a second evaluate.main call

@@ -15,24 +15,24 @@ import math
 
 from numba import njit
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def cogging_force(x: float, P) -> float:
     """Cogging force on the translator, N."""
-    return -P[L.P_COG] * math.sin(2.0 * math.pi * x / P[L.P_COG_PERIOD])
+    return -P[layout.P_COG] * math.sin(2.0 * math.pi * x / P[layout.P_COG_PERIOD])
 
 
 @njit(cache=True, error_model="numpy")
 def cogging_energy(x: float, P) -> float:
     """Cogging potential energy, J (zero mean)."""
-    lam = P[L.P_COG_PERIOD]
-    return -P[L.P_COG] * lam / (2.0 * math.pi) * math.cos(2.0 * math.pi * x / lam)
+    lam = P[layout.P_COG_PERIOD]
+    return -P[layout.P_COG] * lam / (2.0 * math.pi) * math.cos(2.0 * math.pi * x / lam)
 
 
 def rest_positions(P, limit: float) -> list[float]:
     """Stable cogging rest positions within |x| <= limit, m."""
-    lam = float(P[L.P_COG_PERIOD])
+    lam = float(P[layout.P_COG_PERIOD])
     n = int(limit // lam)
     return [k * lam for k in range(-n, n + 1)]

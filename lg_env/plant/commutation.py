@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 
 SECTOR = math.pi / 3.0
 _C120, _S120 = -0.5, math.sqrt(3.0) / 2.0
@@ -37,28 +37,28 @@ _C120, _S120 = -0.5, math.sqrt(3.0) / 2.0
 @njit(cache=True, error_model="numpy", inline="always")
 def sector_offset(comm: int) -> float:
     """Electrical angle of the first sector boundary, rad."""
-    return SECTOR / 2.0 if comm == L.COMM_SIX_STEP else 0.0
+    return SECTOR / 2.0 if comm == layout.COMM_SIX_STEP else 0.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def phase_constants(x: float, P):
     """(k_a, k_b, k_c) at position x, N/A (= V s/m): one sin and one cos for all three."""
-    th = math.pi * x / P[L.P_POLE] + math.pi / 6.0
+    th = math.pi * x / P[layout.P_POLE] + math.pi / 6.0
     c, s = math.cos(th), math.sin(th)
-    k = P[L.P_KPH]
+    k = P[layout.P_KPH]
     return k * c, k * (_C120 * c + _S120 * s), k * (_C120 * c - _S120 * s)
 
 
 def _pattern_table() -> np.ndarray:
     """PATTERN[comm, sector mod 6] = (w_a, w_b, w_c, off leg or -1), from the rule above."""
     table = np.zeros((2, 6, 4))
-    for comm in (L.COMM_SIX_STEP, L.COMM_SQUARE):
-        offset = SECTOR / 2.0 if comm == L.COMM_SIX_STEP else 0.0
+    for comm in (layout.COMM_SIX_STEP, layout.COMM_SQUARE):
+        offset = SECTOR / 2.0 if comm == layout.COMM_SIX_STEP else 0.0
         for s in range(6):
             th = offset + (s + 0.5) * SECTOR + math.pi / 6.0      # sector centre, shifted
             k = np.cos(th - np.arange(3) * 2.0 * math.pi / 3.0)
             w = np.zeros(3)
-            if comm == L.COMM_SIX_STEP:
+            if comm == layout.COMM_SIX_STEP:
                 p, n = int(np.argmax(k)), int(np.argmin(k))
                 w[p], w[n] = 1.0, -1.0
                 off = 3 - p - n
@@ -77,28 +77,28 @@ PATTERN = _pattern_table()
 @njit(cache=True, error_model="numpy", inline="always")
 def pattern(sector: float, P):
     """(w_a, w_b, w_c, off leg) of a sector; off leg -1 when all three legs switch."""
-    row = PATTERN[int(P[L.P_COMM]), int(sector - 6.0 * math.floor(sector / 6.0))]
+    row = PATTERN[int(P[layout.P_COMM]), int(sector - 6.0 * math.floor(sector / 6.0))]
     return row[0], row[1], row[2], int(row[3])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def pattern_norm(comm: int) -> float:
     """sum_j w_j^2 of every sector's pattern (2 for six-step, 1.5 for square wave)."""
-    return 2.0 if comm == L.COMM_SIX_STEP else 1.5
+    return 2.0 if comm == layout.COMM_SIX_STEP else 1.5
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def sector_index(x: float, P) -> float:
     """The sector that contains x (its lower boundary at or below x)."""
-    comm = int(P[L.P_COMM])
-    return math.floor((math.pi * x / P[L.P_POLE] - sector_offset(comm)) / SECTOR)
+    comm = int(P[layout.P_COMM])
+    return math.floor((math.pi * x / P[layout.P_POLE] - sector_offset(comm)) / SECTOR)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def sector_boundary(index: float, P) -> float:
     """Position of the lower boundary of a sector, m."""
-    comm = int(P[L.P_COMM])
-    return (index * SECTOR + sector_offset(comm)) * P[L.P_POLE] / math.pi
+    comm = int(P[layout.P_COMM])
+    return (index * SECTOR + sector_offset(comm)) * P[layout.P_POLE] / math.pi
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.cogging import cogging_force
 from lg_env.plant.gas_spring import pressure, pressure_and_leak, volume
 
@@ -79,7 +79,7 @@ def single_stroke(amplitude_m: float, cycles_per_min: float, dt: float = DEFAULT
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _closed(x: float, side: float, P) -> bool:
-    return side * x > P[L.P_XPORT]
+    return side * x > P[layout.P_XPORT]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -98,13 +98,13 @@ def _step_mass(m: float, xa: float, xb: float, dt: float, side: float, P) -> flo
     """Trapped mass of one cylinder after the motion xa -> xb in dt (port events included)."""
     ca, cb = _closed(xa, side, P), _closed(xb, side, P)
     if not cb:                       # open at the end (stayed open, or opened: blow-down)
-        return P[L.P_RHO_A] * volume(xb, side, P)
+        return P[layout.P_RHO_A] * volume(xb, side, P)
     if ca:                           # closed throughout
         return _rk4_mass(m, xa, xb, dt, side, P)
     # closes inside the step: trap ambient gas at the port, then leak for the rest of the step
-    xp = side * P[L.P_XPORT]
+    xp = side * P[layout.P_XPORT]
     s = (xp - xa) / (xb - xa)
-    m0 = P[L.P_RHO_A] * volume(xp, side, P)
+    m0 = P[layout.P_RHO_A] * volume(xp, side, P)
     return _rk4_mass(m0, xp, xb, (1.0 - s) * dt, side, P)
 
 
@@ -114,9 +114,9 @@ def crank_pressures(P, x, dt, m1_0, m2_0, p1, p2):
 
     A negative initial mass means "ambient gas at rest at x[0]" (leakage has equalised).
     """
-    m1 = m1_0 if m1_0 >= 0.0 else P[L.P_RHO_A] * volume(x[0], 1.0, P)
-    m2 = m2_0 if m2_0 >= 0.0 else P[L.P_RHO_A] * volume(x[0], -1.0, P)
-    pa = P[L.P_PA]
+    m1 = m1_0 if m1_0 >= 0.0 else P[layout.P_RHO_A] * volume(x[0], 1.0, P)
+    m2 = m2_0 if m2_0 >= 0.0 else P[layout.P_RHO_A] * volume(x[0], -1.0, P)
+    pa = P[layout.P_PA]
     for k in range(x.shape[0]):
         if k > 0:
             m1 = _step_mass(m1, x[k - 1], x[k], dt, 1.0, P)
@@ -137,9 +137,9 @@ def _packed(cfg_or_P) -> np.ndarray:
     if hasattr(cfg_or_P, "pack"):
         return cfg_or_P.pack()
     P = np.asarray(cfg_or_P, dtype=np.float64)
-    if P.shape != (L.N_PARAMS,):
+    if P.shape != (layout.N_PARAMS,):
         raise ValueError(f"expected a PlantConfig or a packed parameter array of length "
-                         f"{L.N_PARAMS}, got shape {P.shape}")
+                         f"{layout.N_PARAMS}, got shape {P.shape}")
     return P
 
 
@@ -149,9 +149,9 @@ def cranked_pressures(cfg_or_P, profile: Profile) -> tuple[np.ndarray, np.ndarra
     x = np.ascontiguousarray(profile.x, dtype=np.float64)
     if x.size < 2 or not np.all(np.isfinite(x)):
         raise ValueError("the prescribed motion needs at least 2 finite samples")
-    if np.max(np.abs(x)) >= P[L.P_XHEAD]:
+    if np.max(np.abs(x)) >= P[layout.P_XHEAD]:
         raise ValueError(f"the prescribed motion reaches |x| = {np.max(np.abs(x)) * 1e3:.2f} mm, "
-                         f"at or past the cylinder head ({P[L.P_XHEAD] * 1e3:.2f} mm)")
+                         f"at or past the cylinder head ({P[layout.P_XHEAD] * 1e3:.2f} mm)")
     p1, p2 = np.empty_like(x), np.empty_like(x)
     crank_pressures(P, x, profile.dt, -1.0, -1.0, p1, p2)
     return p1, p2
@@ -164,7 +164,7 @@ def cranked_peak_pressure(cfg_or_P, cycles_per_min: float = 440.0, n_cycles: int
     Cylinder 1 starts open (x = -X), so every cycle after a port opening is the steady cycle.
     """
     P = _packed(cfg_or_P)
-    prof = sinusoid(P[L.P_XTDC], cycles_per_min, n_cycles, dt)
+    prof = sinusoid(P[layout.P_XTDC], cycles_per_min, n_cycles, dt)
     p1, _ = cranked_pressures(P, prof)
     last = prof.t >= prof.t[-1] - 60.0 / cycles_per_min
     return float(np.max(p1[last]))
@@ -173,8 +173,8 @@ def cranked_peak_pressure(cfg_or_P, cycles_per_min: float = 440.0, n_cycles: int
 def ideal_peak_pressure(cfg_or_P) -> float:
     """Leak-free peak (Pa): p_a (V(x_port) / V(x_tdc))^k with ambient gas trapped at the port."""
     P = _packed(cfg_or_P)
-    ratio = volume(P[L.P_XPORT], 1.0, P) / volume(P[L.P_XTDC], 1.0, P)
-    return float(P[L.P_PA] * ratio ** P[L.P_K])
+    ratio = volume(P[layout.P_XPORT], 1.0, P) / volume(P[layout.P_XTDC], 1.0, P)
+    return float(P[layout.P_PA] * ratio ** P[layout.P_K])
 
 
 def required_starting_force(cfg_or_P, profile: Profile) -> np.ndarray:
@@ -185,5 +185,5 @@ def required_starting_force(cfg_or_P, profile: Profile) -> np.ndarray:
     p1, p2 = cranked_pressures(P, profile)
     f_cog = np.empty_like(profile.x)
     _cogging_along(P, np.ascontiguousarray(profile.x, dtype=np.float64), f_cog)
-    return (P[L.P_MASS] * profile.a - P[L.P_AREA] * (p2 - p1) - f_cog
-            + P[L.P_FC] + P[L.P_VISC] * profile.v)
+    return (P[layout.P_MASS] * profile.a - P[layout.P_AREA] * (p2 - p1) - f_cog
+            + P[layout.P_COULOMB] + P[layout.P_VISC] * profile.v)

@@ -62,7 +62,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.commutation import pattern, pattern_norm, phase_constants
 
 
@@ -83,21 +83,21 @@ def phase_electrics(x: float, v: float, ia: float, ib: float, ic: float, z: floa
     ka, kb, kc = phase_constants(x, P)
     ea, eb, ec = ka * v, kb * v, kc * v
     wa, wb, wc, off = pattern(sector, P)
-    rail = 0.5 * P[L.P_VBUS]
-    r, ind = P[L.P_R], P[L.P_L]
-    norm = pattern_norm(int(P[L.P_COMM]))
+    rail = 0.5 * P[layout.P_VBUS]
+    r, ind = P[layout.P_R], P[layout.P_L]
+    norm = pattern_norm(int(P[layout.P_COMM]))
     i_pattern = (wa * ia + wb * ib + wc * ic) / norm
     clipped = False
     dz = 0.0
-    if int(P[L.P_MODE]) == L.DRIVE_VOLTAGE and not tripped:
+    if int(P[layout.P_MODE]) == layout.DRIVE_VOLTAGE and not tripped:
         d = min(max(command, -1.0), 1.0) * rail
         ua = d * (1.0 if wa > 0.0 else -1.0)
         ub = d * (1.0 if wb > 0.0 else -1.0)
         uc = d * (1.0 if wc > 0.0 else -1.0)
     else:
-        imax = P[L.P_IMAX]
+        imax = P[layout.P_IMAX]
         i_set = 0.0 if tripped else min(max(command, -imax), imax)
-        ff, kp = P[L.P_FF], P[L.P_KP]
+        ff, kp = P[layout.P_FF], P[layout.P_KP]
         va = ff * (ea + r * wa * i_set) + kp * (wa * i_set - ia) + wa * z
         vb = ff * (eb + r * wb * i_set) + kp * (wb * i_set - ib) + wb * z
         vc = ff * (ec + r * wc * i_set) + kp * (wc * i_set - ic) + wc * z
@@ -118,7 +118,7 @@ def phase_electrics(x: float, v: float, ia: float, ib: float, ic: float, z: floa
             ua, ub, uc = _clip(va - cm, rail), _clip(vb - cm, rail), _clip(vc - cm, rail)
             clipped = ua != va - cm or ub != vb - cm or uc != vc - cm
         if ff == 0.0 and not clipped and not tripped:     # the PI's integral (see above)
-            dz = P[L.P_KI] * (i_set - i_pattern)
+            dz = P[layout.P_KI] * (i_set - i_pattern)
     # Off leg: its voltage follows its diode state (the value set above is for switched legs).
     beyond = 0.0
     if off >= 0 and off_state != 0.0:

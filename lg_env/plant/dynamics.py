@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.cogging import cogging_force
 from lg_env.plant.drive import phase_electrics
 from lg_env.plant.gas_spring import pressure, pressure_and_leak, volume
@@ -31,7 +31,7 @@ def gas_state(x: float, m1: float, m2: float, closed1: bool, closed2: bool, P):
     Whether a port is covered is decided at the start of a step and held over it (the step is
     split at the port event), so that no RK4 stage straddles the pressure jump of an opening.
     """
-    pa = P[L.P_PA]
+    pa = P[layout.P_PA]
     if closed1:
         p1, dm1 = pressure_and_leak(m1, volume(x, 1.0, P), P)
     else:
@@ -47,8 +47,8 @@ def gas_state(x: float, m1: float, m2: float, closed1: bool, closed2: bool, P):
 def motor(x: float, v: float, ia: float, ib: float, ic: float, z: float, command: float,
           sector: float, off_state: float, tripped: bool, P):
     """(force N, dia, dib, dic A/s, dz V/s, bus power W, sum i_j^2 A^2) of the motor and drive."""
-    if int(P[L.P_MODE]) == L.DRIVE_FORCE:
-        i_eq = command / P[L.P_KF]       # as if two phases carried it (six-step)
+    if int(P[layout.P_MODE]) == layout.DRIVE_FORCE:
+        i_eq = command / P[layout.P_FORCE_CONST]       # as if two phases carried it (six-step)
         return command, 0.0, 0.0, 0.0, 0.0, command * v, 2.0 * i_eq * i_eq
     f, dia, dib, dic, dz, p_bus, i2, _, _, _ = phase_electrics(
         x, v, ia, ib, ic, z, command, sector, off_state, tripped, P)
@@ -60,11 +60,11 @@ def external_force(x: float, v: float, m1: float, m2: float, ia: float, ib: floa
                    z: float, command: float, sector: float, off_state: float, tripped: bool,
                    P) -> float:
     """All forces but friction, N (what stiction must hold)."""
-    xp, pa = P[L.P_XPORT], P[L.P_PA]
+    xp, pa = P[layout.P_XPORT], P[layout.P_PA]
     p1 = pressure(m1, volume(x, 1.0, P), P) if x > xp else pa
     p2 = pressure(m2, volume(x, -1.0, P), P) if x < -xp else pa
     f_mot = motor(x, v, ia, ib, ic, z, command, sector, off_state, tripped, P)[0]
-    return P[L.P_AREA] * (p2 - p1) + cogging_force(x, P) + f_mot
+    return P[layout.P_AREA] * (p2 - p1) + cogging_force(x, P) + f_mot
 
 
 @njit(cache=True, error_model="numpy")
@@ -75,11 +75,11 @@ def derivatives(x: float, v: float, m1: float, m2: float, ia: float, ib: float, 
     motor work)."""
     f_mot, dia, dib, dic, dz, p_bus, i2 = motor(x, v, ia, ib, ic, z, command, sector,
                                                 off_state, tripped, P)
-    if P[L.P_PRESCRIBED] > 0.5:         # constant speed: the drive alone (force-speed curves)
+    if P[layout.P_PRESCRIBED] > 0.5:         # constant speed: the drive alone (force-speed curves)
         return v, 0.0, 0.0, 0.0, dia, dib, dic, dz, p_bus, i2, 0.0, f_mot * v
     p1, p2, dm1, dm2 = gas_state(x, m1, m2, closed1, closed2, P)
     if stuck:
         return 0.0, 0.0, dm1, dm2, dia, dib, dic, dz, p_bus, i2, 0.0, 0.0
-    f_fric = -direction * P[L.P_FC] - P[L.P_VISC] * v
-    f = P[L.P_AREA] * (p2 - p1) + cogging_force(x, P) + f_mot + f_fric
-    return (v, f / P[L.P_MASS], dm1, dm2, dia, dib, dic, dz, p_bus, i2, f_fric * v, f_mot * v)
+    f_fric = -direction * P[layout.P_COULOMB] - P[layout.P_VISC] * v
+    f = P[layout.P_AREA] * (p2 - p1) + cogging_force(x, P) + f_mot + f_fric
+    return (v, f / P[layout.P_MASS], dm1, dm2, dia, dib, dic, dz, p_bus, i2, f_fric * v, f_mot * v)

@@ -28,31 +28,31 @@ import math
 
 from numba import njit
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def volume(x: float, side: float, P) -> float:
     """Cylinder volume, m^3; side = +1 for cylinder 1 (+x), -1 for cylinder 2."""
-    return P[L.P_AREA] * (P[L.P_XTDC] + P[L.P_CLEAR] - side * x)
+    return P[layout.P_AREA] * (P[layout.P_XTDC] + P[layout.P_CLEAR] - side * x)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def pressure_and_leak(m: float, vol: float, P):
     """(pressure Pa, dm/dt kg/s) of a closed cylinder holding gas mass m in volume vol."""
     rho = m / vol
-    pa = P[L.P_PA]
-    rho_a = P[L.P_RHO_A]
+    pa = P[layout.P_PA]
+    rho_a = P[layout.P_RHO_A]
     lr = math.log(rho / rho_a)
-    p = pa * math.exp(P[L.P_K] * lr)
-    cda = P[L.P_CDA]
+    p = pa * math.exp(P[layout.P_K] * lr)
+    cda = P[layout.P_CDA]
     if cda == 0.0 or p == pa:
         return p, 0.0
-    g = P[L.P_GAMMA]
+    g = P[layout.P_GAMMA]
     # r = p_down / p_up < 1 in either direction; log r = -|k lr|.
-    lpr = -abs(P[L.P_K] * lr)
-    if lpr <= P[L.P_LOG_PR_CRIT]:
-        psi = P[L.P_PSI_CHOKED]
+    lpr = -abs(P[layout.P_K] * lr)
+    if lpr <= P[layout.P_LOG_PR_CRIT]:
+        psi = P[layout.P_PSI_CHOKED]
     else:
         # r^(2/g) - r^((g+1)/g) = q^2 - r q with q = r^(1/g): one exp instead of two.
         r = pa / p if p > pa else p / pa
@@ -66,7 +66,7 @@ def pressure_and_leak(m: float, vol: float, P):
 @njit(cache=True, error_model="numpy")
 def pressure(m: float, vol: float, P) -> float:
     """Pressure of a closed cylinder, Pa (no leak computation)."""
-    return P[L.P_PA] * math.exp(P[L.P_K] * math.log(m / vol / P[L.P_RHO_A]))
+    return P[layout.P_PA] * math.exp(P[layout.P_K] * math.log(m / vol / P[layout.P_RHO_A]))
 
 
 @njit(cache=True, error_model="numpy")
@@ -80,8 +80,8 @@ def potential_energy(m: float, vol: float, vol_port: float, closed: bool, P) -> 
     releases or takes energy: blow-down, which this energy does not count.) Constant offsets
     cancel in energy differences.
     """
-    pa = P[L.P_PA]
+    pa = P[layout.P_PA]
     if not closed:
-        return pa * vol_port / (P[L.P_K] - 1.0) + pa * vol_port
+        return pa * vol_port / (P[layout.P_K] - 1.0) + pa * vol_port
     p = pressure(m, vol, P)
-    return p * vol / (P[L.P_K] - 1.0) + pa * vol
+    return p * vol / (P[layout.P_K] - 1.0) + pa * vol

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.commutation import (pattern, pattern_norm, phase_constants, sector_boundary,
                                       sector_index)
 from lg_env.plant.dynamics import derivatives, external_force
@@ -47,11 +47,12 @@ _N_Y = 12                  # integrated quantities, see derivatives()
 def _rk4(S, P, command: float, h: float):
     """One RK4 step from S; returns the candidate (x, v, m1, m2, ia, ib, ic, z, e_bus, i2,
     w_fric, w_mot)."""
-    y0 = (S[L.S_X], S[L.S_V], S[L.S_M1], S[L.S_M2], S[L.S_IA], S[L.S_IB], S[L.S_IC], S[L.S_Z],
-          S[L.S_EBUS], S[L.S_I2], S[L.S_WFRIC], S[L.S_WMOT])
-    st, d, tr = S[L.S_STUCK] > 0.5, S[L.S_DIR], S[L.S_TRIPPED] > 0.5
-    sec, off = S[L.S_SECTOR], S[L.S_OFF]
-    c1, c2 = y0[0] > P[L.P_XPORT], y0[0] < -P[L.P_XPORT]
+    y0 = (S[layout.S_X], S[layout.S_V], S[layout.S_M1], S[layout.S_M2], S[layout.S_IA],
+          S[layout.S_IB], S[layout.S_IC], S[layout.S_Z], S[layout.S_EBUS], S[layout.S_I2],
+          S[layout.S_WFRIC], S[layout.S_WMOT])
+    st, d, tr = S[layout.S_STUCK] > 0.5, S[layout.S_DIR], S[layout.S_TRIPPED] > 0.5
+    sec, off = S[layout.S_SECTOR], S[layout.S_OFF]
+    c1, c2 = y0[0] > P[layout.P_XPORT], y0[0] < -P[layout.P_XPORT]
     a = derivatives(y0[0], y0[1], y0[2], y0[3], y0[4], y0[5], y0[6], y0[7], command, c1, c2,
                     st, d, tr, sec, off, P)
     hh = 0.5 * h
@@ -131,52 +132,53 @@ def _max_abs_current(ia: float, ib: float, ic: float) -> float:
 @njit(cache=True, error_model="numpy")
 def _first_event(S, P, command, h, y, allow_unstick):
     """(fraction, kind) of the earliest event in the candidate step y, or (1, EV_NONE)."""
-    x0, v0 = S[L.S_X], S[L.S_V]
+    x0, v0 = S[layout.S_X], S[layout.S_V]
     x1, v1 = y[0], y[1]
     best, kind = 2.0, EV_NONE
-    stuck = S[L.S_STUCK] > 0.5
-    prescribed = P[L.P_PRESCRIBED] > 0.5
+    stuck = S[layout.S_STUCK] > 0.5
+    prescribed = P[layout.P_PRESCRIBED] > 0.5
     # A turning point first: position events are looked for only up to it.
     s_end, x_end = 1.0, x1
     if not stuck and not prescribed:
-        d = S[L.S_DIR]
+        d = S[layout.S_DIR]
         if v0 * d > 0.0 and v1 * d <= 0.0:
             best, kind = v0 / (v0 - v1), EV_REVERSAL
             s_end, x_end = best, _hermite_x(x0, v0, x1, v1, h, best)
         elif v0 * d <= 0.0 and v1 * d < 0.0:
             return 0.0, EV_STALL      # started from rest, forces fell back below friction
     if not prescribed:
-        xp = P[L.P_XPORT]
+        xp = P[layout.P_XPORT]
         s = _crossing(x0, v0, x1, v1, h, s_end, x_end, xp, 1.0)
         if s < best:
             best, kind = s, EV_PORT1
         s = _crossing(x0, v0, x1, v1, h, s_end, x_end, -xp, -1.0)
         if s < best:
             best, kind = s, EV_PORT2
-        xh = P[L.P_XHEAD]
+        xh = P[layout.P_XHEAD]
         if abs(x0) < xh <= abs(x_end):
             side = 1.0 if x_end > 0.0 else -1.0
             # min: a step ending exactly on the head strikes it at its end
             s = min(_crossing(x0, v0, x1, v1, h, s_end, x_end, side * xh, side), s_end)
             if s < best:
                 best, kind = s, EV_HEAD
-    tr = S[L.S_TRIPPED] > 0.5
+    tr = S[layout.S_TRIPPED] > 0.5
     if stuck and allow_unstick:
         g1 = abs(external_force(x0, 0.0, y[2], y[3], y[4], y[5], y[6], y[7], command,
-                                S[L.S_SECTOR], S[L.S_OFF], tr, P)) - P[L.P_FS]
+                                S[layout.S_SECTOR], S[layout.S_OFF], tr, P)) - P[layout.P_BREAKAWAY]
         if g1 > 0.0:     # only now is the force at the step start needed, to locate the break
-            g0 = abs(external_force(x0, 0.0, S[L.S_M1], S[L.S_M2], S[L.S_IA], S[L.S_IB],
-                                    S[L.S_IC], S[L.S_Z], command, S[L.S_SECTOR], S[L.S_OFF],
-                                    tr, P)) - P[L.P_FS]
+            g0 = abs(external_force(
+                x0, 0.0, S[layout.S_M1], S[layout.S_M2], S[layout.S_IA], S[layout.S_IB],
+                S[layout.S_IC], S[layout.S_Z], command, S[layout.S_SECTOR], S[layout.S_OFF],
+                tr, P)) - P[layout.P_BREAKAWAY]
             s = g0 / (g0 - g1) if g0 < 0.0 else 0.0
             if s < best:
                 best, kind = s, EV_UNSTICK
-    mode = int(P[L.P_MODE])
-    if mode == L.DRIVE_FORCE:
+    mode = int(P[layout.P_MODE])
+    if mode == layout.DRIVE_FORCE:
         return min(best, 1.0), kind
-    if mode == L.DRIVE_VOLTAGE and not tr:
-        i0, i1, imax = (_max_abs_current(S[L.S_IA], S[L.S_IB], S[L.S_IC]),
-                        _max_abs_current(y[4], y[5], y[6]), P[L.P_IMAX])
+    if mode == layout.DRIVE_VOLTAGE and not tr:
+        i0, i1, imax = (_max_abs_current(S[layout.S_IA], S[layout.S_IB], S[layout.S_IC]),
+                        _max_abs_current(y[4], y[5], y[6]), P[layout.P_IMAX])
         if i1 >= imax:
             s = (imax - i0) / (i1 - i0) if i1 > i0 else 0.0
             if s < best:
@@ -184,25 +186,25 @@ def _first_event(S, P, command, h, y, allow_unstick):
     if not stuck:
         # The next sector boundary in the direction of motion (one at a time: a substep that
         # spans several is split at each in turn).
-        d = S[L.S_DIR]
-        sec = S[L.S_SECTOR]
+        d = S[layout.S_DIR]
+        sec = S[layout.S_SECTOR]
         xb = sector_boundary(sec + 1.0 if d > 0.0 else sec, P)
         s = _crossing(x0, v0, x1, v1, h, s_end, x_end, xb, d)
         if s < best:
             best, kind = s, EV_SECTOR
-    off = int(pattern(S[L.S_SECTOR], P)[3])
+    off = int(pattern(S[layout.S_SECTOR], P)[3])
     if off >= 0:
-        state = S[L.S_OFF]
+        state = S[layout.S_OFF]
         if state != 0.0:
             # clamped: its current (sign -state) must not pass through zero
-            j0, j1 = S[L.S_IA + off], y[4 + off]
+            j0, j1 = S[layout.S_IA + off], y[4 + off]
             if j1 * state >= 0.0:
                 s = j0 / (j0 - j1) if j0 != j1 else 0.0
                 if s < best:
                     best, kind = s, EV_ZERO
-        elif 1.5 * P[L.P_KPH] * max(abs(v0), abs(v1)) > 0.5 * P[L.P_VBUS]:
+        elif 1.5 * P[layout.P_KPH] * max(abs(v0), abs(v1)) > 0.5 * P[layout.P_VBUS]:
             # floating at u_f = 1.5 e_f (centred PWM): can it reach a rail in this step?
-            rail = 0.5 * P[L.P_VBUS]
+            rail = 0.5 * P[layout.P_VBUS]
             b0 = abs(1.5 * _phase_emf(off, x0, v0, P)) - rail
             b1 = abs(1.5 * _phase_emf(off, x1, v1, P)) - rail
             if b1 > 0.0:
@@ -215,35 +217,35 @@ def _first_event(S, P, command, h, y, allow_unstick):
 @njit(cache=True, error_model="numpy", inline="always")
 def _pattern_current(S, P) -> float:
     """The current along the sector's set-point pattern (what the observation shows), A."""
-    wa, wb, wc, _ = pattern(S[L.S_SECTOR], P)
-    return ((wa * S[L.S_IA] + wb * S[L.S_IB] + wc * S[L.S_IC])
-            / pattern_norm(int(P[L.P_COMM])))
+    wa, wb, wc, _ = pattern(S[layout.S_SECTOR], P)
+    return ((wa * S[layout.S_IA] + wb * S[layout.S_IB] + wc * S[layout.S_IC])
+            / pattern_norm(int(P[layout.P_COMM])))
 
 
 @njit(cache=True, error_model="numpy")
 def _commit(S, P, command, y, h):
-    S[L.S_X], S[L.S_V], S[L.S_M1], S[L.S_M2] = y[0], y[1], y[2], y[3]
-    S[L.S_IA], S[L.S_IB], S[L.S_IC], S[L.S_Z] = y[4], y[5], y[6], y[7]
-    S[L.S_EBUS], S[L.S_I2], S[L.S_WFRIC], S[L.S_WMOT] = y[8], y[9], y[10], y[11]
-    if int(P[L.P_MODE]) == L.DRIVE_FORCE:
-        S[L.S_I] = command / P[L.P_KF]
-        S[L.S_PEAK_I] = max(S[L.S_PEAK_I], abs(S[L.S_I]))
+    S[layout.S_X], S[layout.S_V], S[layout.S_M1], S[layout.S_M2] = y[0], y[1], y[2], y[3]
+    S[layout.S_IA], S[layout.S_IB], S[layout.S_IC], S[layout.S_Z] = y[4], y[5], y[6], y[7]
+    S[layout.S_EBUS], S[layout.S_I2], S[layout.S_WFRIC], S[layout.S_WMOT] = y[8], y[9], y[10], y[11]
+    if int(P[layout.P_MODE]) == layout.DRIVE_FORCE:
+        S[layout.S_I] = command / P[layout.P_FORCE_CONST]
+        S[layout.S_PEAK_I] = max(S[layout.S_PEAK_I], abs(S[layout.S_I]))
     else:
-        S[L.S_I] = _pattern_current(S, P)
-        S[L.S_PEAK_I] = max(S[L.S_PEAK_I], _max_abs_current(y[4], y[5], y[6]))
-    S[L.S_T] += h
+        S[layout.S_I] = _pattern_current(S, P)
+        S[layout.S_PEAK_I] = max(S[layout.S_PEAK_I], _max_abs_current(y[4], y[5], y[6]))
+    S[layout.S_T] += h
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _sync_open_cylinders(S, P):
     """An open cylinder holds ambient gas filling its volume (keeps the state meaningful)."""
-    if P[L.P_PRESCRIBED] > 0.5:
+    if P[layout.P_PRESCRIBED] > 0.5:
         return
-    x = S[L.S_X]
-    if not x > P[L.P_XPORT]:
-        S[L.S_M1] = P[L.P_RHO_A] * volume(x, 1.0, P)
-    if not x < -P[L.P_XPORT]:
-        S[L.S_M2] = P[L.P_RHO_A] * volume(x, -1.0, P)
+    x = S[layout.S_X]
+    if not x > P[layout.P_XPORT]:
+        S[layout.S_M1] = P[layout.P_RHO_A] * volume(x, 1.0, P)
+    if not x < -P[layout.P_XPORT]:
+        S[layout.S_M2] = P[layout.P_RHO_A] * volume(x, -1.0, P)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -251,29 +253,30 @@ def _track_pressure_peaks(S, P):
     """Pressure peaks need checking only at turning points and interval ends: between them a
     closed cylinder's pressure is monotonic in x (blow-by is slow against a stroke)."""
     p1, p2 = pressures(S, P)
-    S[L.S_PEAK_P1] = max(S[L.S_PEAK_P1], p1)
-    S[L.S_PEAK_P2] = max(S[L.S_PEAK_P2], p2)
+    S[layout.S_PEAK_P1] = max(S[layout.S_PEAK_P1], p1)
+    S[layout.S_PEAK_P2] = max(S[layout.S_PEAK_P2], p2)
     return p1, p2
 
 
 @njit(cache=True, error_model="numpy")
 def _settle(S, P, command):
     """At v = 0: stick if stiction can hold the translator, else slide along F_ext."""
-    S[L.S_V] = 0.0
-    f = external_force(S[L.S_X], 0.0, S[L.S_M1], S[L.S_M2], S[L.S_IA], S[L.S_IB], S[L.S_IC],
-                       S[L.S_Z], command, S[L.S_SECTOR], S[L.S_OFF], S[L.S_TRIPPED] > 0.5, P)
-    if abs(f) <= P[L.P_FS]:
-        S[L.S_STUCK] = 1.0
+    S[layout.S_V] = 0.0
+    f = external_force(S[layout.S_X], 0.0, S[layout.S_M1], S[layout.S_M2], S[layout.S_IA],
+                       S[layout.S_IB], S[layout.S_IC], S[layout.S_Z], command,
+                       S[layout.S_SECTOR], S[layout.S_OFF], S[layout.S_TRIPPED] > 0.5, P)
+    if abs(f) <= P[layout.P_BREAKAWAY]:
+        S[layout.S_STUCK] = 1.0
     else:
-        S[L.S_STUCK] = 0.0
-        S[L.S_DIR] = 1.0 if f > 0.0 else -1.0
+        S[layout.S_STUCK] = 0.0
+        S[layout.S_DIR] = 1.0 if f > 0.0 else -1.0
 
 
 @njit(cache=True, error_model="numpy")
 def _float_or_clamp(S, P, off: int) -> float:
     """Off-leg state for a zero current: floating unless 1.5 e_f is beyond a rail (a diode)."""
-    e = 1.5 * _phase_emf(off, S[L.S_X], S[L.S_V], P)
-    if abs(e) > 0.5 * P[L.P_VBUS]:
+    e = 1.5 * _phase_emf(off, S[layout.S_X], S[layout.S_V], P)
+    if abs(e) > 0.5 * P[layout.P_VBUS]:
         return 1.0 if e > 0.0 else -1.0
     return 0.0
 
@@ -282,75 +285,75 @@ def _float_or_clamp(S, P, off: int) -> float:
 def _zero_off_current(S, off: int) -> None:
     """Set the off leg's current to exactly 0, giving the (tiny) residual of the event location
     to the other two phases so that the three still sum to zero."""
-    r = S[L.S_IA + off]
-    S[L.S_IA + off] = 0.0
-    S[L.S_IA + (off + 1) % 3] += 0.5 * r
-    S[L.S_IA + (off + 2) % 3] += 0.5 * r
+    r = S[layout.S_IA + off]
+    S[layout.S_IA + off] = 0.0
+    S[layout.S_IA + (off + 1) % 3] += 0.5 * r
+    S[layout.S_IA + (off + 2) % 3] += 0.5 * r
 
 
 @njit(cache=True, error_model="numpy")
 def _enter_sector(S, P, direction: float) -> None:
     """Cross a sector boundary: the new off leg is clamped by its current's sign (or floats)."""
-    sec = S[L.S_SECTOR]
+    sec = S[layout.S_SECTOR]
     xb = sector_boundary(sec + 1.0 if direction > 0.0 else sec, P)
-    S[L.S_X] = xb + direction * _SNAP
-    S[L.S_SECTOR] = sec + direction
-    off = int(pattern(S[L.S_SECTOR], P)[3])
+    S[layout.S_X] = xb + direction * _SNAP
+    S[layout.S_SECTOR] = sec + direction
+    off = int(pattern(S[layout.S_SECTOR], P)[3])
     if off >= 0:
-        i = S[L.S_IA + off]
+        i = S[layout.S_IA + off]
         if abs(i) > 1e-9:
-            S[L.S_OFF] = -1.0 if i > 0.0 else 1.0
+            S[layout.S_OFF] = -1.0 if i > 0.0 else 1.0
         else:
             _zero_off_current(S, off)
-            S[L.S_OFF] = _float_or_clamp(S, P, off)
+            S[layout.S_OFF] = _float_or_clamp(S, P, off)
 
 
 @njit(cache=True, error_model="numpy")
 def _apply_event(S, P, command, kind):
-    x, xp = S[L.S_X], P[L.P_XPORT]
+    x, xp = S[layout.S_X], P[layout.P_XPORT]
     if kind == EV_PORT1:
-        if S[L.S_V] > 0.0:       # piston 1 covers its port: trap ambient gas
-            S[L.S_X] = xp + _SNAP
-            S[L.S_M1] = P[L.P_RHO_A] * volume(xp, 1.0, P)
+        if S[layout.S_V] > 0.0:       # piston 1 covers its port: trap ambient gas
+            S[layout.S_X] = xp + _SNAP
+            S[layout.S_M1] = P[layout.P_RHO_A] * volume(xp, 1.0, P)
         else:
-            S[L.S_X] = xp
+            S[layout.S_X] = xp
     elif kind == EV_PORT2:
-        if S[L.S_V] < 0.0:
-            S[L.S_X] = -xp - _SNAP
-            S[L.S_M2] = P[L.P_RHO_A] * volume(-xp, -1.0, P)
+        if S[layout.S_V] < 0.0:
+            S[layout.S_X] = -xp - _SNAP
+            S[layout.S_M2] = P[layout.P_RHO_A] * volume(-xp, -1.0, P)
         else:
-            S[L.S_X] = -xp
+            S[layout.S_X] = -xp
     elif kind == EV_HEAD:
-        xh = P[L.P_XHEAD]
-        S[L.S_X] = xh if x > 0.0 else -xh
-        S[L.S_V] = 0.0
-        S[L.S_HEAD] = 1.0
-        S[L.S_STUCK] = 1.0
+        xh = P[layout.P_XHEAD]
+        S[layout.S_X] = xh if x > 0.0 else -xh
+        S[layout.S_V] = 0.0
+        S[layout.S_HEAD] = 1.0
+        S[layout.S_STUCK] = 1.0
     elif kind == EV_REVERSAL:
         _track_pressure_peaks(S, P)
-        S[L.S_TP_PREV] = S[L.S_TP_LAST]
-        S[L.S_TP_LAST] = x
-        S[L.S_TP_COUNT] += 1.0
+        S[layout.S_TP_PREV] = S[layout.S_TP_LAST]
+        S[layout.S_TP_LAST] = x
+        S[layout.S_TP_COUNT] += 1.0
         _settle(S, P, command)
     elif kind == EV_STALL:
-        S[L.S_V] = 0.0
-        S[L.S_STUCK] = 1.0
+        S[layout.S_V] = 0.0
+        S[layout.S_STUCK] = 1.0
     elif kind == EV_UNSTICK:
         _settle(S, P, command)
     elif kind == EV_TRIP:
-        S[L.S_TRIPPED] = 1.0
-        S[L.S_Z] = 0.0           # the bridge is off: nothing of the regulator carries over
+        S[layout.S_TRIPPED] = 1.0
+        S[layout.S_Z] = 0.0           # the bridge is off: nothing of the regulator carries over
     elif kind == EV_SECTOR:
-        _enter_sector(S, P, S[L.S_DIR])
+        _enter_sector(S, P, S[layout.S_DIR])
     elif kind == EV_ZERO:
-        off = int(pattern(S[L.S_SECTOR], P)[3])
+        off = int(pattern(S[layout.S_SECTOR], P)[3])
         _zero_off_current(S, off)
         state = _float_or_clamp(S, P, off)
         # The current ran to zero, so its own diode cannot be the one to conduct next.
-        S[L.S_OFF] = 0.0 if state == S[L.S_OFF] else state
+        S[layout.S_OFF] = 0.0 if state == S[layout.S_OFF] else state
     elif kind == EV_DIODE:
-        off = int(pattern(S[L.S_SECTOR], P)[3])
-        S[L.S_OFF] = 1.0 if _phase_emf(off, S[L.S_X], S[L.S_V], P) > 0.0 else -1.0
+        off = int(pattern(S[layout.S_SECTOR], P)[3])
+        S[layout.S_OFF] = 1.0 if _phase_emf(off, S[layout.S_X], S[layout.S_V], P) > 0.0 else -1.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -358,10 +361,10 @@ def _refine_current(S, P, command: float, h: float, s: float, y, j: int, level: 
     """Fraction of h where phase j's current reaches level, to 1e-9 A: regula falsi on RK4
     steps from S. The linear guess from the candidate step y can be off by ~0.01 A, which a
     zero snap would hand to the other phases, or a trip would let through above I_max."""
-    s_lo, g_lo, s_hi, g_hi = 0.0, S[L.S_IA + j] - level, 1.0, y[4 + j] - level
+    s_lo, g_lo, s_hi, g_hi = 0.0, S[layout.S_IA + j] - level, 1.0, y[4 + j] - level
     for _ in range(8):
         g = _rk4(S, P, command, s * h)[4 + j] - level
-        S[L.S_RK4] += 1.0
+        S[layout.S_RK4] += 1.0
         if abs(g) < 1e-9:
             break
         if (g > 0.0) == (g_lo > 0.0):
@@ -377,10 +380,10 @@ def _rk4_part(S, P, command: float, h: float, allow_unstick: bool) -> bool:
     """One RK4 step of length h with event location; returns allow_unstick for the next."""
     remaining = h
     for _ in range(16):
-        if S[L.S_HEAD] > 0.5:
+        if S[layout.S_HEAD] > 0.5:
             break
         y = _rk4(S, P, command, remaining)
-        S[L.S_RK4] += 1.0
+        S[layout.S_RK4] += 1.0
         s, kind = _first_event(S, P, command, remaining, y, allow_unstick)
         # A stall holds the translator for the rest of this substep (it would otherwise
         # unstick and stall again at the same instant).
@@ -391,36 +394,36 @@ def _rk4_part(S, P, command: float, h: float, allow_unstick: bool) -> bool:
         else:
             if kind == EV_ZERO:
                 s = _refine_current(S, P, command, remaining, s, y,
-                                    int(pattern(S[L.S_SECTOR], P)[3]), 0.0)
+                                    int(pattern(S[layout.S_SECTOR], P)[3]), 0.0)
             elif kind == EV_TRIP:
                 j = 0 if abs(y[4]) >= max(abs(y[5]), abs(y[6])) else (
                     1 if abs(y[5]) >= abs(y[6]) else 2)
-                level = P[L.P_IMAX] if y[4 + j] > 0.0 else -P[L.P_IMAX]
-                if abs(S[L.S_IA + j]) < P[L.P_IMAX]:
+                level = P[layout.P_IMAX] if y[4 + j] > 0.0 else -P[layout.P_IMAX]
+                if abs(S[layout.S_IA + j]) < P[layout.P_IMAX]:
                     s = _refine_current(S, P, command, remaining, s, y, j, level)
             hs = s * remaining
             if hs > 0.0:
                 _commit(S, P, command, _rk4(S, P, command, hs), hs)
-                S[L.S_RK4] += 1.0
+                S[layout.S_RK4] += 1.0
             _apply_event(S, P, command, kind)
             remaining -= hs
         _sync_open_cylinders(S, P)
         if remaining <= 1e-15:
             break
-    if remaining > 1e-15 and S[L.S_HEAD] < 0.5:
+    if remaining > 1e-15 and S[layout.S_HEAD] < 0.5:
         # More events in one step than the loop allows: finish it unsplit so that time
         # always advances, and count it (tests assert the count stays 0).
         _commit(S, P, command, _rk4(S, P, command, remaining), remaining)
         _sync_open_cylinders(S, P)
-        S[L.S_RK4] += 1.0
-        S[L.S_UNRESOLVED] += 1.0
+        S[layout.S_RK4] += 1.0
+        S[layout.S_UNRESOLVED] += 1.0
     return allow_unstick
 
 
 @njit(cache=True, error_model="numpy")
 def substep(S, P, command: float, h: float) -> None:
     """Advance S by h seconds: P_NSPLIT RK4 steps, each with event location."""
-    n = int(P[L.P_NSPLIT])
+    n = int(P[layout.P_NSPLIT])
     allow_unstick = True
     for _ in range(n):
         allow_unstick = _rk4_part(S, P, command, h / n, allow_unstick)
@@ -430,9 +433,9 @@ def substep(S, P, command: float, h: float) -> None:
 def advance(S, P, command: float, n_substeps: int) -> None:
     """Advance one plant by n_substeps substeps at a constant command; peaks cover this call."""
     begin_period(S, P)
-    h = P[L.P_H]
+    h = P[layout.P_H]
     for _ in range(n_substeps):
-        if S[L.S_HEAD] > 0.5:      # a head strike ends the simulation: the state stays there
+        if S[layout.S_HEAD] > 0.5:      # a head strike ends the simulation: the state stays there
             break
         substep(S, P, command, h)
     end_period(S, P)
@@ -441,18 +444,20 @@ def advance(S, P, command: float, n_substeps: int) -> None:
 @njit(cache=True, error_model="numpy")
 def begin_period(S, P) -> None:
     """Start the per-call peaks (current, pressures, RK4 count) of a control period."""
-    S[L.S_PEAK_I] = abs(S[L.S_I]) if int(P[L.P_MODE]) == L.DRIVE_FORCE else _max_abs_current(
-        S[L.S_IA], S[L.S_IB], S[L.S_IC])
-    S[L.S_RK4] = 0.0
-    S[L.S_PEAK_P1] = 0.0
-    S[L.S_PEAK_P2] = 0.0
+    if int(P[layout.P_MODE]) == layout.DRIVE_FORCE:
+        S[layout.S_PEAK_I] = abs(S[layout.S_I])
+    else:
+        S[layout.S_PEAK_I] = _max_abs_current(S[layout.S_IA], S[layout.S_IB], S[layout.S_IC])
+    S[layout.S_RK4] = 0.0
+    S[layout.S_PEAK_P1] = 0.0
+    S[layout.S_PEAK_P2] = 0.0
     _track_pressure_peaks(S, P)
 
 
 @njit(cache=True, error_model="numpy")
 def end_period(S, P) -> None:
     """Close a control period: the pressure peaks and the measured pressures."""
-    S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
+    S[layout.S_P1], S[layout.S_P2] = _track_pressure_peaks(S, P)
 
 
 @njit(cache=True, error_model="numpy", parallel=False)
@@ -466,14 +471,14 @@ def advance_batch(S, P, commands, n_substeps: int) -> None:
 def reset_state(S, P, x0: float) -> None:
     """At rest at x0 with ambient gas in both cylinders (leakage has equalised), no current."""
     S[:] = 0.0
-    S[L.S_X] = x0
-    S[L.S_M1] = P[L.P_RHO_A] * volume(x0, 1.0, P)
-    S[L.S_M2] = P[L.P_RHO_A] * volume(x0, -1.0, P)
-    S[L.S_DIR] = 1.0
-    S[L.S_TP_LAST] = np.nan
-    S[L.S_TP_PREV] = np.nan
-    S[L.S_SECTOR] = sector_index(x0, P)
-    S[L.S_OFF] = 0.0
+    S[layout.S_X] = x0
+    S[layout.S_M1] = P[layout.P_RHO_A] * volume(x0, 1.0, P)
+    S[layout.S_M2] = P[layout.P_RHO_A] * volume(x0, -1.0, P)
+    S[layout.S_DIR] = 1.0
+    S[layout.S_TP_LAST] = np.nan
+    S[layout.S_TP_PREV] = np.nan
+    S[layout.S_SECTOR] = sector_index(x0, P)
+    S[layout.S_OFF] = 0.0
     _settle(S, P, 0.0)
-    S[L.S_PEAK_I] = 0.0
-    S[L.S_P1], S[L.S_P2] = _track_pressure_peaks(S, P)
+    S[layout.S_PEAK_I] = 0.0
+    S[layout.S_P1], S[layout.S_P2] = _track_pressure_peaks(S, P)

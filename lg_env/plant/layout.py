@@ -22,8 +22,8 @@ PARAMETER_NAMES: tuple[str, ...] = (
     "current_limit", "bus_voltage", "current_loop_time_constant", "substep",
 )
 (P_BORE, P_XTDC, P_CLEAR, P_HEADGAP, P_PORT_FROM_BDC, P_MASS, P_K, P_GAMMA, P_PA, P_TA, P_RGAS,
- P_LEAK, P_CD, P_FC, P_STATIC_RATIO, P_VISC, P_COG, P_COG_PERIOD, P_KF, P_POLE, P_R, P_L, P_IMAX,
- P_VBUS, P_TAU_I, P_H) = range(len(PARAMETER_NAMES))
+ P_LEAK, P_CD, P_COULOMB, P_STATIC_RATIO, P_VISC, P_COG, P_COG_PERIOD, P_FORCE_CONST, P_POLE,
+ P_R, P_L, P_IMAX, P_VBUS, P_TAU_I, P_H) = range(len(PARAMETER_NAMES))
 
 # --- derived constants (filled by pack_parameters) --------------------------------------------
 P_AREA = 26          # piston area, m^2
@@ -33,7 +33,7 @@ P_PSI_CHOKED = 29    # choked orifice flow function
 P_LOG_PR_CRIT = 30   # log of the critical pressure ratio
 P_XPORT = 31         # cylinder 1 is closed for x > P_XPORT, cylinder 2 for x < -P_XPORT, m
 P_XHEAD = 32         # |x| of head contact, m
-P_FS = 33            # static (breakaway) friction force, N
+P_BREAKAWAY = 33     # static (breakaway) friction force, N
 P_MODE = 34          # drive mode (DRIVE_*), set by the environment
 P_COMM = 35          # commutation (COMM_*), set by the environment
 P_KPH = 36           # per-phase back-EMF constant K_ph = K_f / sqrt(3), V s/m (= N/A)
@@ -108,7 +108,7 @@ def pack_parameters(si: Mapping[str, float]) -> np.ndarray:
     P[P_LOG_PR_CRIT] = g / (g - 1.0) * math.log(2.0 / (g + 1.0))
     P[P_XPORT] = si["exhaust_port_from_bdc"] - si["tdc_amplitude"]
     P[P_XHEAD] = si["tdc_amplitude"] + si["head_gap"]
-    P[P_FS] = si["coulomb_friction"] * si["static_friction_ratio"]
+    P[P_BREAKAWAY] = si["coulomb_friction"] * si["static_friction_ratio"]
     P[P_KPH] = si["force_constant"] / math.sqrt(3.0)
     tau, r, ind = si["current_loop_time_constant"], si["phase_resistance"], si["phase_inductance"]
     P[P_KP] = ind / tau

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.integrator import advance, reset_state
 from lg_env.plant.observables import mechanical_energy, pressures
 
@@ -26,7 +26,7 @@ if TYPE_CHECKING:                 # annotations only
 
 def substeps_for(duration_s: float, P: np.ndarray) -> int:
     """Number of integrator substeps in duration_s (must be a whole multiple of the substep)."""
-    h = float(P[L.P_H])
+    h = float(P[layout.P_H])
     n = int(round(duration_s / h))
     if n < 1 or abs(n * h - duration_s) > 1e-9 * max(duration_s, h):
         raise ValueError(
@@ -38,14 +38,15 @@ def substeps_for(duration_s: float, P: np.ndarray) -> int:
 def pack(config: "PlantConfig", drive: str = "current", commutation: str = "six_step",
          feed_forward: bool = True) -> np.ndarray:
     """Packed parameter array with the drive mode, commutation and regulator feed-forward set."""
-    if drive not in L.DRIVE_NAMES:
-        raise ValueError(f"drive must be one of {sorted(L.DRIVE_NAMES)}, got {drive!r}")
-    if commutation not in L.COMM_NAMES:
-        raise ValueError(f"commutation must be one of {sorted(L.COMM_NAMES)}, got {commutation!r}")
+    if drive not in layout.DRIVE_NAMES:
+        raise ValueError(f"drive must be one of {sorted(layout.DRIVE_NAMES)}, got {drive!r}")
+    if commutation not in layout.COMM_NAMES:
+        raise ValueError(f"commutation must be one of {sorted(layout.COMM_NAMES)}, "
+                         f"got {commutation!r}")
     P = config.pack()
-    P[L.P_MODE] = L.DRIVE_NAMES[drive]
-    P[L.P_COMM] = L.COMM_NAMES[commutation]
-    P[L.P_FF] = 1.0 if feed_forward else 0.0
+    P[layout.P_MODE] = layout.DRIVE_NAMES[drive]
+    P[layout.P_COMM] = layout.COMM_NAMES[commutation]
+    P[layout.P_FF] = 1.0 if feed_forward else 0.0
     return P
 
 
@@ -65,7 +66,7 @@ class Plant:
         self.commutation = commutation
         self.feed_forward = feed_forward
         self.P = pack(self.config, drive, commutation, feed_forward)
-        self.S = np.zeros(L.N_STATE)
+        self.S = np.zeros(layout.N_STATE)
         self.reset(0.0)
 
     def reset(self, x0_mm: float = 0.0) -> None:
@@ -77,24 +78,24 @@ class Plant:
     # --- readings, engineers' units ----------------------------------------------------------
     @property
     def time_s(self) -> float:
-        return float(self.S[L.S_T])
+        return float(self.S[layout.S_T])
 
     @property
     def position_mm(self) -> float:
-        return float(self.S[L.S_X] * 1e3)
+        return float(self.S[layout.S_X] * 1e3)
 
     @property
     def velocity_m_s(self) -> float:
-        return float(self.S[L.S_V])
+        return float(self.S[layout.S_V])
 
     @property
     def current_a(self) -> float:
         """Current along the sector's set-point pattern (= the set point in steady state), A."""
-        return float(self.S[L.S_I])
+        return float(self.S[layout.S_I])
 
     @property
     def phase_currents_a(self) -> tuple[float, float, float]:
-        return float(self.S[L.S_IA]), float(self.S[L.S_IB]), float(self.S[L.S_IC])
+        return float(self.S[layout.S_IA]), float(self.S[layout.S_IB]), float(self.S[layout.S_IC])
 
     @property
     def pressures_bar(self) -> tuple[float, float]:
@@ -108,14 +109,14 @@ class Plant:
 
     @property
     def head_strike(self) -> bool:
-        return bool(self.S[L.S_HEAD] > 0.5)
+        return bool(self.S[layout.S_HEAD] > 0.5)
 
     @property
     def tripped(self) -> bool:
-        return bool(self.S[L.S_TRIPPED] > 0.5)
+        return bool(self.S[layout.S_TRIPPED] > 0.5)
 
     @property
     def turning_points_mm(self) -> tuple[float, float, int]:
         """(previous, last, count) of the turning points; NaN where there is none yet."""
-        return (float(self.S[L.S_TP_PREV] * 1e3), float(self.S[L.S_TP_LAST] * 1e3),
-                int(self.S[L.S_TP_COUNT]))
+        return (float(self.S[layout.S_TP_PREV] * 1e3), float(self.S[layout.S_TP_LAST] * 1e3),
+                int(self.S[layout.S_TP_COUNT]))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from lg_env.plant import layout as L
+from lg_env.plant import layout
 from lg_env.plant.cogging import cogging_energy
 from lg_env.plant.gas_spring import potential_energy, pressure, volume
 
@@ -17,19 +17,20 @@ from lg_env.plant.gas_spring import potential_energy, pressure, volume
 @njit(cache=True, error_model="numpy")
 def pressures(S, P):
     """(p1, p2) of the state, Pa."""
-    x = S[L.S_X]
-    p1 = pressure(S[L.S_M1], volume(x, 1.0, P), P) if x > P[L.P_XPORT] else P[L.P_PA]
-    p2 = pressure(S[L.S_M2], volume(x, -1.0, P), P) if x < -P[L.P_XPORT] else P[L.P_PA]
+    x = S[layout.S_X]
+    closed1, closed2 = x > P[layout.P_XPORT], x < -P[layout.P_XPORT]
+    p1 = pressure(S[layout.S_M1], volume(x, 1.0, P), P) if closed1 else P[layout.P_PA]
+    p2 = pressure(S[layout.S_M2], volume(x, -1.0, P), P) if closed2 else P[layout.P_PA]
     return p1, p2
 
 
 @njit(cache=True, error_model="numpy")
 def mechanical_energy(S, P) -> float:
     """Kinetic + both gas springs + cogging, J (constant offsets arbitrary)."""
-    x = S[L.S_X]
-    xp = P[L.P_XPORT]
-    e = 0.5 * P[L.P_MASS] * S[L.S_V] ** 2 + cogging_energy(x, P)
-    e += potential_energy(S[L.S_M1], volume(x, 1.0, P), volume(xp, 1.0, P), x > xp, P)
-    e += potential_energy(S[L.S_M2], volume(x, -1.0, P), volume(-xp, -1.0, P), x < -xp, P)
+    x = S[layout.S_X]
+    xp = P[layout.P_XPORT]
+    e = 0.5 * P[layout.P_MASS] * S[layout.S_V] ** 2 + cogging_energy(x, P)
+    e += potential_energy(S[layout.S_M1], volume(x, 1.0, P), volume(xp, 1.0, P), x > xp, P)
+    e += potential_energy(S[layout.S_M2], volume(x, -1.0, P), volume(-xp, -1.0, P), x < -xp, P)
     return e
 

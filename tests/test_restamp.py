@@ -1,0 +1,52 @@
+"""lg_env.optimal.restamp: a refactor carries the shipped solutions only if every number holds."""
+
+import copy
+import json
+
+from lg_env.optimal import restamp
+from lg_env.optimal.solutions import DATA_FILE, load_file
+
+
+def _small_file(tmp_path, tamper=None):
+    data = load_file(DATA_FILE)
+    keep = {}
+    for scenario in ("nominal", "bus_60v"):     # one start, and (at 60 V) one without a start
+        entries = data["scenarios"][scenario]
+        seed = next(s for s, e in entries.items()
+                    if (e["actions"] is None) == (scenario == "bus_60v"))
+        keep[scenario] = {seed: copy.deepcopy(entries[seed])}
+    for entry in keep["nominal"].values():
+        entry["fingerprint"]["code"] = "0" * 64          # as after a refactor: stale hash
+        if tamper:
+            tamper(entry)
+    path = tmp_path / "solutions.json"
+    path.write_text(json.dumps({"scenarios": keep}))
+    return path
+
+
+def test_unchanged_numbers_are_restamped(tmp_path):
+    path = _small_file(tmp_path)
+    assert restamp.restamp(path, say=lambda m: None)
+    data = json.loads(path.read_text())
+    from lg_env.optimal.provenance import code_hash
+    assert all(e["fingerprint"]["code"] == code_hash()
+               for entries in data["scenarios"].values() for e in entries.values())
+    assert data["restamped"]["entries_checked"] == 2
+
+
+def test_a_moved_number_writes_nothing(tmp_path):
+    def later(entry):
+        entry["t_opt_s"] += 1e-3          # the replay no longer ends at the stored time
+    path = _small_file(tmp_path, later)
+    before = path.read_text()
+    said = []
+    assert not restamp.restamp(path, say=said.append)
+    assert path.read_text() == before
+    assert any("replay time_s" in m for m in said) and any("regenerate" in m for m in said)
+
+
+def test_a_moved_bound_writes_nothing(tmp_path):
+    def bound(entry):
+        entry["t_lower_bound_s"] *= 1.0 + 1e-15
+    path = _small_file(tmp_path, bound)
+    assert not restamp.restamp(path, say=lambda m: None)
