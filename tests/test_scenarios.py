@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import evaluate  # noqa: E402
 import train  # noqa: E402
+from agents import training  # noqa: E402
 
 
 def test_published_scenarios_keep_their_seed_indices_and_seeds():
@@ -107,7 +108,7 @@ def test_train_refuses_the_held_out_scenario(tmp_path):
     cfg = train.load_config(ROOT / "configs" / "train" / "ppo.yaml", {})
     cfg["env_kwargs"] = {"randomize": {k: list(v) for k, v in GENERALIZATION_RANGES.items()}}
     with pytest.raises(train.ConfigError, match="held-out"):
-        train.check_not_held_out(cfg)
+        training.check_not_held_out(cfg)
 
 
 def test_evaluate_records_each_scenarios_own_plant(tmp_path):
