@@ -53,11 +53,9 @@ except ImportError as _missing:   # the environment-only install: say what to in
 import lg_env  # noqa: F401,E402  (registers FreePistonStart-v0 and its variants)
 from lg_env.run_record import package_versions  # noqa: E402
 from agents.policy_file import save_policy as save_safe_policy  # noqa: E402
-# The training library (config, environments, model, validation); names used here and by the
-# tests as train.<name>.
-from agents.training import (  # noqa: E402,F401
-    ALGOS, SCHEMA, ConfigError, SuccessEval, check_section, evaluate, load_config,
-    make_eval_env, make_model, make_training_env)
+# The training library: config, environments, model, validation (agents/training.py).
+from agents.training import (  # noqa: E402
+    ConfigError, SuccessEval, load_config, make_eval_env, make_model, make_training_env)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "train" / "ppo.yaml"
 

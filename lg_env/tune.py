@@ -119,9 +119,10 @@ def run_trial(values: dict[str, Any], base: dict[str, Any], train_script: str,
     """A Ray Tune function trainable: one train.py run with these values; reports once."""
     from ray import tune
 
+    from agents.training import SCHEMA, check_section
     train = load_script(train_script)
     cfg = with_values(base, values)
-    train.check_section(cfg, train.SCHEMA, "")
+    check_section(cfg, SCHEMA, "")
     trial_id = tune.get_context().get_trial_id()
     record = train.sweep_run(cfg, str(Path(runs_dir) / trial_id), trial_id)
     final = record["final_validation"]
@@ -131,17 +132,17 @@ def run_trial(values: dict[str, Any], base: dict[str, Any], train_script: str,
 
 
 def search(args: argparse.Namespace) -> dict[str, Any]:
+    from agents.training import SCHEMA, ConfigError, load_config
     space = read_space(args.space)
-    train = load_script(args.train_script)
     try:
-        base = train.load_config(args.config, {"total_steps": args.total_steps, "seed": args.seed})
+        base = load_config(args.config, {"total_steps": args.total_steps, "seed": args.seed})
         for key in space:   # every searched key must be one train.py knows
-            section = train.SCHEMA
+            section = SCHEMA
             for part in key.split("."):
                 if not isinstance(section, dict) or part not in section:
-                    raise train.ConfigError(f"{args.space}: unknown config key '{key}'")
+                    raise ConfigError(f"{args.space}: unknown config key '{key}'")
                 section = section[part]
-    except train.ConfigError as err:
+    except ConfigError as err:
         raise TuneUsageError(str(err)) from None
     base["progress_bar"] = False
     if args.resume and not args.run_name:
