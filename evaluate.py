@@ -52,6 +52,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -61,6 +62,7 @@ from lg_env import scenarios as scenario_registry
 from lg_env.run_record import package_versions
 from agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
                               make_model_starter, make_starter)
+from agents.episode import play_episode
 from agents.ppo import PolicyLoadError
 from lg_env.optimal.replay_starter import ReplayStarter
 from lg_env.optimal.scores import episode_score, iqm_ci95, success_ci95
@@ -157,20 +159,19 @@ class Episode:
 
 
 def run_episode(env: gym.Env, agent, seed: int, trace: list | None = None) -> Episode:
-    obs, info = env.reset(seed=seed)
-    agent.reset()
-    peak_i = peak_p = max_tp = peak_v = 0.0
-    while True:
-        obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
-        peak_i = max(peak_i, info["peak_current_a"])
-        max_tp = max(max_tp, abs(info["last_turning_point_mm"]))
-        peak_v = max(peak_v, abs(info["velocity_m_s"]))
-        peak_p = max(peak_p, info["peak_pressure_bar"])
+    peaks = {"i": 0.0, "p": 0.0, "tp": 0.0, "v": 0.0}
+
+    def watch(info: dict[str, Any]) -> None:
+        peaks["i"] = max(peaks["i"], info["peak_current_a"])
+        peaks["tp"] = max(peaks["tp"], abs(info["last_turning_point_mm"]))
+        peaks["v"] = max(peaks["v"], abs(info["velocity_m_s"]))
+        peaks["p"] = max(peaks["p"], info["peak_pressure_bar"])
         if trace is not None:
             trace.append((info["sim_time_s"], info["position_mm"], info["current_a"],
                           *info["pressure_bar"]))
-        if terminated or truncated:
-            break
+
+    info = play_episode(env, agent, seed, watch)
+    peak_i, peak_p, max_tp, peak_v = peaks["i"], peaks["p"], peaks["tp"], peaks["v"]
     t, rms = info["sim_time_s"], info["rms_current_a"]
     outcome = "success" if info["is_success"] else (info["failure"] or "timeout")
     return Episode(seed, outcome, t, info["turning_points"], info["bus_energy_j"], peak_i, rms,

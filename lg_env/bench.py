@@ -370,6 +370,14 @@ def versions() -> dict[str, str | None]:
     return out
 
 
+def print_columns(rows: list[dict[str, Any]], columns: list[tuple[str, str, int, str]],
+                  note: str) -> None:
+    """A right-aligned text table: columns are (heading, key, width, format spec)."""
+    print("\n " + "  ".join(f"{h:>{w}}" for h, _, w, _ in columns) + f"   {note}")
+    for r in rows:
+        print(" " + "  ".join(f"{r[k]:>{w}{spec}}" for _, k, w, spec in columns))
+
+
 def print_report(result: dict[str, Any]) -> None:
     m = result["machine"]
     print(f"\nFreePistonStart speed  ({m['cpu_model']}, {m['logical_cores']} cores, load "
@@ -380,21 +388,21 @@ def print_report(result: dict[str, Any]) -> None:
         print(f"\n single env    FreePistonStart {s['freepiston_steps_per_s']:>10,.0f} steps/s   "
               f"Pendulum {s['pendulum_steps_per_s']:>10,.0f} steps/s   ratio {s['ratio']:.2f}")
     if "vector" in result:
-        print(f"\n {'N':>5}  {'batched FPS':>13}  {'CartPole vec':>13}  {'ratio':>6}  "
-              f"{'Sync FPS':>11}  {'batched/sync':>12}  {'parallel FPS':>13}  {'ratio':>6}"
-              "   (sub-env steps/s)")
-        for r in result["vector"]["results"]:
-            print(f" {r['num_envs']:>5}  {r['freepiston_steps_per_s']:>13,.0f}  "
-                  f"{r['cartpole_steps_per_s']:>13,.0f}  {r['ratio']:>6.3f}  "
-                  f"{r['freepiston_sync_steps_per_s']:>11,.0f}  {r['batched_over_sync']:>12.1f}  "
-                  f"{r['freepiston_parallel_steps_per_s']:>13,.0f}  {r['parallel_ratio']:>6.3f}")
-        print(f"\n {'N':>5}  {'RK4 steps/step':>14}  {'ns per RK4 step':>15}  "
-              f"{'CartPole ns/step':>16}  {'RK4 budget ns':>13}   (budget: CartPole's step time / "
-              "RK4 steps)")
-        for r in result["vector"]["results"]:
-            print(f" {r['num_envs']:>5}  {r['rk4_steps_per_step']:>14.2f}  "
-                  f"{r['ns_per_rk4_step']:>15.1f}  {r['cartpole_ns_per_step']:>16.1f}  "
-                  f"{r['rk4_budget_ns_at_cartpole']:>13.1f}")
+        rows = result["vector"]["results"]
+        print_columns(rows, [("N", "num_envs", 5, "d"),
+                             ("batched FPS", "freepiston_steps_per_s", 13, ",.0f"),
+                             ("CartPole vec", "cartpole_steps_per_s", 13, ",.0f"),
+                             ("ratio", "ratio", 6, ".3f"),
+                             ("Sync FPS", "freepiston_sync_steps_per_s", 11, ",.0f"),
+                             ("batched/sync", "batched_over_sync", 12, ".1f"),
+                             ("parallel FPS", "freepiston_parallel_steps_per_s", 13, ",.0f"),
+                             ("ratio", "parallel_ratio", 6, ".3f")], "(sub-env steps/s)")
+        print_columns(rows, [("N", "num_envs", 5, "d"),
+                             ("RK4 steps/step", "rk4_steps_per_step", 14, ".2f"),
+                             ("ns per RK4 step", "ns_per_rk4_step", 15, ".1f"),
+                             ("CartPole ns/step", "cartpole_ns_per_step", 16, ".1f"),
+                             ("RK4 budget ns", "rk4_budget_ns_at_cartpole", 13, ".1f")],
+                      "(budget: CartPole's step time / RK4 steps)")
     if "ppo" in result:
         p = result["ppo"]
         print(f"\n PPO, {p['total_timesteps']:,} frames, seed {result['seed']} "

@@ -9,6 +9,7 @@ import pytest
 
 from agents.catalogue import HAND_DESIGNED, DriveSettings, make_starter
 from agents.encoder_observer import RigObserver
+from agents.episode import play_episode
 from lg_env.scenarios import RIG_SENSING
 
 X_TDC, I_MAX = 34.5e-3, 34.0
@@ -188,10 +189,5 @@ def test_hand_designed_starters_run_on_the_rig_observation():
     # energy shaping through the rig observer starts the nominal plant with rig sensing
     env = gym.make("FreePistonStart-v0", **RIG_SENSING)
     for seed in range(3):
-        obs, info = env.reset(seed=seed)
-        es.reset()
-        while True:
-            obs, _, te, tr, info = env.step(es.act(obs, info))
-            if te or tr:
-                break
+        info = play_episode(env, es, seed)
         assert info["is_success"], (seed, info["failure"])

@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import train  # noqa: E402
+from agents.episode import play_episode  # noqa: E402
 from agents.policy_file import read_state_dict  # noqa: E402
 from agents.ppo import PolicyLoadError, PPOStarter, vecnormalize_path  # noqa: E402
 
@@ -261,13 +262,7 @@ def test_shipped_policy_comes_from_the_default_config_and_starts_the_engine() ->
     for seed in (0, 1, 2):
         runs = []
         for _ in range(2):
-            starter = PPOStarter(DEFAULT_POLICY)
-            obs, info = env.reset(seed=seed)
-            starter.reset()
-            while True:
-                obs, _, terminated, truncated, info = env.step(starter.act(obs, info))
-                if terminated or truncated:
-                    break
+            info = play_episode(env, PPOStarter(DEFAULT_POLICY), seed)
             runs.append((info["is_success"], info["sim_time_s"]))
         assert runs[0][0], f"the shipped policy did not start seed {seed}"
         assert runs[0] == runs[1]
