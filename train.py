@@ -33,7 +33,6 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
 import platform  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 from datetime import datetime, timezone  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -51,28 +50,13 @@ except ImportError as _missing:   # the environment-only install: say what to in
     sys.exit(2)
 
 import lg_env  # noqa: F401,E402  (registers FreePistonStart-v0 and its variants)
-from lg_env.run_record import package_versions  # noqa: E402
+from lg_env.run_record import git_commit, package_versions  # noqa: E402
 from agents.policy_file import save_policy as save_safe_policy  # noqa: E402
 # The training library: config, environments, model, validation (agents/training.py).
 from agents.training import (  # noqa: E402
     ConfigError, SuccessEval, load_config, make_eval_env, make_model, make_training_env)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "train" / "ppo.yaml"
-
-
-def git_commit(*paths: str) -> str:
-    """The git commit that last changed ``paths``, " (modified)" if the work tree differs there;
-    "unknown" outside a repository. Results depend on the code and the plant."""
-    root = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%H", "--", *paths],
-                             capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
-                                "--untracked-files=no", "--", *paths],
-                               capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() + (" (modified)" if dirty.stdout.strip() else "") or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:

@@ -35,10 +35,8 @@ import importlib.util
 import json
 import os
 import statistics
-import subprocess
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Callable
 
@@ -355,19 +353,9 @@ def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
 
 # --- record and report ------------------------------------------------------------------------
 def versions() -> dict[str, str | None]:
-    out: dict[str, str | None] = {}
-    for dist in ("freepistonstart", "gymnasium", "numpy", "numba", "torch", "stable_baselines3"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = None
-    try:
-        out["git_commit"] = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, text=True,
-            capture_output=True, timeout=10).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        out["git_commit"] = None
-    return out
+    """Package versions and the code commit (lg_env.run_record, as every result file)."""
+    from lg_env.run_record import git_commit, package_versions
+    return {**package_versions(), "git_commit": git_commit()}
 
 
 def print_columns(rows: list[dict[str, Any]], columns: list[tuple[str, str, int, str]],

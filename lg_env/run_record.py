@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 PACKAGES = ("freepistonstart", "numpy", "scipy", "numba", "gymnasium", "pyyaml", "matplotlib",
-            "torch", "stable_baselines3", "ray", "optuna")
+            "torch", "stable_baselines3", "cma", "ray", "optuna")
 
 
 def package_versions() -> dict[str, str]:

@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import platform
 from functools import lru_cache
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -74,11 +72,7 @@ def fingerprint(env_id: str, env_kwargs: dict[str, Any], S0, P, T) -> dict[str, 
     return {"episode": ep, "code": code, "config_hash": combined_hash(ep, code)}
 
 
-def versions() -> dict[str, str | None]:
-    out: dict[str, str | None] = {"python": platform.python_version()}
-    for dist in ("freepistonstart", "numpy", "numba", "scipy", "gymnasium", "cma"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = None
-    return out
+def versions() -> dict[str, str]:
+    """The package versions every result file records (lg_env.run_record)."""
+    from lg_env.run_record import package_versions
+    return package_versions()
