@@ -191,8 +191,8 @@ class FreePistonStartEnv(gym.Env):
         self.control_period_s = control_period_ms * 1e-3
         self.n_substeps = substeps_for(self.control_period_s, self.base_config.pack())
         self.task = task.TaskSettings((lo, hi), float(time_limit_s), float(time_penalty),
-                                   float(success_bonus), float(failure_penalty), float(shaping),
-                                   float(shaping_gamma))
+                                      float(success_bonus), float(failure_penalty),
+                                      float(shaping), float(shaping_gamma))
         self.render_mode = render_mode
         self._human = render_mode == "human"          # step() is the hot path: no string tests
         self._continuous = action_type == "continuous"
@@ -238,7 +238,7 @@ class FreePistonStartEnv(gym.Env):
         e_rest, e_target = reference_energies(self.P, self.task.tdc_window_mm)
         obs_mode = task.OBS_FULL if self.observation == "full" else task.OBS_ENCODER
         self.T = task.pack_task(self.task, e_target=e_target, e_scale=e_target - e_rest,
-                             cmd_scale=cmd_scale, obs_mode=obs_mode)
+                                cmd_scale=cmd_scale, obs_mode=obs_mode)
 
     @property
     def tdc_window_mm(self) -> tuple[float, float]:

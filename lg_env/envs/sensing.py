@@ -45,8 +45,7 @@ class Sensors:
         self.noise_a, self.offset_a = float(noise_a), float(offset_a)
         self.rig = observation == "rig"
         # measured channels come first in every observation (lg_env/envs/fields.py)
-        self.m = fields.obs_size(observation) - (fields.obs_index(observation, COMMAND_FIELD)
-                                                  is not None)
+        self.m = sum(f.name != COMMAND_FIELD for f in fields.OBSERVATIONS[observation])
         self.x_index = fields.obs_index(observation, "position")
         self.i_index = fields.obs_index(observation, "current")
         self.command_index = fields.obs_index(observation, COMMAND_FIELD)

@@ -326,8 +326,8 @@ class Oracle:
                 outcome = (task.SUCCESS if info["is_success"] else
                            {"over_compression": task.OVER_COMPRESSION,
                             "head_strike": task.HEAD_STRIKE,
-                            "overcurrent_trip": task.OVERCURRENT_TRIP}.get(info["failure"],
-                                                                        task.TRUNCATED))
+                            "overcurrent_trip": task.OVERCURRENT_TRIP}.get(
+                                info["failure"], task.TRUNCATED))
                 if outcome == task.HEAD_STRIKE:
                     head = info["position_mm"]
                 break
