@@ -34,6 +34,7 @@ import numpy as np
 import torch
 
 from agents.base import Starter
+from agents.episode import play_episode
 
 
 @dataclass
@@ -132,21 +133,26 @@ def fit(policy, x: np.ndarray, y: np.ndarray, settings: DaggerSettings,
     return loss_value
 
 
+class _Student:
+    """The deterministic student as a starter (agents/base.py), its frame stack its memory."""
+
+    name = "dagger_student"
+
+    def __init__(self, policy, size: int, frame_stack: int) -> None:
+        self.policy, self.stack = policy, _Stack(size, frame_stack)
+
+    def reset(self) -> None:
+        self.stack.reset()
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        return np.array([_student_action(self.policy, self.stack.push(obs))], np.float32)
+
+
 def validate(env: gym.Env, policy, seeds: list[int], frame_stack: int) -> dict[str, float]:
     """Success rate and median time to start of the deterministic student."""
-    size = env.observation_space.shape[0]
-    stack = _Stack(size, frame_stack)
-    times = []
-    for seed in seeds:
-        obs, info = env.reset(seed=seed)
-        stack.reset()
-        while True:
-            a = _student_action(policy, stack.push(obs))
-            obs, _, terminated, truncated, info = env.step(np.array([a], np.float32))
-            if terminated or truncated:
-                break
-        if info["is_success"]:
-            times.append(info["sim_time_s"])
+    student = _Student(policy, env.observation_space.shape[0], frame_stack)
+    ends = [play_episode(env, student, seed) for seed in seeds]
+    times = [info["sim_time_s"] for info in ends if info["is_success"]]
     return {"success_rate": len(times) / len(seeds),
             "median_start_s": float(np.median(times)) if times else None}
 

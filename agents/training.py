@@ -181,34 +181,48 @@ def make_eval_env(env_id: str, env_kwargs: dict, n: int):
 def evaluate(model, venv, seeds: list[int], deterministic: bool = True,
              obs_normalizer=None, frame_stack: int = 1) -> dict[str, Any]:
     """One episode per reset seed, ``venv.num_envs`` episodes at a time; the result of each is
-    taken at its first end. Returns success rate, median time to start and the episodes.
+    taken at its first end. Returns success rate, median time to start, the mean task return
+    (``info["reward_task"]``) and the mean shaped return (the reward trained on), the failures
+    by kind and the episodes. train.py's validation and lg_env.bench's success rate both run it.
 
     With frame_stack = k the policy gets the last k (normalised) observations, oldest first,
-    zeros before the first, as SB3's VecFrameStack gives them in training."""
+    zeros before the first, as SB3's VecFrameStack gives them in training. A batch is cut off
+    at its time limit plus 10 % in steps, so that an episode that never ends (an integrator
+    fault) counts as a "stalled" failure instead of hanging the run."""
     episodes: list[dict[str, Any]] = []
     n = venv.num_envs
+    cap = int(1.1 * venv.get_attr("time_limit_s")[0] / venv.get_attr("control_period_s")[0])
+    shaped_total, stalled = 0.0, 0
     for first in range(0, len(seeds), n):
         batch = seeds[first:first + n]
         obs, _ = venv.reset(seed=batch + [None] * (n - len(batch)))  # padding rows are ignored
         done = np.zeros(n, dtype=bool)
         done[len(batch):] = True
-        returns = np.zeros(n)
+        returns, shaped = np.zeros(n), np.zeros(n)
         stack = None
-        while not done.all():
+        for _ in range(cap):
+            if done.all():
+                break
             o = obs if obs_normalizer is None else obs_normalizer(obs)
             if frame_stack > 1:     # episodes are taken at their first end: no resets inside
                 stack = (np.concatenate([np.zeros_like(o)] * (frame_stack - 1) + [o], axis=1)
                          if stack is None else np.concatenate([stack[:, o.shape[1]:], o], axis=1))
                 o = stack
             actions, _ = model.predict(o, deterministic=deterministic)
-            obs, _, terminated, truncated, info = venv.step(actions)
+            obs, reward, terminated, truncated, info = venv.step(actions)
             returns += np.where(done, 0.0, info["reward_task"])
+            shaped += np.where(done, 0.0, reward)
             for j in np.flatnonzero((terminated | truncated) & ~done):
                 done[j] = True
                 episodes.append({"seed": batch[j], "success": bool(info["is_success"][j]),
                                  "failure": info["failure"][j],
                                  "time_s": round(float(info["sim_time_s"][j]), 6),
                                  "return": round(float(returns[j]), 6)})
+        for j in np.flatnonzero(~done):     # cut off at the cap
+            stalled += 1
+            episodes.append({"seed": batch[j], "success": False, "failure": "stalled",
+                             "time_s": None, "return": round(float(returns[j]), 6)})
+        shaped_total += float(shaped[:len(batch)].sum())
     times = [e["time_s"] for e in episodes if e["success"]]
     failures: dict[str, int] = {}
     for e in episodes:
@@ -219,6 +233,8 @@ def evaluate(model, venv, seeds: list[int], deterministic: bool = True,
             "success_rate": float(np.mean([e["success"] for e in episodes])),
             "median_start_s": float(np.median(times)) if times else None,
             "mean_task_return": float(np.mean([e["return"] for e in episodes])),
+            "mean_shaped_return": shaped_total / len(episodes),
+            "stalled_episodes": stalled,
             "failures": failures, "seeds": [seeds[0], seeds[-1]],
             "episodes": sorted(episodes, key=lambda e: e["seed"])}
 

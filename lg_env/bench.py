@@ -323,32 +323,20 @@ def bench_oracle(args) -> dict[str, Any]:
 
 
 def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
-    """Success fraction, median time to start and mean return of the first episodes of
-    `episodes` seeded sub-envs of the nominal task (deterministic policy).
-
-    Capped at the time limit plus 10 % in steps, so that an episode that never ends (an
-    integrator fault) counts as a failure instead of hanging.
-    """
-    from lg_env.envs.sb3_vec import make_sb3_vec_env
-    env = make_sb3_vec_env("FreePistonStart-v0", episodes, seed=seed, monitor=False)
-    cap = int(1.1 * env.get_attr("time_limit_s")[0] / env.get_attr("control_period_s")[0])
-    obs = env.reset()
-    result, returns, times = np.full(episodes, np.nan), np.zeros(episodes), np.full(episodes, np.nan)
-    for _ in range(cap):
-        actions, _ = model.predict(obs, deterministic=True)
-        obs, rewards, dones, infos = env.step(actions)
-        returns += np.where(np.isnan(result), rewards, 0.0)
-        for i in np.flatnonzero(dones & np.isnan(result)):
-            result[i] = float(infos[i]["is_success"])
-            times[i] = infos[i]["sim_time_s"] if infos[i]["is_success"] else np.nan
-        if not np.isnan(result).any():
-            break
-    env.close()
-    stalled = int(np.isnan(result).sum())
-    starts = times[~np.isnan(times)]
-    return {"success_rate": float(np.nan_to_num(result, nan=0.0).mean()), "episodes": episodes,
-            "median_start_s": float(np.median(starts)) if starts.size else None,
-            "mean_return": float(returns.mean()), "stalled_episodes": stalled}
+    """Success fraction, median time to start and mean shaped return of the deterministic policy
+    on the nominal task, one episode each for the reset seeds seed ... seed + episodes - 1, in
+    one batch: train.py's validation (agents.training.evaluate) on the bench's seeds."""
+    train = training_module()
+    venv = train.make_eval_env("FreePistonStart-v0", {}, episodes)
+    vn = model.get_vec_normalize_env()
+    result = train.evaluate(model, venv, list(range(seed, seed + episodes)), True,
+                            None if vn is None else vn.normalize_obs,
+                            getattr(model, "frame_stack", 1))
+    venv.close()
+    return {"success_rate": result["success_rate"], "episodes": episodes,
+            "median_start_s": result["median_start_s"],
+            "mean_return": result["mean_shaped_return"],
+            "stalled_episodes": result["stalled_episodes"]}
 
 
 # --- record and report ------------------------------------------------------------------------

@@ -200,13 +200,16 @@ def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
     return [o for o in outcomes if o is not None]
 
 
-# Scripts (train.py, evaluate.py) loaded by path in a worker, once per worker process.
+# Scripts (evaluate.py) loaded by path in a worker, once per worker process.
 _SCRIPTS: dict[str, ModuleType] = {}
 
 
 def load_script(path: str | Path) -> ModuleType:
-    """The module of a script file (train.py, evaluate.py are not part of the installed package):
-    the driver passes its path, which names the same checkout on every node."""
+    """The module of a script file (evaluate.py is not part of the installed package: the
+    driver passes its path, which names the same checkout on every node), or, for a dotted
+    name without ".py" (``agents.training_run``), that module of the installed package."""
+    if not str(path).endswith(".py"):
+        return importlib.import_module(str(path))
     key = str(Path(path).resolve())
     if key not in _SCRIPTS:
         name = f"_script_{Path(key).stem}"
@@ -221,7 +224,7 @@ def load_script(path: str | Path) -> ModuleType:
 
 
 def call_script(path: str, function: str, *args: Any) -> Any:
-    """Runs in a worker: ``function(*args)`` from the script at ``path``."""
+    """Runs in a worker: ``function(*args)`` from the script at ``path`` (or the module named)."""
     return getattr(load_script(path), function)(*args)
 
 

@@ -1,10 +1,10 @@
 """Seed and config sweeps of train.py on Ray:
 ``python train.py [--config A.yaml [B.yaml ...]] --seeds 0 1 2 3 [--workers N]``.
 
-One training run per seed, each a Ray task (lg_env.distributed) running train.py's own
-``train_run`` with the seed set: the run folder OUT/NAME/seed<N>/ is what
-``python train.py --seed N --out OUT/NAME --run-name seed<N>`` writes, with the same weights
-and the same validations. With several configs every config runs every seed, each config's runs
+One training run per seed, each a Ray task (lg_env.distributed) running
+agents/training_run.py's ``train_run`` (what ``python train.py`` runs) with the seed set: the
+run folder OUT/NAME/seed<N>/ is what ``python train.py --seed N --out OUT/NAME --run-name
+seed<N>`` writes, with the same weights and the same validations. With several configs every config runs every seed, each config's runs
 under OUT/NAME/<config file stem>/seed<N>/ (the stems must differ). The sweep adds, in OUT/NAME/:
 
     summary.json        "runs": per run its seed, config (file stem), status (ok / kept /
@@ -39,11 +39,13 @@ from typing import Any, Callable
 import numpy as np
 
 from lg_env.distributed import (Cluster, RayUnavailable, TaskOutcome, call_script, connect,
-                                load_script, run_tasks, warm_every_node)
+                                run_tasks, warm_every_node)
+from agents.training import ConfigError, load_config
 from lg_env.optimal.scores import iqm_ci95
 from lg_env.run_record import run_record
 
 PROG = "train.py"
+RUNNER = "agents.training_run"   # the module whose sweep_run(cfg, run_dir, name) a worker runs
 # Final-validation numbers aggregated across seeds: summary key -> record key.
 AGGREGATED = {"final_success_rate": "success_rate", "final_median_start_s": "median_start_s",
               "final_mean_task_return": "mean_task_return"}
@@ -257,7 +259,7 @@ def config_labels(paths: list[Path]) -> list[str]:
     return labels
 
 
-def make_jobs(args: argparse.Namespace, train, sweep_dir: Path) -> list[Job]:
+def make_jobs(args: argparse.Namespace, sweep_dir: Path) -> list[Job]:
     """Every (config, seed) run, configs in the order given; one config keeps the folder
     OUT/NAME/seed<N>/, several put each under OUT/NAME/<config stem>/seed<N>/."""
     paths = list(args.config)
@@ -267,23 +269,23 @@ def make_jobs(args: argparse.Namespace, train, sweep_dir: Path) -> list[Job]:
         base = sweep_dir if len(paths) == 1 else sweep_dir / label
         for seed in args.seeds:
             try:
-                cfg = train.load_config(path, {"seed": seed, "total_steps": args.total_steps,
-                                               "n_envs": args.n_envs})
-            except train.ConfigError as err:
+                cfg = load_config(path, {"seed": seed, "total_steps": args.total_steps,
+                                         "n_envs": args.n_envs})
+            except ConfigError as err:
                 raise SweepUsageError(str(err) if len(paths) == 1 else f"{path}: {err}") from None
             cfg["progress_bar"] = False          # several runs share the terminal
             jobs.append(Job(label, seed, cfg, base / seed_dir_name(seed)))
     return jobs
 
 
-def run_sweep(args: argparse.Namespace, train_script: Path,
+def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
               say: Callable[[str], None] = lambda m: print(m, flush=True)) -> dict[str, Any]:
-    """The sweep of args.config x args.seeds; returns the summary (also written to OUT/NAME/)."""
+    """The sweep of args.config x args.seeds; returns the summary (also written to OUT/NAME/).
+    ``runner``: the module (or a script's path) whose ``sweep_run`` each task calls."""
     check_arguments(args)
-    train = load_script(train_script)
     name = args.run_name or ("ppo_sweep_" + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S"))
     sweep_dir = args.out / name
-    jobs = make_jobs(args, train, sweep_dir)
+    jobs = make_jobs(args, sweep_dir)
     check_folder(sweep_dir, args.resume, args.overwrite)
     if args.resume:
         check_kept_configs(jobs)
@@ -323,7 +325,7 @@ def run_sweep(args: argparse.Namespace, train_script: Path,
             + (f" ({outcome.error})" if outcome.error else
                f", final validation success {entry['final_validation']['success_rate']:.0%}"))
 
-    run_tasks(call_script, [(str(train_script), "sweep_run", jobs[k].cfg, str(jobs[k].run_dir),
+    run_tasks(call_script, [(str(runner), "sweep_run", jobs[k].cfg, str(jobs[k].run_dir),
                              seed_dir_name(jobs[k].seed)) for k in todo],
               cluster.workers, finished,
               cpus_per_task=max(job.cfg["torch_threads"] for job in jobs))
@@ -333,11 +335,11 @@ def run_sweep(args: argparse.Namespace, train_script: Path,
     return summary
 
 
-def main(args: argparse.Namespace, train_script: Path) -> int:
+def main(args: argparse.Namespace, runner: str = RUNNER) -> int:
     """train.py --seeds: 0 if every run finished, 1 if some failed (see summary.json), 2 for a
     bad argument."""
     try:
-        summary = run_sweep(args, train_script)
+        summary = run_sweep(args, runner)
     except (SweepUsageError, RayUnavailable) as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2

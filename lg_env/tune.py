@@ -3,7 +3,7 @@
     python -m lg_env.tune --trials 20 --total-steps 200000 --workers 2 --run-name tune1
     python -m lg_env.tune --address HEAD:6379 --trials 100 --out /shared/runs ...   # a cluster
 
-Each trial is one train.py run (``train_run``, the same code as ``python train.py``) of
+Each trial is one training run (agents/training_run.py, the same code as ``python train.py``) of
 ``--config`` with the trial's values of the keys in ``--space`` (configs/tune/ppo_space.yaml:
 config key -> distribution), into OUT/NAME/runs/<trial id>/. Its objective is the final
 validation's ``objective`` = success rate - 0.1 x median start in seconds (among equal success
@@ -25,13 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from lg_env.config import read_yaml
-from lg_env.distributed import RayUnavailable, connect, import_ray, load_script, warm_every_node
+from lg_env.distributed import RayUnavailable, connect, import_ray, warm_every_node
 from lg_env.run_record import run_record
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SPACE = ROOT / "configs" / "tune" / "ppo_space.yaml"
 DEFAULT_CONFIG = ROOT / "configs" / "train" / "ppo.yaml"
-TRAIN_SCRIPT = ROOT / "train.py"
 DISTRIBUTIONS = ("loguniform", "uniform", "randint", "choice")
 START_PENALTY_PER_S = 0.1
 
@@ -59,14 +58,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--resume", action="store_true",
                    help="continue the search in OUT/NAME (Ray Tune's Tuner.restore: finished "
                    "trials kept, unfinished and errored ones run again)")
-    p.add_argument("--train-script", type=Path, default=TRAIN_SCRIPT, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     for flag in ("trials", "workers", "total_steps"):
         value = getattr(args, flag)
         if value is not None and value < 1:
             raise TuneUsageError(f"--{flag.replace('_', '-')} must be >= 1, got {value}")
-    if not args.train_script.is_file():
-        raise TuneUsageError(f"train.py not found at {args.train_script} (run from a checkout)")
     return args
 
 
@@ -114,17 +110,16 @@ def objective(final_validation: dict[str, Any], time_limit_s: float = 2.0) -> fl
         time_limit_s if start is None else start)
 
 
-def run_trial(values: dict[str, Any], base: dict[str, Any], train_script: str,
-              runs_dir: str) -> None:
-    """A Ray Tune function trainable: one train.py run with these values; reports once."""
+def run_trial(values: dict[str, Any], base: dict[str, Any], runs_dir: str) -> None:
+    """A Ray Tune function trainable: one training run with these values; reports once."""
     from ray import tune
 
     from agents.training import SCHEMA, check_section
-    train = load_script(train_script)
+    from agents.training_run import sweep_run
     cfg = with_values(base, values)
     check_section(cfg, SCHEMA, "")
     trial_id = tune.get_context().get_trial_id()
-    record = train.sweep_run(cfg, str(Path(runs_dir) / trial_id), trial_id)
+    record = sweep_run(cfg, str(Path(runs_dir) / trial_id), trial_id)
     final = record["final_validation"]
     tune.report({"objective": objective(final), "success_rate": final["success_rate"],
                  "median_start_s": final["median_start_s"], "run_dir":
@@ -164,8 +159,7 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
     cluster = connect(args.address, args.workers)
     warm = warm_every_node()
     trainable = tune.with_resources(
-        tune.with_parameters(run_trial, base=base, train_script=str(args.train_script.resolve()),
-                             runs_dir=str(runs_dir)), {"cpu": 1})
+        tune.with_parameters(run_trial, base=base, runs_dir=str(runs_dir)), {"cpu": 1})
     if args.resume:
         tuner = tune.Tuner.restore(str(out / name), trainable=trainable, resume_errored=True)
     else:

@@ -124,7 +124,7 @@ def test_existing_sweep_is_refused_and_resume_keeps_finished_runs(sweep: Path, t
 FLAKY_TRAIN = """
 import os, sys
 sys.path.insert(0, {root!r})
-from train import load_config, ConfigError, sweep_run as real_run
+from agents.training_run import sweep_run as real_run
 
 def sweep_run(cfg, run_dir, name):
     if cfg["seed"] == 5:
@@ -141,7 +141,7 @@ def test_a_failed_run_is_reported_and_the_others_kept(tiny_config, tmp_path) -> 
     args = train.parse_args(["--config", str(tiny_config), "--seeds", "3", "5", "6",
                              "--workers", "2", "--out", str(tmp_path), "--run-name", "f"])
     from lg_env.sweep import main as sweep_main
-    assert sweep_main(args, script) == 1
+    assert sweep_main(args, str(script)) == 1
     summary = json.loads((tmp_path / "f" / "summary.json").read_text())
     by_seed = {r["seed"]: r for r in summary["runs"]}
     assert by_seed[3]["status"] == "ok" and (tmp_path / "f" / "seed3" / "record.json").is_file()

@@ -47,14 +47,46 @@ def write_config(tmp_path: Path, cfg: dict, name: str = "tiny.yaml") -> Path:
 
 def run_episode(starter: PPOStarter, seed: int, env_id: str = "FreePistonStart-v0",
                 **env_kwargs) -> dict:
-    env = gym.make(env_id, **env_kwargs)
-    obs, info = env.reset(seed=seed)
-    starter.reset()
-    while True:
-        obs, _, terminated, truncated, info = env.step(starter.act(obs))
-        if terminated or truncated:
-            return {"success": bool(info["is_success"]), "failure": info["failure"],
-                    "time_s": round(info["sim_time_s"], 6)}
+    info = play_episode(gym.make(env_id, **env_kwargs), starter, seed)
+    return {"success": bool(info["is_success"]), "failure": info["failure"],
+            "time_s": round(info["sim_time_s"], 6)}
+
+
+class _NeverEnds:
+    """A batched env whose episodes never end (as an integrator fault would leave one)."""
+
+    num_envs = 2
+
+    def get_attr(self, name: str) -> tuple[float, ...]:
+        return ({"time_limit_s": 0.01, "control_period_s": 0.001}[name],) * self.num_envs
+
+    def reset(self, seed):
+        self.steps = 0
+        return np.zeros((2, 3), np.float32), {}
+
+    def step(self, actions):
+        self.steps += 1
+        no = np.zeros(2, dtype=bool)
+        info = {"reward_task": np.zeros(2), "is_success": no, "failure": ["", ""],
+                "sim_time_s": np.full(2, 1e-3 * self.steps)}
+        return np.zeros((2, 3), np.float32), np.full(2, -0.5), no, no, info
+
+
+class _Zero:
+    def predict(self, obs, deterministic=True):
+        return np.zeros((len(obs), 1), np.float32), None
+
+
+def test_validation_cuts_off_an_episode_that_never_ends() -> None:
+    """The shared validation loop (train.py, lg_env.bench) stops at the time limit plus 10 %
+    and counts what has not ended as stalled, instead of hanging."""
+    from agents.training import evaluate
+    venv = _NeverEnds()
+    result = evaluate(_Zero(), venv, [0, 1, 2])
+    assert venv.steps == 11      # 1.1 x 10 control periods, for the last batch too
+    assert result["stalled_episodes"] == 3 and result["failures"] == {"stalled": 3}
+    assert result["success_rate"] == 0.0 and result["median_start_s"] is None
+    assert result["mean_shaped_return"] == pytest.approx(-0.5 * 11)
 
 
 @pytest.fixture(scope="module")
