@@ -30,7 +30,8 @@ Bad arguments, an unknown agent or a missing / corrupt policy: one line on stder
 The ``optimal`` row of every scenario (always present, also when --agents names a subset) is a
 privileged reference, not a starter: the oracle's start of each episode (lg_env.optimal), found
 knowing the episode's true plant and start state, replayed through the environment. Scores:
-per episode s = T_opt / T_agent for a start, 0 for a failed episode (the oracle scores 1), None
+per episode s = T_opt / T_agent for a start, 0 for a failed episode (the oracle scores 1; a
+starter that ties it can score 1 +- a few ulps, as the times are float sums), None
 where the oracle found no start; per row the interquartile mean of s with a 95 % bootstrap
 interval (``score_iqm``, ``score_ci95``) and the success rate's exact binomial 95 % interval
 (``success_ci95``), computed by scipy.stats (lg_env.optimal.scores). ``oracle_beaten`` counts
@@ -65,7 +66,7 @@ from agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, 
 from agents.episode import play_episode
 from agents.ppo import PolicyLoadError
 from lg_env.optimal.replay_starter import ReplayStarter
-from lg_env.optimal.scores import episode_score, iqm_ci95, success_ci95
+from lg_env.optimal.scores import TIE_TOLERANCE, episode_score, iqm_ci95, success_ci95
 from lg_env.optimal.search import MissingOptimiser
 from lg_env.optimal.solutions import References, remember_solved
 
@@ -191,7 +192,7 @@ def summarise(agent: str, scenario: str, episodes: list[Episode],
     score_iqm, score_ci = iqm_ci95(defined, seed) if defined else (None, None)
     # an agent faster than the oracle, or starting where it found no start: a search bug
     beaten = sum(1 for e, x in zip(episodes, scores) if e.outcome == "success" and
-                 (x is None and t_opt is not None or x is not None and x > 1.0 + 1e-12))
+                 (x is None and t_opt is not None or x is not None and x > 1.0 + TIE_TOLERANCE))
 
     def median(values):
         return float(np.median(values)) if len(values) else None

@@ -13,8 +13,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))     # evaluate.py is a script at the repository root
 import evaluate  # noqa: E402
+from lg_env.optimal.scores import TIE_TOLERANCE  # noqa: E402
+# The default seed, so that the optimal rows replay the shipped oracle solutions (a seed of its
+# own would solve them again, ~60 s here: test_same_seed_same_table and tests/test_optimal.py
+# cover that path).
 SMALL = ["--agents", "energy_shaping", "bang_bang_350n", "--scenarios", "nominal", "randomized",
-         "--episodes", "2", "--seed", "7"]
+         "--episodes", "2", "--seed", "0"]
 REQUIRED_KEYS = {"agent", "scenario", "episodes", "success_rate", "time_to_start_s_median",
                  "time_to_start_s_iqr", "strokes_to_start_median", "bus_energy_j_median",
                  "peak_current_a", "rms_current_a_median", "peak_pressure_bar", "failures"}
@@ -40,7 +44,7 @@ def test_json_has_the_numbers_config_seeds_and_versions(small_run):
         assert r["success_rate"] == sum(e["outcome"] == "success" for e in r["per_episode"]) / 2
         assert sum(r["failures"].values()) + r["successes"] == 2
         assert 0.0 < r["peak_current_a"] <= 34.0 + 1e-6
-    assert record["seed"] == 7 and set(record["seeds"]) == {"nominal", "randomized"}
+    assert record["seed"] == 0 and set(record["seeds"]) == {"nominal", "randomized"}
     assert record["scenarios"]["nominal"]["plant"]["translator_mass"]["unit"] == "kg"
     assert record["versions"]["gymnasium"] == gym.__version__
     es = next(r for r in rows if r["agent"] == "energy_shaping" and r["scenario"] == "nominal")
@@ -61,18 +65,23 @@ def test_seeds_are_paired_across_agents_and_distinct_across_scenarios(small_run)
         assert seeds[("energy_shaping", sc)] == seeds[("bang_bang_350n", sc)] == record["seeds"][sc]
     assert set(record["seeds"]["nominal"]).isdisjoint(record["seeds"]["randomized"])
     # A scenario's seeds do not depend on which other scenarios run, nor on the episode count.
-    assert evaluate.episode_seeds(7, "randomized", 5)[:2] == record["seeds"]["randomized"]
+    assert evaluate.episode_seeds(0, "randomized", 5)[:2] == record["seeds"]["randomized"]
 
 
-def test_same_seed_same_table(capsys):
+def test_same_seed_same_table(capsys, tmp_path):
+    """The same seed gives the same table; another gives another, and is recorded (its optimal
+    row solved afresh: no shipped solution is for seed 1)."""
     args = ["--agents", "bang_bang_400n", "energy_shaping", "--scenarios", "randomized",
-            "--episodes", "2", "--no-plots"]
+            "--episodes", "1", "--no-plots"]
     assert evaluate.main(args) == 0
     first = capsys.readouterr().out
     assert evaluate.main(args) == 0
     assert capsys.readouterr().out == first
-    assert evaluate.main(args + ["--seed", "1"]) == 0
+    assert evaluate.main(args + ["--seed", "1", "--json", str(tmp_path / "r.json")]) == 0
     assert capsys.readouterr().out != first
+    record = json.loads((tmp_path / "r.json").read_text())
+    assert record["seed"] == 1
+    assert record["seeds"]["randomized"] == evaluate.episode_seeds(1, "randomized", 1)
 
 
 def test_missing_default_policy_is_skipped_with_a_note(monkeypatch, capsys, tmp_path):
@@ -196,7 +205,8 @@ def test_optimal_row_and_scores(small_run):
         assert {"score_iqm", "score_ci95", "success_ci95", "oracle_beaten"} <= set(r)
         lo, hi = r["success_ci95"]
         assert 0.0 <= lo <= r["success_rate"] <= hi <= 1.0
-        assert r["score_ci95"][0] <= r["score_iqm"] <= r["score_ci95"][1] <= 1.0
+        # <= 1 up to the float sums of a tie (a starter at the oracle's own control step)
+        assert r["score_ci95"][0] <= r["score_iqm"] <= r["score_ci95"][1] <= 1.0 + TIE_TOLERANCE
         assert r["oracle_beaten"] == 0
         t_opt = {e["seed"]: e["time_s"] for e in next(
             o for o in rows if o["agent"] == "optimal" and o["scenario"] == r["scenario"]

@@ -233,6 +233,18 @@ def test_scores_failed_zero_oracle_one_undefined_without_oracle():
         episode_score(0.07, True, 0.0)
 
 
+def test_score_interval_stays_within_the_sample():
+    """A percentile interval of the IQM cannot leave the sample's range; scipy's rounding put
+    4 of these 300 samples an ulp outside (a score interval up to 1.0000000000000002, above
+    the oracle's own score), found by the evaluate tests."""
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        x = rng.uniform(0.5, 1.0, size=rng.integers(2, 6))
+        x[0] = 1.0
+        point, (low, high) = iqm_ci95(x)
+        assert x.min() <= low <= point <= high <= x.max()
+
+
 def test_iqm_and_intervals_come_from_scipy():
     x = np.array([0.0, 0.5, 0.9, 0.95, 1.0, 1.0, 0.2, 0.8])
     point, (low, high) = iqm_ci95(x, seed=3)

@@ -18,6 +18,10 @@ from scipy import stats
 
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 2000
+# Simulated times are sums of float steps, so two runs that start at the same control step can
+# differ by a few ulps (0.06699999999999987 s against 0.06699999999999988 s): a score within this
+# of 1 is a tie with the oracle, not a win (evaluate.py's oracle_beaten).
+TIE_TOLERANCE = 1e-12
 
 
 def episode_score(t_opt_s: float | None, success: bool, t_agent_s: float) -> float | None:
@@ -51,7 +55,9 @@ def iqm_ci95(scores: Sequence[float], seed: int = 0) -> tuple[float, list[float]
     low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
     if not (np.isfinite(low) and np.isfinite(high)):
         low = high = point
-    return point, [low, high]
+    # A percentile interval of the IQM lies within the sample's range; scipy's rounding can put
+    # it an ulp outside (a score interval reaching 1.0000000000000002 above the oracle's 1).
+    return point, [max(low, float(x.min())), min(high, float(x.max()))]
 
 
 def success_ci95(successes: int, episodes: int) -> list[float]:
