@@ -178,9 +178,9 @@ def bench_vector(args) -> dict[str, Any]:
 
 
 def training_module():
-    """The training library (agents.training): the PPO runs are built by train.py's own
-    load_config, make_training_env and make_model, so the benchmark measures exactly what
-    training runs."""
+    """The training library (agents.training): the PPO runs are built by the load_config,
+    make_training_env and make_model that train.py's runs use, and the success rate is their
+    validation loop, so the benchmark measures exactly what training runs."""
     from agents import training
     return training
 
