@@ -13,27 +13,16 @@ recomputes them all). About 3-5 s per episode on one core; ``--jobs 2`` uses two
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from lg_env.optimal.provenance import ROOT, code_hash, versions
+from lg_env.optimal.provenance import code_hash, versions
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, entry_of, load_file
 
 DEFAULT_EPISODES = 100
-
-
-def evaluate_module():
-    """The repository's evaluate.py (its scenarios and seeds are the ones to ship)."""
-    path = ROOT / "evaluate.py"
-    spec = importlib.util.spec_from_file_location("evaluate", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("evaluate", module)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _solve(job):
@@ -43,15 +32,14 @@ def _solve(job):
 
 
 def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path) -> None:
-    ev = evaluate_module()
+    # evaluate.py's scenarios and episode seeds are lg_env.scenarios' (one definition)
+    from lg_env.scenarios import SCENARIOS, episode_seeds
     data = load_file(out)
     data.setdefault("scenarios", {})
     todo = []
-    from lg_env.scenarios import SCENARIOS
-    for scenario in ev.SCENARIOS:
-        spec = SCENARIOS[scenario]
+    for scenario, spec in SCENARIOS.items():
         env_id, kwargs = spec.env_id, spec.oracle_env_kwargs
-        for seed in ev.episode_seeds(0, scenario, episodes):
+        for seed in episode_seeds(0, scenario, episodes):
             entry = data["scenarios"].get(scenario, {}).get(str(seed))
             if force or not entry_is_current(entry, env_id, seed, env_kwargs=kwargs):
                 todo.append((scenario, env_id, kwargs, seed))
