@@ -133,7 +133,7 @@ def fit(policy, x: np.ndarray, y: np.ndarray, settings: DaggerSettings,
     return loss_value
 
 
-class _Student:
+class StudentStarter:
     """The deterministic student as a starter (agents/base.py), its frame stack its memory."""
 
     name = "dagger_student"
@@ -150,7 +150,7 @@ class _Student:
 
 def validate(env: gym.Env, policy, seeds: list[int], frame_stack: int) -> dict[str, float]:
     """Success rate and median time to start of the deterministic student."""
-    student = _Student(policy, env.observation_space.shape[0], frame_stack)
+    student = StudentStarter(policy, env.observation_space.shape[0], frame_stack)
     ends = [play_episode(env, student, seed) for seed in seeds]
     times = [info["sim_time_s"] for info in ends if info["is_success"]]
     return {"success_rate": len(times) / len(seeds),

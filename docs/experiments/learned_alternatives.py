@@ -1,8 +1,17 @@
-"""Learned starters tried for issue 13 beside PPO and DAgger: memory (RecurrentPPO) and an
-off-policy algorithm (SAC), on the same wide randomisation as configs/train/ppo_wide_randomized.yaml.
+"""Learned starters tried for issue 13 beside PPO and DAgger: memory (RecurrentPPO), an
+off-policy algorithm (SAC), and RL fine-tuning of the DAgger student (PPO from the shipped
+learned_robust weights), on the same wide randomisation as configs/train/ppo_wide_randomized.yaml.
 
     python docs/experiments/learned_alternatives.py --algo recurrent_ppo --seed 0 --steps 500000
     python docs/experiments/learned_alternatives.py --algo sac --seed 0 --steps 100000
+    python docs/experiments/learned_alternatives.py --algo finetune_dagger --seed 0 --steps 100000
+
+Fine-tuning: PPO's MlpPolicy with the student's layout (128 x 128, the last 4 observations)
+starts from agents/policies/learned_robust.zip (actor and the untrained critic), its action
+noise narrowed to ``--log-std`` (e.g. -2: sigma = 0.14 of 34 A; the student's own log_std of 0
+would sample +-34 A noise and undo it in the first rollouts), then learns at ``--learning-rate``.
+It is validated like the others and, on the same seeds, before fine-tuning (the shipped student)
+and on the generalisation scenario, so the change is paired.
 
 Trains on the shaped task (energy-progress shaping, 0.6 s horizon), then validates the
 deterministic policy on the randomised scenario's held-out reset seeds 10000-10099 (as train.py
@@ -31,8 +40,26 @@ ROOT = Path(__file__).resolve().parents[2]
 WIDE = yaml.safe_load((ROOT / "configs/train/ppo_wide_randomized.yaml").read_text())["env_kwargs"]
 
 
-def build(algo: str, seed: int):
+STUDENT = ROOT / "agents/policies/learned_robust.zip"
+STUDENT_FRAMES = 4
+
+
+def build(algo: str, seed: int, log_std: float = -2.0, learning_rate: float = 1e-4):
     torch.set_num_threads(1)
+    if algo == "finetune_dagger":
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import VecFrameStack
+
+        from agents.policy_file import read_state_dict
+        venv = VecFrameStack(make_sb3_vec_env("FreePistonStart-v0", n_envs=8, seed=seed, **WIDE),
+                             n_stack=STUDENT_FRAMES)
+        model = PPO("MlpPolicy", venv, seed=seed, device="cpu", n_steps=256, batch_size=256,
+                    n_epochs=10, learning_rate=learning_rate, gamma=0.99,
+                    policy_kwargs={"net_arch": [128, 128]})
+        state = {k: torch.as_tensor(v) for k, v in read_state_dict(STUDENT).items()}
+        state["log_std"] = torch.full_like(state["log_std"], log_std)
+        model.policy.load_state_dict(state)     # every key: a layout mismatch raises here
+        return model
     if algo == "recurrent_ppo":
         from sb3_contrib import RecurrentPPO
         venv = make_sb3_vec_env("FreePistonStart-v0", n_envs=8, seed=seed, **WIDE)
@@ -47,7 +74,29 @@ def build(algo: str, seed: int):
     raise SystemExit(f"--algo must be recurrent_ppo or sac, got {algo!r}")
 
 
+def validate_student(policy, env_id: str, episodes: int = 100, seed_start: int = 10_000) -> dict:
+    """The deterministic (fine-tuned) student with its frame stack, as agents/imitation.py
+    validates it."""
+    from agents.episode import play_episode
+    from agents.imitation import StudentStarter
+    env = gym.make(env_id)
+    student = StudentStarter(policy, env.observation_space.shape[0], STUDENT_FRAMES)
+    times, failures = [], {}
+    for seed in range(seed_start, seed_start + episodes):
+        info = play_episode(env, student, seed)
+        if info["is_success"]:
+            times.append(info["sim_time_s"])
+        else:
+            reason = info["failure"] or "timeout"
+            failures[reason] = failures.get(reason, 0) + 1
+    return {"env_id": env_id, "success_rate": len(times) / episodes, "episodes": episodes,
+            "median_start_s": float(np.median(times)) if times else None, "failures": failures}
+
+
 def validate(model, algo: str, episodes: int = 100, seed_start: int = 10_000) -> dict:
+    if algo == "finetune_dagger":
+        return validate_student(model.policy, "FreePistonStartRandomized-v0", episodes,
+                                seed_start)
     env = gym.make("FreePistonStartRandomized-v0")
     times, failures = [], {}
     for seed in range(seed_start, seed_start + episodes):
@@ -74,26 +123,43 @@ def validate(model, algo: str, episodes: int = 100, seed_start: int = 10_000) ->
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--algo", required=True, choices=("recurrent_ppo", "sac"))
+    ap.add_argument("--algo", required=True, choices=("recurrent_ppo", "sac", "finetune_dagger"))
+    ap.add_argument("--log-std", type=float, default=-2.0, help="finetune_dagger: action noise")
+    ap.add_argument("--learning-rate", type=float, default=1e-4, help="finetune_dagger")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=500_000)
     ap.add_argument("--out", type=Path, default=ROOT / "docs/results/learned")
     args = ap.parse_args()
+    config = {"algo": args.algo, "steps": args.steps, "env_kwargs": WIDE}
+    command = (f"python docs/experiments/learned_alternatives.py --algo {args.algo} --seed "
+               f"{args.seed} --steps {args.steps}")
+    extra = {}
+    if args.algo == "finetune_dagger":
+        config.update(student=str(STUDENT.relative_to(ROOT)), log_std=args.log_std,
+                      learning_rate=args.learning_rate)
+        command += f" --log-std {args.log_std} --learning-rate {args.learning_rate}"
+    model = build(args.algo, args.seed, args.log_std, args.learning_rate)
+    if args.algo == "finetune_dagger":    # the same seeds before fine-tuning: a paired baseline
+        extra["before"] = {"validation": validate(model, args.algo), "generalization":
+                           validate_student(model.policy, "FreePistonStartGeneralization-v0")}
     t0 = time.perf_counter()
-    model = build(args.algo, args.seed)
     model.learn(args.steps)
     learn_s = time.perf_counter() - t0
     val = validate(model, args.algo)
-    record = {**run_record(config={"algo": args.algo, "steps": args.steps, "env_kwargs": WIDE},
-                           seed=args.seed,
-                           command=f"python docs/experiments/learned_alternatives.py --algo "
-                                   f"{args.algo} --seed {args.seed} --steps {args.steps}"),
-              "wall_s": {"learn": round(learn_s, 1)}, "validation": val}
+    if args.algo == "finetune_dagger":
+        extra["generalization"] = validate_student(model.policy,
+                                                   "FreePistonStartGeneralization-v0")
+    record = {**run_record(config=config, seed=args.seed, command=command),
+              "wall_s": {"learn": round(learn_s, 1)}, "validation": val, **extra}
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"{args.algo}_seed{args.seed}.json"
     path.write_text(json.dumps(record, indent=1))
     print(f"{args.algo} seed {args.seed}: {val['success_rate']:.0%} of {val['episodes']} "
           f"validation starts, median {val['median_start_s']}, learn {learn_s:.0f} s -> {path}")
+    if "before" in extra:
+        print(f"  before fine-tuning: {extra['before']['validation']['success_rate']:.0%}; "
+              f"generalization {extra['before']['generalization']['success_rate']:.0%} -> "
+              f"{extra['generalization']['success_rate']:.0%}")
 
 
 if __name__ == "__main__":
