@@ -44,15 +44,16 @@ STUDENT = ROOT / "agents/policies/learned_robust.zip"
 STUDENT_FRAMES = 4
 
 
-def build(algo: str, seed: int, log_std: float = -2.0, learning_rate: float = 1e-4):
+def build(algo: str, seed: int, log_std: float = -2.0, learning_rate: float = 1e-4,
+          env_kwargs: dict | None = None):
     torch.set_num_threads(1)
     if algo == "finetune_dagger":
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import VecFrameStack
 
         from agents.policy_file import read_state_dict
-        venv = VecFrameStack(make_sb3_vec_env("FreePistonStart-v0", n_envs=8, seed=seed, **WIDE),
-                             n_stack=STUDENT_FRAMES)
+        venv = VecFrameStack(make_sb3_vec_env("FreePistonStart-v0", n_envs=8, seed=seed,
+                                              **(env_kwargs or WIDE)), n_stack=STUDENT_FRAMES)
         model = PPO("MlpPolicy", venv, seed=seed, device="cpu", n_steps=256, batch_size=256,
                     n_epochs=10, learning_rate=learning_rate, gamma=0.99,
                     policy_kwargs={"net_arch": [128, 128]})
@@ -126,11 +127,15 @@ def main() -> None:
     ap.add_argument("--algo", required=True, choices=("recurrent_ppo", "sac", "finetune_dagger"))
     ap.add_argument("--log-std", type=float, default=-2.0, help="finetune_dagger: action noise")
     ap.add_argument("--learning-rate", type=float, default=1e-4, help="finetune_dagger")
+    ap.add_argument("--shaping", type=float, help="finetune_dagger: the shaping weight "
+                    "(default: the wide config's 1.0; 0 trains on the task reward itself)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=500_000)
     ap.add_argument("--out", type=Path, default=ROOT / "docs/results/learned")
+    ap.add_argument("--name", help="result file stem (default: <algo>_seed<N>)")
     args = ap.parse_args()
-    config = {"algo": args.algo, "steps": args.steps, "env_kwargs": WIDE}
+    env_kwargs = WIDE if args.shaping is None else {**WIDE, "shaping": args.shaping}
+    config = {"algo": args.algo, "steps": args.steps, "env_kwargs": env_kwargs}
     command = (f"python docs/experiments/learned_alternatives.py --algo {args.algo} --seed "
                f"{args.seed} --steps {args.steps}")
     extra = {}
@@ -138,7 +143,11 @@ def main() -> None:
         config.update(student=str(STUDENT.relative_to(ROOT)), log_std=args.log_std,
                       learning_rate=args.learning_rate)
         command += f" --log-std {args.log_std} --learning-rate {args.learning_rate}"
-    model = build(args.algo, args.seed, args.log_std, args.learning_rate)
+        if args.shaping is not None:
+            command += f" --shaping {args.shaping}"
+    if args.name:
+        command += f" --name {args.name}"
+    model = build(args.algo, args.seed, args.log_std, args.learning_rate, env_kwargs)
     if args.algo == "finetune_dagger":    # the same seeds before fine-tuning: a paired baseline
         extra["before"] = {"validation": validate(model, args.algo), "generalization":
                            validate_student(model.policy, "FreePistonStartGeneralization-v0")}
@@ -152,7 +161,7 @@ def main() -> None:
     record = {**run_record(config=config, seed=args.seed, command=command),
               "wall_s": {"learn": round(learn_s, 1)}, "validation": val, **extra}
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"{args.algo}_seed{args.seed}.json"
+    path = args.out / f"{args.name or f'{args.algo}_seed{args.seed}'}.json"
     path.write_text(json.dumps(record, indent=1))
     print(f"{args.algo} seed {args.seed}: {val['success_rate']:.0%} of {val['episodes']} "
           f"validation starts, median {val['median_start_s']}, learn {learn_s:.0f} s -> {path}")
