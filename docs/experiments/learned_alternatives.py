@@ -133,6 +133,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=500_000)
     ap.add_argument("--out", type=Path, default=ROOT / "docs/results/learned")
     ap.add_argument("--name", help="result file stem (default: <algo>_seed<N>)")
+    ap.add_argument("--save-policy", action="store_true",
+                    help="finetune_dagger: also write docs/policies/<name>.zip (no pickles; "
+                    "evaluate.py --model reads it)")
     args = ap.parse_args()
     env_kwargs = WIDE if args.shaping is None else {**WIDE, "shaping": args.shaping}
     config = {"algo": args.algo, "steps": args.steps, "env_kwargs": env_kwargs}
@@ -147,6 +150,8 @@ def main() -> None:
             command += f" --shaping {args.shaping}"
     if args.name:
         command += f" --name {args.name}"
+    if args.save_policy:
+        command += " --save-policy"
     model = build(args.algo, args.seed, args.log_std, args.learning_rate, env_kwargs)
     if args.algo == "finetune_dagger":    # the same seeds before fine-tuning: a paired baseline
         extra["before"] = {"validation": validate(model, args.algo), "generalization":
@@ -162,6 +167,12 @@ def main() -> None:
               "wall_s": {"learn": round(learn_s, 1)}, "validation": val, **extra}
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"{args.name or f'{args.algo}_seed{args.seed}'}.json"
+    if args.save_policy and args.algo == "finetune_dagger":
+        from agents.policy_file import save_policy
+        model.frame_stack, model.vecnormalize = STUDENT_FRAMES, False   # what agents/ppo.py reads
+        policy = ROOT / "docs/policies" / f"{path.stem}.zip"
+        save_policy(model, policy)
+        record["policy"] = str(policy.relative_to(ROOT))
     path.write_text(json.dumps(record, indent=1))
     print(f"{args.algo} seed {args.seed}: {val['success_rate']:.0%} of {val['episodes']} "
           f"validation starts, median {val['median_start_s']}, learn {learn_s:.0f} s -> {path}")
