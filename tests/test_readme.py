@@ -21,7 +21,8 @@ import evaluate  # noqa: E402
 RESULTS = ROOT / "docs" / "results"
 README = (ROOT / "README.md").read_text()
 # result JSON -> whether the README holds its full table (else only the .md file does)
-QUOTED = {"evaluate.json": True, "ablation.json": False, "evaluate_learned.json": False}
+QUOTED = {"evaluate.json": True, "ablation.json": False, "evaluate_learned.json": False,
+          "evaluate_finetune.json": False}
 
 
 def table_rows(json_name: str) -> list[str]:
