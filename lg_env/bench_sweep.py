@@ -4,9 +4,10 @@
     python -m lg_env.bench_sweep --only startup --json /tmp/b.json     # a part only
 
 sweep     a seed sweep of configs/train/ppo.yaml (--seeds, --total-steps: the full 1M steps is
-          ~10 min a run, so the default is 60k) as ``train.py --seeds ... --workers W`` against
-          the same runs one after another, each its own ``train.py --seed N`` process (as by
-          hand). Runs per hour of each, and their ratio (target >= 1.8 at 4 seeds, 2 workers).
+          ~3 min a run on a 2-core machine, so the default is 60k) as ``train.py --seeds ...
+          --workers W`` against the same runs one after another, each its own ``train.py --seed
+          N`` process (as by hand). Runs per hour of each, and their ratio (target >= 1.8 at 4
+          seeds, 2 workers, the default 1M steps: docs/results/bench_sweep_default_steps.json).
 evaluate  ``evaluate.py --workers W`` against ``--workers 1`` (serial, no Ray) on the default run
           (every starter, scenario, 100 episodes; --eval-episodes for fewer), wall times and
           their ratio (target >= 1.7 at 2 workers), and whether the rows are equal.
@@ -146,7 +147,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     ap.add_argument("--total-steps", type=int, default=60_000,
                     help="training steps per run of the sweep part (default 60000; the config's "
-                    "1M is ~10 min a run)")
+                    "1M is ~3 min a run)")
     ap.add_argument("--eval-episodes", type=int, help="episodes per cell (default: evaluate.py's)")
     ap.add_argument("--out", type=Path, help="scratch folder (default: a temporary one)")
     args = ap.parse_args(argv)
