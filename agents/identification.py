@@ -30,8 +30,9 @@ class MassFrictionEstimator:
         self.reset()
 
     def reset(self) -> None:
-        self._ata = np.zeros((2, 2))
-        self._atb = np.zeros(2)
+        # The normal equations A^T A, A^T b as plain floats (rows (a, sgn v), added every
+        # control period: numpy's per-call cost on 2-vectors was most of this estimator's time).
+        self._aa = self._as = self._ss = self._ab = self._sb = 0.0
         self._previous: tuple[float, float] | None = None
         self.samples = 0
 
@@ -42,17 +43,22 @@ class MassFrictionEstimator:
         if prev is None or prev[1] * v_m_s <= 0.0:     # a turning point or rest in between
             return
         a = (v_m_s - prev[1]) / self.period_s
-        row = np.array([a, math.copysign(1.0, v_m_s)])
-        self._ata += np.outer(row, row)
-        self._atb += row * 0.5 * (force_n + prev[0])
+        s = math.copysign(1.0, v_m_s)
+        force = force_n + prev[0]                       # trapezoid: 0.5 (F_k + F_k+1)
+        self._aa += a * a
+        self._as += a * s
+        self._ss += s * s
+        self._ab += a * 0.5 * force
+        self._sb += s * 0.5 * force
         self.samples += 1
 
     def estimate(self, min_samples: int = 10) -> tuple[float, float]:
         """(M kg, F_c N); the nominal values until the data can tell them apart."""
         m0, f0 = self.nominal
-        if self.samples < min_samples or np.linalg.cond(self._ata) > 1e12:
+        ata = np.array([[self._aa, self._as], [self._as, self._ss]])
+        if self.samples < min_samples or np.linalg.cond(ata) > 1e12:
             return m0, f0
-        m, f = np.linalg.solve(self._ata, self._atb)
+        m, f = np.linalg.solve(ata, np.array([self._ab, self._sb]))
         # A sanity box: outside it the data are not what the model thinks they are.
         if not (0.5 * m0 <= m <= 2.0 * m0) or not (0.0 <= f <= 3.0 * f0 + 100.0):
             return m0, f0
@@ -89,7 +95,7 @@ class GasSpringEstimator:
 
     def reset(self) -> None:
         self._current: dict[int, list[tuple[float, float]]] = {+1: [], -1: []}
-        self._done: list[tuple[int, np.ndarray, np.ndarray]] = []
+        self._done: list[tuple[int, np.ndarray, np.ndarray]] = []   # (side, x, centred log p)
         self._estimate = self.nominal
 
     def add(self, x_m: float, pressure_pa: float, side: int, compressing: bool) -> None:
@@ -102,7 +108,8 @@ class GasSpringEstimator:
         if (len(samples) >= self.min_samples
                 and max(p for _, p in samples) >= self.min_peak_ratio * self.p_a):
             xs, ps = np.array(samples).T
-            self._done.append((side, xs, np.log(ps)))
+            logp = np.log(ps)
+            self._done.append((side, xs, logp - logp.mean()))   # centred: the same for every c
             self._done = self._done[-4:]          # the latest compressions: the plant now
             self._estimate = self._fit()
         self._current[side] = []
@@ -115,9 +122,9 @@ class GasSpringEstimator:
         """(sum of squared residuals, k) of the fit with clearance c."""
         num = den = 0.0
         parts = []
-        for side, xs, logp in self._done:
+        for side, xs, yc in self._done:
             z = np.log(self.x_tdc + c - side * xs)
-            zc, yc = z - z.mean(), logp - logp.mean()
+            zc = z - z.mean()
             num += float(zc @ yc)
             den += float(zc @ zc)
             parts.append((zc, yc))

@@ -149,40 +149,59 @@ class StrokeModel:
         return self.gas_energy(m, end, side) - self.gas_energy(m, start, side)
 
     # --- the balance -------------------------------------------------------------------------
+    def _balance_terms(self, x0: float, v0: float, m1: float, m2: float, x: float
+                       ) -> tuple[float, float, float, float, float, float]:
+        """The current-independent parts of K(x): 1/2 M v0^2, W(x0, x), the friction loss, the
+        cogging and the two gas springs' energy changes, J (and J/A for W)."""
+        return (0.5 * self.mass * v0 * v0, self.motor_work_per_ampere(x0, x),
+                self.friction * abs(x - x0), self.cogging_energy(x) - self.cogging_energy(x0),
+                self._gas_work_stored(m1, x0, x, +1, self.is_closed(x0, +1)),
+                self._gas_work_stored(m2, x0, x, -1, self.is_closed(x0, -1)))
+
+    @staticmethod
+    def _kinetic_energy(terms: tuple[float, float, float, float, float, float],
+                        current_a: float) -> float:
+        """K from its parts at a current (always summed in this order: the same bits for the
+        same inputs, however the parts were cached)."""
+        kinetic, per_ampere, friction, cogging, gas1, gas2 = terms
+        k = kinetic + current_a * per_ampere
+        k -= friction
+        k -= cogging
+        k -= gas1
+        k -= gas2
+        return k
+
     def kinetic_energy_left(self, x0: float, v0: float, m1: float, m2: float, x: float,
                             current_a: float = 0.0) -> float:
         """K(x) for a stroke from (x0, v0) to x with current_a along the motion, J."""
-        travel = abs(x - x0)
-        k = 0.5 * self.mass * v0 * v0 + current_a * self.motor_work_per_ampere(x0, x)
-        k -= self.friction * travel
-        k -= self.cogging_energy(x) - self.cogging_energy(x0)
-        k -= self._gas_work_stored(m1, x0, x, +1, self.is_closed(x0, +1))
-        k -= self._gas_work_stored(m2, x0, x, -1, self.is_closed(x0, -1))
-        return k
+        return self._kinetic_energy(self._balance_terms(x0, v0, m1, m2, x), current_a)
 
-    def _segments(self, x0: float, v0: float, m1: float, m2: float, x: float,
-                  current_a: float) -> list[tuple[float, float]]:
-        """(work per ampere J/A, speed at the middle m/s) of segments of the travel x0 -> x,
-        the speeds from the balance at this current with the ideal source."""
+    def _segments(self, x0: float, v0: float, m1: float, m2: float, x: float
+                  ) -> list[tuple[float, tuple[float, ...]]]:
+        """(work per ampere J/A, the parts of K at the middle) of segments of the travel
+        x0 -> x: what the motor's work needs that does not depend on the current."""
         n = min(8, max(2, math.ceil(abs(x - x0) / 6e-3)))
         edges = np.linspace(x0, x, n + 1).tolist()
-        out = []
-        for a, b in zip(edges[:-1], edges[1:]):
-            k_mid = self.kinetic_energy_left(x0, v0, m1, m2, 0.5 * (a + b), current_a)
-            out.append((self.motor_work_per_ampere(a, b),
-                        math.sqrt(2.0 * max(k_mid, 0.0) / self.mass)))
-        return out
+        return [(self.motor_work_per_ampere(a, b),
+                 self._balance_terms(x0, v0, m1, m2, 0.5 * (a + b)))
+                for a, b in zip(edges[:-1], edges[1:])]
 
-    def _mapped_work(self, segments: list[tuple[float, float]], current_a: float) -> float:
+    def _mapped_work(self, segments: list[tuple[float, tuple[float, ...]]],
+                     current_a: float) -> float:
+        """u sum_s W_s eta(u / I_max, v_s), v_s from the balance at this current with the ideal
+        source."""
         eta, f = self._force_ratio, current_a / self.i_max
-        return current_a * sum(w * eta(f, v) for w, v in segments)
+        return current_a * sum(
+            w * eta(f, math.sqrt(2.0 * max(self._kinetic_energy(terms, current_a), 0.0)
+                                 / self.mass))
+            for w, terms in segments)
 
     def motor_work(self, x0: float, v0: float, m1: float, m2: float, x: float,
                    current_a: float) -> float:
         """Work of a constant current along the motion over x0 -> x, with the force map, J."""
         if self._force_ratio is None or current_a == 0.0:
             return current_a * self.motor_work_per_ampere(x0, x)
-        return self._mapped_work(self._segments(x0, v0, m1, m2, x, current_a), current_a)
+        return self._mapped_work(self._segments(x0, v0, m1, m2, x), current_a)
 
     def current_to_turn_at(self, x0: float, v0: float, m1: float, m2: float,
                            x_target: float) -> float:
@@ -193,11 +212,14 @@ class StrokeModel:
         if self._force_ratio is not None:
             # K(x*) = k0 + W(u) = 0 with W(u) = u w(u): iterate u = -k0 / w(u). The map is
             # evaluated at the clipped current (the drive never gives more than the limit).
+            # The segments do not depend on u: found once (this runs every control period).
+            segments = None
             for _ in range(3):
                 uc = min(max(u, -self.i_max), self.i_max)
                 if uc == 0.0:
                     break
-                w = self.motor_work(x0, v0, m1, m2, x_target, uc) / uc
+                segments = segments or self._segments(x0, v0, m1, m2, x_target)
+                w = self._mapped_work(segments, uc) / uc
                 u = -k0 / max(w, 1e-3 * per_ampere)
         return u
 
@@ -252,9 +274,13 @@ def _interpolator(fractions: np.ndarray, speeds: np.ndarray, ratio: np.ndarray
         j = min(max(bisect.bisect_right(grid, value) - 1, 0), len(grid) - 2)
         return j, (value - grid[j]) / (grid[j + 1] - grid[j])
 
+    last = [math.nan, 0, 0.0]     # the last set point's (f, row, weight): one per planning step
+
     def eta(fraction: float, speed: float) -> float:
         f = min(fraction, smallest_neg) if fraction < 0.0 else max(fraction, smallest_pos)
-        a, wa = bracket(fr, f)
+        if f != last[0]:
+            last[:] = [f, *bracket(fr, f)]
+        _, a, wa = last
         b, wb = bracket(sp, abs(speed))
         lo = table[a][b] + wb * (table[a][b + 1] - table[a][b])
         hi = table[a + 1][b] + wb * (table[a + 1][b + 1] - table[a + 1][b])

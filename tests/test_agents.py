@@ -307,6 +307,16 @@ def test_force_map_is_the_drive_force_at_speed_and_the_model_plans_with_it(nomin
     k_left = (mapped.kinetic_energy_left(x0, v0, m1, m2, 0.03475, 0.0)
               + mapped.motor_work(x0, v0, m1, m2, 0.03475, u))
     assert abs(k_left) < 0.02 * 0.5 * mapped.mass * v0 ** 2
+    # The planner caches the current-independent parts of the balance: its current is the
+    # fixed point iterated on the uncached motor_work, to the bit.
+    k0 = mapped.kinetic_energy_left(x0, v0, m1, m2, 0.03475, 0.0)
+    per_ampere = max(mapped.motor_work_per_ampere(x0, 0.03475), 1e-9)
+    u_ref = -k0 / per_ampere
+    for _ in range(3):
+        uc = min(max(u_ref, -mapped.i_max), mapped.i_max)
+        w = mapped.motor_work(x0, v0, m1, m2, 0.03475, uc) / uc
+        u_ref = -k0 / max(w, 1e-3 * per_ampere)
+    assert u == u_ref
 
 
 def test_gas_spring_estimator_recovers_clearance_and_index_from_exact_compressions():
