@@ -124,7 +124,7 @@ class GasSpringEstimator:
         parts = []
         for side, xs, yc in self._done:
             z = np.log(self.x_tdc + c - side * xs)
-            zc = z - z.mean()
+            zc = z - np.add.reduce(z) / z.size     # z.mean(), without its wrapper's cost
             num += float(zc @ yc)
             den += float(zc @ zc)
             parts.append((zc, yc))
