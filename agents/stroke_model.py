@@ -218,7 +218,8 @@ class StrokeModel:
                 uc = min(max(u, -self.i_max), self.i_max)
                 if uc == 0.0:
                     break
-                segments = segments or self._segments(x0, v0, m1, m2, x_target)
+                if segments is None:
+                    segments = self._segments(x0, v0, m1, m2, x_target)
                 w = self._mapped_work(segments, uc) / uc
                 u = -k0 / max(w, 1e-3 * per_ampere)
         return u
