@@ -141,13 +141,14 @@ def aggregates_by_config(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def aggregates(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """IQM and 95 % bootstrap interval over the finished runs (None values left out)."""
+    """IQM and 95 % bootstrap interval over the finished runs (None or absent values left
+    out: a DAgger run's validation has no task return)."""
     finished = [r for r in runs if r.get("final_validation")]
     out: dict[str, Any] = {"runs_finished": len(finished), "runs_failed":
                            sum(r["status"] == "failed" for r in runs)}
     for name, key in AGGREGATED.items():
         values = [r["final_validation"][key] for r in finished
-                  if r["final_validation"][key] is not None]
+                  if r["final_validation"].get(key) is not None]
         point, ci = iqm_ci95(values) if values else (None, None)
         out[name] = {"iqm": point, "ci95": ci, "n": len(values),
                      "values": values}
@@ -168,7 +169,10 @@ def markdown_summary(summary: dict[str, Any]) -> str:
         fv, bv = r.get("final_validation"), r.get("best_validation")
         success = "-" if not fv else f"{fv['success_rate']:.0%}"
         start = "-" if not fv or fv["median_start_s"] is None else f"{fv['median_start_s']:.3f}"
-        best = "-" if not bv else f"{bv['success_rate']:.0%} ({bv['step']})"
+        best = "-"
+        if bv:
+            at = bv["step"] if "step" in bv else f"round {bv['round']}"   # DAgger keeps a round
+            best = f"{bv['success_rate']:.0%} ({at})"
         learn = r["wall_s"]["learn"] if r.get("wall_s") else "-"
         lines.append((f"| {r['config']} " if several else "")
                      + f"| {r['seed']} | {r['status']} | {success} | {start} | {best} "

@@ -173,6 +173,29 @@ def test_a_config_sweep_runs_every_config_with_every_seed(tiny_config, tmp_path)
     assert "| tiny_lr | 3 | ok |" in text and "| tiny_lr | success_rate |" in text
 
 
+def test_a_dagger_sweep_summarises_its_runs(tmp_path) -> None:
+    """A DAgger config sweeps like a PPO one (its validation has no task return: left out of
+    the aggregates, not a crash of the sweep that loses the other runs)."""
+    config = tmp_path / "tiny_dagger.yaml"
+    config.write_text(yaml.safe_dump({
+        "algo": "dagger", "env_id": "FreePistonStart-v0", "env_kwargs": {"time_limit_s": 0.3},
+        "seed": 0, "frame_stack": 2,
+        "dagger": {"rounds": 2, "episodes_per_round": 2, "epochs": 2},
+        "ppo": {"policy_kwargs": {"net_arch": [16, 16]}},
+        "eval": {"n_episodes": 2, "seed_start": 700, "env_kwargs": {"time_limit_s": 0.3}}}))
+    assert train.main(["--config", str(config), "--seeds", "0", "1", "--workers", "2",
+                       "--out", str(tmp_path), "--run-name", "d"]) == 0
+    summary = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert [(r["seed"], r["status"]) for r in summary["runs"]] == [(0, "ok"), (1, "ok")]
+    assert all((tmp_path / "d" / f"seed{s}" / "record.json").is_file() for s in (0, 1))
+    aggregates = summary["aggregates"]["by_config"]["tiny_dagger"]
+    assert aggregates["final_success_rate"]["n"] == 2
+    assert aggregates["final_mean_task_return"] == {"iqm": None, "ci95": None, "n": 0,
+                                                    "values": []}
+    assert "| 0 | ok | " in (tmp_path / "d" / "summary.md").read_text()
+    assert "(round " in (tmp_path / "d" / "summary.md").read_text()
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--seeds", "1", "1"], "--seeds must be distinct"),
     (["--seeds", "1", "--workers", "0"], "--workers must be >= 1"),
