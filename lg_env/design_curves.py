@@ -9,6 +9,9 @@ nominal, reset seed ``--seed``), the oracle (lg_env.optimal) and the energy-shap
 the lower bound is computed; a point where the oracle finds no start records its largest
 turning point and peak pressure instead. Also: the lowest bus voltage at which the oracle
 starts the plant at the nominal current limit (bisection to 1 V), and the 60 V point in full.
+Along each sweep the previous value's start is also tried as it is (for a higher current limit
+scaled to the same amperes: a start at the lower limit is a start at the higher one), so a
+search miss cannot make the time rise with the current limit; every point keeps its actions.
 "No start" is what the search found within the 2 s episode, not a proof; the bound's argument
 (lg_env.optimal.bound) drops the back-EMF, so it says nothing about low bus voltages.
 
@@ -23,7 +26,9 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
+
+import numpy as np
 
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import ROOT, code_hash, fingerprint, versions
@@ -39,12 +44,28 @@ OUT_JSON = ROOT / "docs" / "results" / "design_curves.json"
 OUT_DIR = ROOT / "docs" / "figures"
 
 
-def point(parameter: str, value: float, seed: int, budget: int) -> dict[str, Any]:
-    r = solve_episode(ENV_ID, seed, {"plant": {parameter: value}}, budget=budget)
+def point(parameter: str, value: float, seed: int, budget: int,
+          guesses: Sequence[tuple[str, np.ndarray]] = ()) -> dict[str, Any]:
+    r = solve_episode(ENV_ID, seed, {"plant": {parameter: value}}, budget=budget,
+                      guesses=guesses)
     keep = ("t_opt_s", "energy_shaping_t_s", "t_lower_bound_s", "strokes",
-            "max_turning_point_mm", "peak_pressure_bar", "replay_success", "fingerprint",
-            "evaluations", "wall_s")
-    return {"parameter": parameter, "value": value, **{k: r[k] for k in keep}}
+            "max_turning_point_mm", "peak_pressure_bar", "replay_success", "strategy",
+            "fingerprint", "evaluations", "wall_s")
+    return {"parameter": parameter, "value": value, **{k: r[k] for k in keep},
+            "actions": r["actions"]}
+
+
+def neighbour_guess(parameter: str, previous: dict[str, Any] | None,
+                    value: float) -> list[tuple[str, np.ndarray]]:
+    """The previous (smaller) value's start as a candidate for this one. With a higher current
+    limit its actions are scaled by I_prev / I, so the set points in amperes are the same: the
+    plant then runs the same start, and the curve cannot rise with the limit by a search miss.
+    For the bus voltage and the mass it is only a guess (the replay decides)."""
+    if previous is None or previous["actions"] is None:
+        return []
+    scale = previous["value"] / value if parameter == "current_limit" else 1.0
+    return [(f"{parameter} = {previous['value']:g}",
+             np.asarray(previous["actions"], dtype=np.float64) * scale)]
 
 
 def lowest_starting_bus(seed: int, budget: int, lo: float = 40.0, hi: float = 150.0,
@@ -139,9 +160,12 @@ def main(argv: list[str] | None = None) -> int:
     say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     points = []
     for parameter, (unit, values) in SWEEPS.items():
+        previous = None
         for v in values:
-            p = point(parameter, float(v), args.seed, args.budget)
+            p = point(parameter, float(v), args.seed, args.budget,
+                      neighbour_guess(parameter, previous, float(v)))
             points.append(p)
+            previous = p
             say(f"  {parameter} = {v} {unit}: oracle {p['t_opt_s']}, energy shaping "
                 f"{p['energy_shaping_t_s']}, bound {p['t_lower_bound_s']:.4f} s; largest "
                 f"turning point {p['max_turning_point_mm']:.2f} mm  ({time.perf_counter() - t0:.0f} s)")

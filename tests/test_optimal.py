@@ -91,6 +91,19 @@ def test_oracle_is_never_slower_than_energy_shaping_and_above_the_bound(nominal_
     assert r["gap"] == pytest.approx(r["t_opt_s"] / r["t_lower_bound_s"])
 
 
+def test_a_start_at_a_lower_current_limit_is_a_start_at_a_higher_one():
+    """The design curves' neighbour guess: the 40 A start, scaled to the same amperes, is given
+    to the 50 A search, whose answer is then never slower (the search alone found only 0.062 s
+    there, against 0.045 s at 40 A: a miss that made the curve rise with the limit)."""
+    from lg_env.design_curves import neighbour_guess
+    at40 = solve_episode("FreePistonStart-v0", 0, {"plant": {"current_limit": 40.0}})
+    guesses = neighbour_guess("current_limit", {"value": 40.0, "actions": at40["actions"]}, 50.0)
+    at50 = solve_episode("FreePistonStart-v0", 0, {"plant": {"current_limit": 50.0}},
+                         guesses=guesses)
+    assert at40["t_opt_s"] is not None and at50["replay_success"]
+    assert at50["t_opt_s"] <= at40["t_opt_s"] + 1e-12
+
+
 def test_infeasible_plant_reports_reach_not_a_start():
     r = solve_episode("FreePistonStart60V-v0", 3, budget=600)
     assert r["t_opt_s"] is None and r["replay_success"] is False and r["actions"] is None

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -213,7 +213,11 @@ class Oracle:
                           horizon_steps)
 
     # --- the whole search -------------------------------------------------------------------
-    def solve(self, energy_shaping: tuple[np.ndarray, bool] | None = None) -> dict[str, Any]:
+    def solve(self, energy_shaping: tuple[np.ndarray, bool] | None = None,
+              guesses: Sequence[tuple[str, np.ndarray]] = ()) -> dict[str, Any]:
+        """The fastest start found. ``guesses``: (label, actions) candidates taken as they are
+        (replayed, never refined), e.g. a neighbouring design point's solution: the answer is
+        never slower than one of them that starts this episode."""
         t0 = time.perf_counter()
         ep, runner = self.ep, self.runner
         dt = ep.control_period_s
@@ -231,6 +235,11 @@ class Oracle:
             c = Candidate("energy_shaping", es_actions.astype(np.float32),
                           runner.cost(es_trial), len(es_trial.tp_mm))
             self.candidates.append(c)
+
+        for label, actions in guesses:
+            trial = self._replay_trial(np.asarray(actions, dtype=np.float32))
+            self.candidates.append(Candidate(label, np.asarray(actions, dtype=np.float32)[
+                :trial.steps], runner.cost(trial), len(trial.tp_mm)))
 
         jobs = []     # (n, direction, lead, offsets ms, label)
         for d, (trial, lead) in greedy.items():

@@ -14,7 +14,7 @@ after ``env.reset(seed)``), ``max_turning_point_mm``, ``peak_pressure_bar``,
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -67,8 +67,10 @@ def replay_in_env(ep: Episode, actions: np.ndarray) -> dict[str, Any]:
 def solve_episode(env_id: str, seed: int, env_kwargs: Mapping[str, Any] | None = None, *,
                   budget: int = DEFAULT_BUDGET, margin_mm: float = 0.01,
                   leak_allowance: float = DEFAULT_LEAK_ALLOWANCE, search_seed: int = 0,
+                  guesses: Sequence[tuple[str, np.ndarray]] = (),
                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """The fastest start found for one episode (module docstring for the keys)."""
+    """The fastest start found for one episode (module docstring for the keys); ``guesses``:
+    (label, actions) candidates the answer is never slower than (Oracle.solve)."""
     wall0 = time.perf_counter()
     ep = make_episode(env_id, seed, env_kwargs)
     say = progress or (lambda message: None)
@@ -78,7 +80,7 @@ def solve_episode(env_id: str, seed: int, env_kwargs: Mapping[str, Any] | None =
         f"searching (budget {budget} evaluations) ...")
     oracle = Oracle(ep, margin_mm=margin_mm, budget_evaluations=budget, seed=search_seed,
                     progress=say)
-    found = oracle.solve((es_actions, es_ok))
+    found = oracle.solve((es_actions, es_ok), guesses)
     u = ep.env.unwrapped
     lo, hi = ep.window_mm
     bound = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3),
