@@ -53,6 +53,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -423,8 +424,7 @@ def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
     one cell: [(episode fields, trace or None)]; see adopt_worker_references."""
     from lg_env import distributed
 
-    cluster = distributed.connect(args.address, args.workers)
-    distributed.warm_every_node()
+    cluster, _ = distributed.start(args.address, args.workers)
     # (row name, catalogue name or None, policy file or None, loaded learned starter or None),
     # as main() builds them: catalogue learned starters first, then the --model files
     hand = [(n, n, None, None) for n in agent_names if n in HAND_DESIGNED]
@@ -518,9 +518,11 @@ def main(argv: list[str] | None = None) -> int:
             drive = drive_settings(u)
             window = drive.window_mm
             # Hand-designed starters get the scenario's nominal data (before randomisation) and
-            # what the engineer knows of its sensors (the observation and its delay).
-            starters = [make_starter(n, u.base_config, drive)
-                        for n in agent_names if n in HAND_DESIGNED]
+            # what the engineer knows of its sensors (the observation and its delay). On workers
+            # they are built there: here only their names are needed (energy shaping's force
+            # map would cost this process a second of the workers' two cores).
+            starters = [make_starter(n, u.base_config, drive) if on_workers is None
+                        else SimpleNamespace(name=n) for n in agent_names if n in HAND_DESIGNED]
             for agent in learned:
                 if runs_on(agent, u.observation):
                     starters.append(agent)

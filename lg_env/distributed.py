@@ -14,11 +14,12 @@ numba: the compiled core's cache is a folder per source hash (lg_env.compiled_ca
 embedded local cluster the workers share the driver's (lg_env/__pycache__/numba-<hash>); on a
 cluster every node's workers use a node-local one, $TMPDIR/freepistonstart-numba/numba-<hash>
 (set through the job's runtime_env, FREEPISTONSTART_NUMBA_CACHE_ROOT), so that a checkout on a
-shared filesystem does not share a cache between machines. :func:`warm_every_node` runs
-:func:`lg_env.compiled_cache.warm` once on every alive node, one task per node, and waits for
-all of them before any work is submitted: each machine compiles once, and no two workers race
+shared filesystem does not share a cache between machines. :func:`start` connects and has the
+core compiled before any work is submitted: each machine compiles once, and no two workers race
 to write the same cache (measured by lg_env.bench_sweep: without it, every fresh worker on a
-cold cache compiled for itself).
+cold cache compiled for itself). On a cluster, :func:`warm_every_node` runs
+:func:`lg_env.compiled_cache.warm` once on every alive node, one task per node, and waits for
+all of them; in the embedded cluster the driver warms the shared folder itself while Ray starts.
 """
 
 from __future__ import annotations
@@ -110,6 +111,44 @@ def connect(address: str | None = None, workers: int | None = None) -> Cluster:
                    round(time.perf_counter() - t0, 3))
 
 
+def start(address: str | None = None, workers: int | None = None
+          ) -> tuple[Cluster, list[dict[str, Any]]]:
+    """:func:`connect`, then the compiled core ready for every worker; returns the cluster and
+    what warming cost.
+
+    An embedded local cluster's workers share this process's cache folder, so the core is warmed
+    here, in a thread while Ray starts (``ray.init`` itself must run in the main thread: from
+    another its SIGTERM handler is not set and its shutdown at exit hangs), and the workers only
+    read the cache; the two start-ups overlap instead of following each other. On a cluster, or
+    in a process that started Ray before (whose workers may be anywhere), every node is warmed
+    by :func:`warm_every_node` once connected."""
+    import_ray()
+    embedded = not (address or os.environ.get("RAY_ADDRESS")) and not sys.modules[
+        "ray"].is_initialized()
+    if not embedded:
+        cluster = connect(address, workers)
+        return cluster, warm_every_node()
+    warmed: list[dict[str, Any]] = []
+    failed: list[BaseException] = []
+
+    def warm_here() -> None:
+        from lg_env import compiled_cache
+        try:
+            warmed.append({**compiled_cache.warm(), "node": os.uname().nodename,
+                           "worker_age_s": None})
+        except BaseException as err:  # noqa: BLE001  (raised in the caller's thread below)
+            failed.append(err)
+    thread = threading.Thread(target=warm_here, daemon=True)
+    thread.start()
+    try:
+        cluster = connect(None, workers)
+    finally:
+        thread.join()
+    if failed:
+        raise failed[0]
+    return cluster, warmed
+
+
 def process_age_s() -> float | None:
     """Seconds since this process started (Linux /proc; None elsewhere)."""
     try:
@@ -172,17 +211,23 @@ def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
               on_result: Callable[[TaskOutcome], None] | None = None,
               cpus_per_task: int = 1) -> list[TaskOutcome]:
     """fn(*a) for each a in args as Ray tasks of ``cpus_per_task`` CPUs (at most the largest
-    node's, or a task would wait for ever), at most ``workers`` in flight; results in the order
+    node's, or a task would wait for ever), at most ``workers`` running; results in the order
     of ``args``. A task that raises or whose worker dies gets its error and the others go on;
     no retries (a retried run would start over in a half-written folder)."""
     ray = import_ray()
     largest = max((int(n["Resources"]["CPU"]) for n in worker_nodes(ray)), default=1)
     remote = ray.remote(num_cpus=min(cpus_per_task, largest), max_retries=0)(fn)
+    # Where the cluster has no more CPUs than ``workers`` tasks need, Ray itself runs no more
+    # than that at once: a second round of tasks waits in Ray's queue, so that a worker starts
+    # its next task at once instead of idling through a round trip to this thread.
+    running = max(workers, 1)
+    cpus = float(ray.cluster_resources().get("CPU", 0))
+    limit = 2 * running if cpus <= running * min(cpus_per_task, largest) else running
     outcomes: list[TaskOutcome | None] = [None] * len(args)
     queue = list(enumerate(args))
     in_flight: dict[Any, tuple[int, float]] = {}
     while queue or in_flight:
-        while queue and len(in_flight) < max(workers, 1):
+        while queue and len(in_flight) < limit:
             index, a = queue.pop(0)
             in_flight[remote.remote(*a)] = (index, time.perf_counter())
         done, _ = ray.wait(list(in_flight), num_returns=1)

@@ -38,8 +38,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from lg_env.distributed import (Cluster, RayUnavailable, TaskOutcome, call_script, connect,
-                                run_tasks, warm_every_node)
+from lg_env.distributed import (Cluster, RayUnavailable, TaskOutcome, call_script, run_tasks,
+                                start)
 from agents.training import ConfigError, load_config
 from lg_env.optimal.scores import iqm_ci95
 from lg_env.run_record import run_record
@@ -295,10 +295,10 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
         check_kept_configs(jobs)
 
     t0 = time.perf_counter()
-    cluster: Cluster = connect(args.address, args.workers)
+    cluster: Cluster
+    cluster, warm = start(args.address, args.workers)
     prepare_folder(sweep_dir, args.overwrite)
     kept = [kept_record(job.run_dir) for job in jobs]
-    warm = warm_every_node()
     warm_s = ", ".join(f"{w['seconds']:.1f} s" for w in warm)
     configs = [str(p) for p in args.config]
     say(f"{PROG}: sweep {name}: {len(configs)} config(s) x {len(args.seeds)} seeds, "

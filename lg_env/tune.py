@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from lg_env.config import read_yaml
-from lg_env.distributed import RayUnavailable, connect, import_ray, warm_every_node
+from lg_env.distributed import RayUnavailable, import_ray, start
 from lg_env.run_record import run_record
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -156,8 +156,7 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
     from ray.tune.search.optuna import OptunaSearch
 
     t0 = time.perf_counter()
-    cluster = connect(args.address, args.workers)
-    warm = warm_every_node()
+    cluster, warm = start(args.address, args.workers)
     trainable = tune.with_resources(
         tune.with_parameters(run_trial, base=base, runs_dir=str(runs_dir)), {"cpu": 1})
     if args.resume:
