@@ -38,7 +38,8 @@ from typing import Any, Callable, Sequence
 
 from lg_env.compiled_cache import CACHE_ROOT_VARIABLE
 
-INSTALL_HINT = 'pip install -e ".[sweep]"'
+INSTALL_HINT = ('pip install -e ".[parallel]" (Ray alone; the hyperparameter search, '
+                'lg_env.tune, needs ".[sweep]")')
 
 
 class RayUnavailable(RuntimeError):
@@ -65,8 +66,8 @@ def import_ray() -> ModuleType:
     try:
         import ray
     except ImportError:
-        raise RayUnavailable(f"Ray is not installed; sweeps need the sweep extra: "
-                             f"{INSTALL_HINT}") from None
+        raise RayUnavailable(f"Ray is not installed; --workers, --address and sweeps need "
+                             f"it: {INSTALL_HINT}") from None
     return ray
 
 
@@ -122,9 +123,8 @@ def start(address: str | None = None, workers: int | None = None
     read the cache; the two start-ups overlap instead of following each other. On a cluster, or
     in a process that started Ray before (whose workers may be anywhere), every node is warmed
     by :func:`warm_every_node` once connected."""
-    import_ray()
-    embedded = not (address or os.environ.get("RAY_ADDRESS")) and not sys.modules[
-        "ray"].is_initialized()
+    ray = import_ray()
+    embedded = not (address or os.environ.get("RAY_ADDRESS")) and not ray.is_initialized()
     if not embedded:
         cluster = connect(address, workers)
         return cluster, warm_every_node()

@@ -152,8 +152,12 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
     runs_dir = out / name / "runs"
 
     import_ray()
-    from ray import tune
-    from ray.tune.search.optuna import OptunaSearch
+    try:
+        from ray import tune
+        from ray.tune.search.optuna import OptunaSearch
+    except ImportError as err:      # Ray alone (the parallel extra) has no Tune
+        raise RayUnavailable(f"the search needs Ray Tune and Optuna ({err}): "
+                             'pip install -e ".[sweep]"') from None
 
     t0 = time.perf_counter()
     cluster, warm = start(args.address, args.workers)

@@ -8,8 +8,10 @@
 
 Runs that checkout's ``evaluate.py --workers W --no-plots`` in this process, with
 ``lg_env.distributed.ScriptChunks`` wrapped to note when each task's result arrives and its wall
-time (submission to result). Prints the time to the first task, the sum of the task walls, the
-cells (scenario x starter) that took longest, and how long the last task ended before the run.
+time (submission to result: since tasks are queued one round deep in Ray, a task's wall includes
+its wait in that queue, so walls sum to up to twice the work). Prints the time to the first task,
+the sum of the task walls, the cells (scenario x starter) that took longest, and how long the
+last task ended before the run.
 """
 
 from __future__ import annotations
