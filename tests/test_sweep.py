@@ -232,6 +232,39 @@ def test_evaluate_on_workers_gives_the_serial_rows(tmp_path) -> None:
     # this process, so it depends on the tests that ran before)
 
 
+def test_evaluate_in_a_fresh_process_starts_its_own_cluster_and_gives_the_serial_rows(
+        tmp_path) -> None:
+    """The embedded cluster of a process that has not started Ray (what `python evaluate.py
+    --workers 2` does): the compiled core warmed in the driver while Ray starts, the workers
+    reading its cache; the rows equal a serial run's."""
+    import subprocess
+    common = ["--agents", "energy_shaping", "--scenarios", "nominal", "--episodes", "2",
+              "--no-plots"]
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    for name, extra in (("serial", []), ("ray", ["--workers", "2"])):
+        done = subprocess.run([sys.executable, "evaluate.py", *common, *extra, "--json",
+                               str(tmp_path / f"{name}.json")], cwd=ROOT, env=env,
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+    rows = [json.loads((tmp_path / f"{n}.json").read_text())["results"] for n in ("serial", "ray")]
+    assert rows[0] == rows[1]
+
+
+def test_no_more_than_workers_tasks_run_at_once_on_a_larger_cluster(tmp_path) -> None:
+    """The module's cluster has 2 CPUs: with workers=1 the tasks run one after another (a
+    second round is queued in Ray only where Ray itself holds them to the workers' count)."""
+    script = tmp_path / "spans.py"
+    script.write_text("import time\ndef f(x):\n    t = time.time()\n    time.sleep(0.3)\n"
+                      "    return t, time.time()\n")
+    outcomes = distributed.run_tasks(distributed.call_script,
+                                     [(str(script), "f", x) for x in range(4)], workers=1)
+    spans = sorted(o.value for o in outcomes)
+    assert all(later[0] >= earlier[1] for earlier, later in zip(spans, spans[1:]))
+    both = distributed.run_tasks(distributed.call_script,
+                                 [(str(script), "f", x) for x in range(4)], workers=2)
+    assert [o.index for o in both] == [0, 1, 2, 3] and all(o.error is None for o in both)
+
+
 def test_evaluate_rejects_bad_workers_in_one_line(capsys) -> None:
     assert evaluate.main(["--workers", "0"]) == 2
     err = capsys.readouterr().err.strip()
