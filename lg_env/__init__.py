@@ -14,7 +14,7 @@ from lg_env.compiled_cache import configure as _configure_compiled_cache
 
 _configure_compiled_cache()        # before any compiled module is imported
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _ENTRY = "lg_env.envs.freepiston_start:FreePistonStartEnv"
 

@@ -336,3 +336,14 @@ def test_bad_action_shapes_raise():
 def test_bad_kwargs_raise_value_error_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         gym.make("FreePistonStart-v0", **kwargs)
+
+
+def test_the_package_version_is_the_newest_in_the_version_history():
+    """pyproject.toml, lg_env.__version__ and the env docstring's history name one version."""
+    import re
+    from pathlib import Path
+    toml = (Path(lg_env.__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    declared = re.search(r'^version = "([^"]+)"', toml, re.M).group(1)
+    history = re.findall(r"FreePistonStart (\d+\.\d+\.\d+)", FreePistonStartEnv.__doc__)
+    newest = max(history, key=lambda v: tuple(int(p) for p in v.split(".")))
+    assert declared == lg_env.__version__ == newest
