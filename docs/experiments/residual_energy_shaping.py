@@ -17,8 +17,10 @@ what the identification gives on plants nobody trained on (the generalisation sc
 does it gain anything over the expert on the plants it trained on?
 
 Trains on configs/train/ppo_wide_randomized.yaml's env (the widest training randomisation, the
-winding included; shaped, 0.6 s horizon; ``--shaping 0``: the task reward), 8 environments, the
-settings fixed before any test episode was played. Then plays evaluate.py's randomised and
+winding included; shaped, 0.6 s horizon; ``--shaping 0``: the task reward), 8 environments.
+Validates against energy shaping alone on the randomised env's held-out seeds 10000-10099
+(paired: on how many plants the residual changed the time to start, and how much it corrects),
+then plays evaluate.py's randomised and
 generalisation episodes (the same seeds, 100 each) with the deterministic residual starter and
 scores them against the shipped oracle solutions exactly as evaluate.py does; writes
 docs/results/learned/residual_es_seed<N>.json (config, seed, versions, rows) and, with
