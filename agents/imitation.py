@@ -35,6 +35,7 @@ import torch
 
 from agents.base import Starter
 from agents.episode import play_episode
+from agents.frame_stack import FrameStack
 
 
 @dataclass
@@ -49,21 +50,6 @@ class DaggerSettings:
     validation_episodes: int = 50
     validation_seed_start: int = 10_000
     train_seed_start: int = 2_000_000   # far from evaluate.py's and validation's seeds
-
-
-class _Stack:
-    """The last k observations, oldest first, zeros before the first (agents/ppo.py's order)."""
-
-    def __init__(self, size: int, k: int) -> None:
-        self.size, self.k = size, k
-        self.buf = np.zeros(size * k, dtype=np.float32)
-
-    def reset(self) -> None:
-        self.buf[:] = 0.0
-
-    def push(self, obs: np.ndarray) -> np.ndarray:
-        self.buf = np.concatenate([self.buf[self.size:], np.asarray(obs, np.float32).ravel()])
-        return self.buf
 
 
 def student_mean(policy, obs: torch.Tensor) -> torch.Tensor:
@@ -96,14 +82,14 @@ def run_round(env: gym.Env, expert: Starter, policy, seeds: list[int], beta: flo
               ) -> tuple[np.ndarray, np.ndarray]:
     """Episodes of the beta-mixture; returns (stacked observations, expert actions)."""
     size = env.observation_space.shape[0]
-    stack = _Stack(size, frame_stack)
+    stack = FrameStack(size, frame_stack)
     xs, ys = [], []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
         expert.reset()
         stack.reset()
         while True:
-            stacked = stack.push(obs).copy()
+            stacked = stack.push(np.asarray(obs, np.float32)).copy()
             seen = obs if teacher_observation is None else teacher_observation(env)
             label = float(np.asarray(expert.act(seen, info)).ravel()[0])
             xs.append(stacked)
@@ -139,13 +125,14 @@ class StudentStarter:
     name = "dagger_student"
 
     def __init__(self, policy, size: int, frame_stack: int) -> None:
-        self.policy, self.stack = policy, _Stack(size, frame_stack)
+        self.policy, self.stack = policy, FrameStack(size, frame_stack)
 
     def reset(self) -> None:
         self.stack.reset()
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
-        return np.array([_student_action(self.policy, self.stack.push(obs))], np.float32)
+        stacked = self.stack.push(np.asarray(obs, np.float32))
+        return np.array([_student_action(self.policy, stacked)], np.float32)
 
 
 def validate(env: gym.Env, policy, seeds: list[int], frame_stack: int) -> dict[str, float]:

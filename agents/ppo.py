@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.frame_stack import FrameStack
 from agents.policy_file import PolicyLoadError, read_policy, vecnormalize_path
 
 __all__ = ["DEFAULT_POLICY", "PPOStarter", "PolicyLoadError", "vecnormalize_path"]
@@ -59,19 +60,19 @@ class PPOStarter:
                                   f"{self.normalizer.mean.shape[0]} observation values, the "
                                   f"environment gives {observation_size}")
         self.layers = policy.layers
+        self._stack = FrameStack(observation_size, self.frame_stack)
         self.reset()
 
     def reset(self) -> None:
         """A new episode: the frame stack (if any) starts from zeros; the MLP has no state."""
-        self._stack = np.zeros(self.observation_size * self.frame_stack, dtype=np.float32)
+        self._stack.reset()
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
         if self.normalizer is not None:
             o = self.normalizer(o)
         if self.frame_stack > 1:
-            self._stack = np.concatenate([self._stack[self.observation_size:], o.reshape(-1)])
-            o = self._stack
+            o = self._stack.push(o)
         action = _forward(self.layers, o)
         if self.discrete:
             action = np.argmax(action)
