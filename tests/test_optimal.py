@@ -129,6 +129,8 @@ def test_cli_writes_the_json_and_a_summary(tmp_path, capsys):
     (["--env", "FreePistonStart-v0", "--seed", "0", "--env-kwargs",
       '{"plant": {"bus_voltage": 5000}}'], "bus_voltage"),
     (["--env", "FreePistonStart-v0", "--seed", "0", "--budget", "5"], "--budget must be in"),
+    (["--env", "FreePistonStart-v0", "--seed", "0", "--leak-allowance", "1.5"],
+     "--leak-allowance must be in [0, 1]"),
     (["--seed", "0"], "--env"),
 ])
 def test_bad_input_is_one_line(argv, message, capsys):
@@ -234,6 +236,23 @@ def test_leak_allowance_holds_on_fast_and_slow_starts(nominal_solution):
                 break
         assert info["is_success"], name
         assert 0.01 < worst < allowance, name
+
+
+def test_the_bound_without_the_leak_assumption_is_the_cogging_only_bound_and_lower():
+    """leak_allowance = 1 (no floor on any charge's mass): the potential floor is the cogging
+    energy alone, so the bound holds for every controller; it lies below the default one, and
+    the bound falls as the allowance grows (less assumed, less claimed)."""
+    from lg_env.optimal.bound import RelaxedPlant, lower_bound
+    ep = make_episode("FreePistonStartRandomized-v0", 3)
+    u = ep.env.unwrapped
+    lo, hi = ep.window_mm
+    rp = RelaxedPlant.from_config(u.config, u.commutation)
+    x = np.linspace(-hi * 1e-3, hi * 1e-3, 501)
+    assert np.array_equal(rp.potential_floor(x, (0.0, 0.0)), rp.cogging_energy(x))
+    bounds = [lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3),
+                          leak_allowance=a).t_lb_s for a in (0.0, 0.3, 0.6, 1.0)]
+    assert all(a > b for a, b in zip(bounds, bounds[1:])) and bounds[-1] > 0.0
+    ep.env.close()
 
 
 # --- scores --------------------------------------------------------------------------------------

@@ -27,8 +27,11 @@ loses gas from then on; we assume it loses at most ``leak_allowance`` (default 3
 before success. Measured over the whole closed life of every charge (tests/test_optimal.py),
 the oracle's, energy shaping's and the slow 300 N bang-bang's starts lose at most 15-20 %; a
 controller holding the translator half-compressed for a long time could lose more, and for it
-the bound is not proven. With m_low, Phi(x) = U_cog(x) + sum over closed cylinders of X+(m_low, V_s(x))
-(X+ = X where m_low / V >= rho_a, else 0; X >= 0 always) is a floor of the potential part.
+the bound is not proven. ``leak_allowance = 1`` drops the assumption: m_low = 0, so the gas
+part of the floor vanishes (X >= 0 always) and Phi = U_cog, a bound for every controller, at
+the price of a lower T_lb (17-19 % lower on evaluate.py's default episodes: README). With
+m_low, Phi(x) = U_cog(x) + sum over closed cylinders of X+(m_low, V_s(x)) (X+ = X where
+m_low / V >= rho_a, else 0; X >= 0 always) is a floor of the potential part.
 
 **The bound.** Success needs a turning point A with |A| >= the window's lower edge lo (v = 0
 there), then travel over the whole segment from A to B = -sign(A) lo. From (1):
@@ -160,8 +163,9 @@ def lower_bound(config: PlantConfig, commutation: str, x0_m: float,
                 window_m: tuple[float, float], *,
                 leak_allowance: float = DEFAULT_LEAK_ALLOWANCE) -> LowerBound:
     """T_lb for a start from rest at x0 (module docstring), s."""
-    if not 0.0 <= leak_allowance < 1.0:
-        raise ValueError(f"leak_allowance must be in [0, 1), got {leak_allowance}")
+    if not 0.0 <= leak_allowance <= 1.0:
+        raise ValueError(f"leak_allowance must be in [0, 1] (1: no assumption on blow-by), "
+                         f"got {leak_allowance}")
     rp = RelaxedPlant.from_config(config, commutation)
     lo, hi = window_m
     f, mass = rp.f_max, rp.mass

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import lg_env
+from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE
 from lg_env.optimal.episode import OracleInputError, check_env_id, check_seed, parse_env_kwargs
 from lg_env.optimal.search import MissingOptimiser
 from lg_env.optimal.solve import DEFAULT_BUDGET
@@ -34,11 +35,17 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--json", type=Path, metavar="FILE", help="write the result here")
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                    help=f"plan evaluations (default {DEFAULT_BUDGET})")
+    p.add_argument("--leak-allowance", type=float, default=DEFAULT_LEAK_ALLOWANCE,
+                   help="the lower bound's assumption: no trapped charge loses more than this "
+                   f"fraction of its mass (default {DEFAULT_LEAK_ALLOWANCE}; 1: no assumption, "
+                   "a lower bound for every controller; lg_env/optimal/bound.py)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     args = p.parse_args(argv)
     check_env_id(args.env)
     check_seed(args.seed)
     args.kwargs = parse_env_kwargs(args.env_kwargs)
+    if not 0.0 <= args.leak_allowance <= 1.0:
+        raise OracleInputError(f"--leak-allowance must be in [0, 1], got {args.leak_allowance}")
     if not 100 <= args.budget <= 10_000_000:
         raise OracleInputError(f"--budget must be in [100, 10000000], got {args.budget}")
     if args.json is not None and args.json.is_dir():
@@ -52,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
         from lg_env.optimal.solve import solve_episode
         progress = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
         result = solve_episode(args.env, args.seed, args.kwargs, budget=args.budget,
-                               progress=progress)
+                               leak_allowance=args.leak_allowance, progress=progress)
     except (OracleInputError, MissingOptimiser) as err:
         print(f"lg_env.optimal: error: {err}", file=sys.stderr)
         return 2
