@@ -25,6 +25,7 @@ import evaluate  # noqa: E402
 import train  # noqa: E402
 from agents.policy_file import read_state_dict  # noqa: E402
 from lg_env import compiled_cache, distributed, tune as lg_tune  # noqa: E402
+from tiny_configs import TINY_DAGGER  # noqa: E402  (tests/, on the path under pytest)
 
 TINY = {
     "env_id": "FreePistonStart-v0",
@@ -177,12 +178,7 @@ def test_a_dagger_sweep_summarises_its_runs(tmp_path) -> None:
     """A DAgger config sweeps like a PPO one (its validation has no task return: left out of
     the aggregates, not a crash of the sweep that loses the other runs)."""
     config = tmp_path / "tiny_dagger.yaml"
-    config.write_text(yaml.safe_dump({
-        "algo": "dagger", "env_id": "FreePistonStart-v0", "env_kwargs": {"time_limit_s": 0.3},
-        "seed": 0, "frame_stack": 2,
-        "dagger": {"rounds": 2, "episodes_per_round": 2, "epochs": 2},
-        "ppo": {"policy_kwargs": {"net_arch": [16, 16]}},
-        "eval": {"n_episodes": 2, "seed_start": 700, "env_kwargs": {"time_limit_s": 0.3}}}))
+    config.write_text(yaml.safe_dump(TINY_DAGGER))      # --seeds replaces its seed
     assert train.main(["--config", str(config), "--seeds", "0", "1", "--workers", "2",
                        "--out", str(tmp_path), "--run-name", "d"]) == 0
     summary = json.loads((tmp_path / "d" / "summary.json").read_text())

@@ -25,6 +25,7 @@ import train  # noqa: E402
 from agents.episode import play_episode  # noqa: E402
 from agents.policy_file import read_state_dict  # noqa: E402
 from agents.ppo import PolicyLoadError, PPOStarter, vecnormalize_path  # noqa: E402
+from tiny_configs import TINY_DAGGER  # noqa: E402  (tests/, on the path under pytest)
 
 TINY = {
     "env_id": "FreePistonStart-v0",
@@ -298,18 +299,6 @@ def test_shipped_policy_comes_from_the_default_config_and_starts_the_engine() ->
             runs.append((info["is_success"], info["sim_time_s"]))
         assert runs[0][0], f"the shipped policy did not start seed {seed}"
         assert runs[0] == runs[1]
-
-
-TINY_DAGGER = {
-    "algo": "dagger",
-    "env_id": "FreePistonStart-v0",
-    "env_kwargs": {"time_limit_s": 0.3},
-    "seed": 5,
-    "frame_stack": 2,
-    "dagger": {"rounds": 2, "episodes_per_round": 2, "epochs": 2},
-    "ppo": {"policy_kwargs": {"net_arch": [16, 16]}},
-    "eval": {"n_episodes": 2, "seed_start": 700, "env_kwargs": {"time_limit_s": 0.3}},
-}
 
 
 def test_dagger_run_is_reproducible_and_loads_as_a_starter(tmp_path: Path) -> None:
