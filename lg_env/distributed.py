@@ -31,6 +31,7 @@ import sys
 import tempfile
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -128,25 +129,11 @@ def start(address: str | None = None, workers: int | None = None
     if not embedded:
         cluster = connect(address, workers)
         return cluster, warm_every_node()
-    warmed: list[dict[str, Any]] = []
-    failed: list[BaseException] = []
-
-    def warm_here() -> None:
-        from lg_env import compiled_cache
-        try:
-            warmed.append({**compiled_cache.warm(), "node": os.uname().nodename,
-                           "worker_age_s": None})
-        except BaseException as err:  # noqa: BLE001  (raised in the caller's thread below)
-            failed.append(err)
-    thread = threading.Thread(target=warm_here, daemon=True)
-    thread.start()
-    try:
+    with ThreadPoolExecutor(max_workers=1) as pool:    # leaving it waits for the warm-up
+        warming = pool.submit(_warm)
         cluster = connect(None, workers)
-    finally:
-        thread.join()
-    if failed:
-        raise failed[0]
-    return cluster, warmed
+    # result() raises the warm-up's error, if any; worker_age_s is for workers, not the driver
+    return cluster, [{**warming.result(), "worker_age_s": None}]
 
 
 def process_age_s() -> float | None:

@@ -38,8 +38,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from lg_env.distributed import (Cluster, RayUnavailable, TaskOutcome, call_script, run_tasks,
-                                start)
+from lg_env.distributed import RayUnavailable, TaskOutcome, call_script, run_tasks, start
 from agents.training import ConfigError, load_config
 from lg_env.optimal.scores import iqm_ci95
 from lg_env.run_record import run_record
@@ -295,7 +294,6 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
         check_kept_configs(jobs)
 
     t0 = time.perf_counter()
-    cluster: Cluster
     cluster, warm = start(args.address, args.workers)
     prepare_folder(sweep_dir, args.overwrite)
     kept = [kept_record(job.run_dir) for job in jobs]

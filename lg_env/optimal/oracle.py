@@ -237,9 +237,10 @@ class Oracle:
             self.candidates.append(c)
 
         for label, actions in guesses:
-            trial = self._replay_trial(np.asarray(actions, dtype=np.float32))
-            self.candidates.append(Candidate(label, np.asarray(actions, dtype=np.float32)[
-                :trial.steps], runner.cost(trial), len(trial.tp_mm)))
+            actions = np.asarray(actions, dtype=np.float32)
+            trial = self._replay_trial(actions)
+            self.candidates.append(Candidate(label, actions[:trial.steps], runner.cost(trial),
+                                             len(trial.tp_mm)))
 
         jobs = []     # (n, direction, lead, offsets ms, label)
         for d, (trial, lead) in greedy.items():
