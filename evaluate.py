@@ -8,7 +8,12 @@ bus energy to start, peak and RMS phase current, peak compression pressure, fail
     python evaluate.py                                   # everything, default episodes and seed
     python evaluate.py --agents energy_shaping bang_bang_350n --scenarios nominal --episodes 5
     python evaluate.py --model runs/ppo_seed0/best_model.zip --json out/eval.json --plots out/
-    python evaluate.py --workers 2     # the same table, episodes split over 2 Ray workers
+    python evaluate.py --workers 1     # serially, without Ray (the same table)
+
+``--workers`` (default ``auto``) splits the episodes over Ray workers, one per core, when Ray is
+installed (the ``parallel`` extra) and the run has at least AUTO_MIN_EPISODES episodes; a
+smaller run, or one without Ray, runs serially (Ray's start-up of about 5 s would cost more
+than it saves). The table and the JSON rows are the same either way.
 
 Scenarios are defined in lg_env/scenarios.py (environment, kwargs, description, seed index).
 Seeds: episode k of scenario s resets with seed SeedSequence([--seed, seed index of s, k]), the
@@ -49,6 +54,7 @@ import hashlib
 import importlib.util
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -75,11 +81,45 @@ from lg_env.optimal.solutions import References, remember_solved
 SCENARIOS: dict[str, tuple[str, str]] = {
     name: (sc.env_id, sc.description) for name, sc in scenario_registry.SCENARIOS.items()}
 DEFAULT_EPISODES = 100
+AUTO_MIN_EPISODES = 500      # --workers auto goes parallel from this many episodes in all
 FAILURES = ("over_compression", "head_strike", "overcurrent_trip", "timeout")
 
 
 class UsageError(Exception):
     """Reported as one line on stderr, exit code 2."""
+
+
+def workers_arg(text: str) -> int | str:
+    """``--workers``: "auto" or an integer >= 1."""
+    if text == "auto":
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        raise UsageError(f"--workers must be an integer >= 1 or 'auto', got {text!r}") from None
+    if value < 1:
+        raise UsageError(f"--workers must be >= 1, got {value}")
+    return value
+
+
+def resolve_workers(workers: int | str, address: str | None, episodes: int,
+                    cores: int | None, ray_installed: bool) -> tuple[int | None, str | None]:
+    """``--workers`` as a number (None: every CPU of the ``--address`` cluster) and a note for
+    the user, if any. ``auto``: every core when Ray is installed and the run has at least
+    AUTO_MIN_EPISODES episodes (Ray's start-up, about 5 s, is more than it saves on fewer);
+    serial otherwise."""
+    if workers != "auto":
+        return int(workers), None
+    if address:
+        return None, None
+    cores = cores or 1
+    if cores < 2 or episodes < AUTO_MIN_EPISODES:
+        return 1, None
+    if not ray_installed:
+        return 1, (f"note: running serially on one of {cores} cores; with Ray installed "
+                   "(pip install -e \".[parallel]\") evaluate.py uses all of them "
+                   "(--workers 1 silences this)")
+    return cores, None
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -104,15 +144,16 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--plots", type=Path, default=Path("out"), metavar="DIR",
                    help="directory for the PNG plots (default out/)")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
-    p.add_argument("--workers", type=int, metavar="N",
-                   help="split the agent x scenario x episode work over N Ray workers (default: "
-                   "serial, no Ray; with --address every CPU of the cluster); the same table")
+    p.add_argument("--workers", default="auto", metavar="N|auto",
+                   help="split the agent x scenario x episode work over N Ray workers; the "
+                   "same table (default auto: every core when Ray is installed and the run has "
+                   f"at least {AUTO_MIN_EPISODES} episodes, else serial; 1: serial, no Ray; "
+                   "with --address: every CPU of the cluster)")
     p.add_argument("--address", metavar="HOST:PORT",
                    help="run the workers on this Ray cluster (with --workers alone: "
                    "$RAY_ADDRESS if set, else an embedded local cluster)")
     args = p.parse_args(argv)
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    args.workers = workers_arg(args.workers)
     if not 1 <= args.episodes <= 100_000:
         raise UsageError(f"--episodes must be in [1, 100000], got {args.episodes}")
     if args.seed < 0:
@@ -417,14 +458,14 @@ def adopt_worker_references(on_workers, scenario: str, seeds: list[int],
     references.recomputed += len(solved)
 
 
-def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
+def episodes_on_workers(cluster, scenarios: list[str], seeds: dict[str, list[int]],
                         agent_names: list[str], learned: list):
-    """Every scenario's oracle references and every starter's episodes started on Ray workers
-    in chunks (lg_env.distributed); ``.results(("episodes", scenario, agent name))`` waits for
-    one cell: [(episode fields, trace or None)]; see adopt_worker_references."""
+    """Every scenario's oracle references and every starter's episodes started on the Ray
+    workers of ``cluster`` (lg_env.distributed.start) in chunks;
+    ``.results(("episodes", scenario, agent name))`` waits for one cell:
+    [(episode fields, trace or None)]; see adopt_worker_references."""
     from lg_env import distributed
 
-    cluster, _ = distributed.start(args.address, args.workers)
     # (row name, catalogue name or None, policy file or None, loaded learned starter or None),
     # as main() builds them: catalogue learned starters first, then the --model files
     hand = [(n, n, None, None) for n in agent_names if n in HAND_DESIGNED]
@@ -483,34 +524,56 @@ def build_agent_list(args) -> tuple[list[str], list[str]]:
     return names, notes
 
 
+def load_learned(args, agent_names: list[str]) -> list:
+    """The learned starters, each loaded once before any episode: a bad file fails early."""
+    learned = ([make_starter(n, None, None) for n in agent_names if n in LEARNED]
+               + [make_model_starter(path) for path in args.model])
+    names = [a.name for a in learned]
+    if len(set(names)) < len(names):
+        raise UsageError(f"two --model files get the same name ({', '.join(names)}); "
+                         "rename one of them")
+    if learned:
+        import torch
+        torch.set_num_threads(1)   # a 64x64 MLP per step: threads only add overhead
+    return learned
+
+
 def main(argv: list[str] | None = None) -> int:
     wall0 = time.perf_counter()
     try:
         args = parse_args(argv)
         agent_names, notes = build_agent_list(args)
-        # Learned starters are loaded once, before the run: a bad file fails early.
-        learned = ([make_starter(n, None, None) for n in agent_names if n in LEARNED]
-                   + [make_model_starter(path) for path in args.model])
-        names = [a.name for a in learned]
-        if len(set(names)) < len(names):
-            raise UsageError(f"two --model files get the same name ({', '.join(names)}); "
-                             "rename one of them")
-    except (UsageError, PolicyLoadError, ValueError) as err:
+        scenarios = list(args.scenarios or SCENARIOS)
+        auto = args.workers == "auto"
+        args.workers, note = resolve_workers(
+            args.workers, args.address,
+            (len(agent_names) + len(args.model) + 1) * len(scenarios) * args.episodes,
+            os.cpu_count(), importlib.util.find_spec("ray") is not None)
+        notes += [note] if note else []
+        learned = load_learned(args, agent_names)
+        cluster = None
+        if (args.workers or 1) > 1 or args.address:
+            from lg_env import distributed
+            try:
+                cluster, _ = distributed.start(args.address, args.workers)
+            except distributed.RayUnavailable as err:
+                if not auto:
+                    raise UsageError(str(err)) from None
+                notes.append(f"note: running serially, Ray did not start ({err})")
+                args.workers = 1
+    except (UsageError, PolicyLoadError, ValueError, RuntimeError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
     for note in notes:
         print(note, file=sys.stderr)
-    if learned:
-        import torch
-        torch.set_num_threads(1)   # a 64x64 MLP per step: threads only add overhead
 
-    scenarios = list(args.scenarios or SCENARIOS)
     seeds = {sc: episode_seeds(args.seed, sc, args.episodes) for sc in scenarios}
     rows, traces, policies, window, scenario_info = [], {}, {}, (34.0, 35.5), {}
     references = References()
+    plots: list[Path] = []
     try:
-        on_workers = (episodes_on_workers(args, scenarios, seeds, agent_names, learned)
-                      if (args.workers or 1) > 1 or args.address else None)
+        on_workers = (None if cluster is None else
+                      episodes_on_workers(cluster, scenarios, seeds, agent_names, learned))
         for sc in scenarios:
             spec = scenario_registry.get(sc)
             env = gym.make(spec.env_id)
@@ -557,6 +620,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  {agent.name:22s} {sc:12s} {rows[-1]['successes']:4d}/{len(episodes)} "
                       f"started  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
             env.close()
+            if sc == "nominal" and traces and not args.no_plots:
+                # drawn now, while workers (if any) run the other scenarios, not after them
+                plots += plot_traces(traces, window, args.plots)
     except (PolicyLoadError, ValueError, MissingOptimiser, RuntimeError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
@@ -565,10 +631,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{args.episodes} episodes per cell, --seed {args.seed}. Time to start, strokes "
           "(turning points) and bus energy: over the successful episodes; peak current and "
           "pressure: maximum over all episodes; RMS current: median of the episodes' RMS.")
-    plots = []
     if not args.no_plots:
-        if traces:
-            plots += plot_traces(traces, window, args.plots)
         plots.append(plot_time_to_start(rows, args.plots))
     if args.json:
         record = {

@@ -228,3 +228,28 @@ def test_failed_episodes_score_zero_and_no_start_is_unscored(tmp_path):
     assert all(e["score"] == 0.0 for e in coast["per_episode"])
     for r in (r for r in rows if r["scenario"] == "bus_60v"):   # the oracle starts none
         assert r["score_iqm"] is None and all(e["score"] is None for e in r["per_episode"])
+
+
+def test_workers_auto_uses_every_core_for_a_large_run_with_ray():
+    """--workers auto (the default): every core for the default run when Ray is installed;
+    serial for a small run, on one core, or without Ray (then with a note saying how)."""
+    resolve = evaluate.resolve_workers
+    big, small = 6 * 13 * 100, evaluate.AUTO_MIN_EPISODES - 1
+    assert resolve("auto", None, big, 2, True) == (2, None)
+    assert resolve("auto", None, big, 8, True) == (8, None)
+    assert resolve("auto", None, small, 8, True) == (1, None)
+    assert resolve("auto", None, big, 1, True) == (1, None)
+    assert resolve("auto", None, big, None, True) == (1, None)
+    workers, note = resolve("auto", None, big, 2, False)
+    assert workers == 1 and ".[parallel]" in note and "--workers 1" in note
+    assert resolve("auto", "10.0.0.1:6379", big, 2, True) == (None, None)  # the cluster's CPUs
+    assert resolve(3, None, small, 2, False) == (3, None)                    # as asked
+
+
+@pytest.mark.parametrize("text, message", [
+    ("0", "--workers must be >= 1, got 0"),
+    ("two", "--workers must be an integer >= 1 or 'auto', got 'two'"),
+])
+def test_bad_workers_is_one_line(text, message, capsys):
+    assert evaluate.main(["--workers", text]) == 2
+    assert capsys.readouterr().err.strip() == f"evaluate.py: error: {message}"
