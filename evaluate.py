@@ -458,12 +458,15 @@ def adopt_worker_references(on_workers, scenario: str, seeds: list[int],
     references.recomputed += len(solved)
 
 
-def episodes_on_workers(cluster, scenarios: list[str], seeds: dict[str, list[int]],
-                        agent_names: list[str], learned: list):
-    """Every scenario's oracle references and every starter's episodes started on the Ray
-    workers of ``cluster`` (lg_env.distributed.start) in chunks;
-    ``.results(("episodes", scenario, agent name))`` waits for one cell:
-    [(episode fields, trace or None)]; see adopt_worker_references."""
+def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
+                        agent_names: list[str], learned: list, fallback: bool = False):
+    """Every scenario's oracle references and every starter's episodes, in chunks from one
+    queue, run by ``--workers`` workers (lg_env.distributed.ScriptChunks), and a note or None;
+    ``.results(("episodes", scenario, agent name))`` waits for one cell: [(episode fields,
+    trace or None)]; see adopt_worker_references. In an embedded local cluster this process is
+    one of the workers (from the start, while Ray starts) and Ray runs the others; on a cluster
+    (``--address``) Ray runs them all. ``fallback``: if Ray does not start, this process runs
+    everything (with a note) instead of failing."""
     from lg_env import distributed
 
     # (row name, catalogue name or None, policy file or None, loaded learned starter or None),
@@ -484,7 +487,21 @@ def episodes_on_workers(cluster, scenarios: list[str], seeds: dict[str, list[int
             if starter is None or runs_on(starter, observation):
                 jobs[("episodes", sc, name)] = distributed.Job(
                     "run_episodes_chunk", (spec.env_id, agent, model, trace_seed), seeds[sc])
-    return distributed.ScriptChunks(Path(__file__).resolve(), jobs, cluster.workers)
+    script = Path(__file__).resolve()
+    if not distributed.will_embed(args.address):
+        cluster, _ = distributed.start(args.address, args.workers)
+        chunks = distributed.ScriptChunks(script, jobs, cluster.workers)
+        chunks.attach(cluster.workers)
+        return chunks, None
+    chunks = distributed.ScriptChunks(script, jobs, args.workers, local=True)
+    try:
+        cluster, _ = distributed.start(None, args.workers - 1)
+    except distributed.RayUnavailable as err:
+        if not fallback:
+            raise
+        return chunks, f"note: running in this process alone, Ray did not start ({err})"
+    chunks.attach(cluster.workers)
+    return chunks, None
 
 
 # --- main ----------------------------------------------------------------------------------------
@@ -551,29 +568,22 @@ def main(argv: list[str] | None = None) -> int:
             os.cpu_count(), importlib.util.find_spec("ray") is not None)
         notes += [note] if note else []
         learned = load_learned(args, agent_names)
-        cluster = None
+        seeds = {sc: episode_seeds(args.seed, sc, args.episodes) for sc in scenarios}
+        on_workers = None
         if (args.workers or 1) > 1 or args.address:
-            from lg_env import distributed
-            try:
-                cluster, _ = distributed.start(args.address, args.workers)
-            except distributed.RayUnavailable as err:
-                if not auto:
-                    raise UsageError(str(err)) from None
-                notes.append(f"note: running serially, Ray did not start ({err})")
-                args.workers = 1
+            on_workers, note = episodes_on_workers(args, scenarios, seeds, agent_names, learned,
+                                                   fallback=auto)
+            notes += [note] if note else []
     except (UsageError, PolicyLoadError, ValueError, RuntimeError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
     for note in notes:
         print(note, file=sys.stderr)
 
-    seeds = {sc: episode_seeds(args.seed, sc, args.episodes) for sc in scenarios}
     rows, traces, policies, window, scenario_info = [], {}, {}, (34.0, 35.5), {}
     references = References()
     plots: list[Path] = []
     try:
-        on_workers = (None if cluster is None else
-                      episodes_on_workers(cluster, scenarios, seeds, agent_names, learned))
         for sc in scenarios:
             spec = scenario_registry.get(sc)
             env = gym.make(spec.env_id)

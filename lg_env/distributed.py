@@ -194,29 +194,49 @@ def describe_failure(err: BaseException) -> str:
     return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
+def will_embed(address: str | None) -> bool:
+    """Whether :func:`start` would start an embedded local cluster in this process (no
+    ``address``, no $RAY_ADDRESS, Ray not started before)."""
+    if address or os.environ.get("RAY_ADDRESS"):
+        return False
+    return not import_ray().is_initialized()
+
+
 def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
               on_result: Callable[[TaskOutcome], None] | None = None,
-              cpus_per_task: int = 1) -> list[TaskOutcome]:
+              cpus_per_task: int = 1, take: Callable[[], int | None] | None = None
+              ) -> list[TaskOutcome]:
     """fn(*a) for each a in args as Ray tasks of ``cpus_per_task`` CPUs (at most the largest
     node's, or a task would wait for ever), at most ``workers`` running; results in the order
     of ``args``. A task that raises or whose worker dies gets its error and the others go on;
-    no retries (a retried run would start over in a half-written folder)."""
+    no retries (a retried run would start over in a half-written folder). ``take``: the next
+    index of ``args`` to run, or None when none is left, from a queue shared with other
+    consumers (:class:`ScriptChunks`' own thread); only the indices it gave are run."""
     ray = import_ray()
     largest = max((int(n["Resources"]["CPU"]) for n in worker_nodes(ray)), default=1)
     remote = ray.remote(num_cpus=min(cpus_per_task, largest), max_retries=0)(fn)
     # Where the cluster has no more CPUs than ``workers`` tasks need, Ray itself runs no more
     # than that at once: a second round of tasks waits in Ray's queue, so that a worker starts
-    # its next task at once instead of idling through a round trip to this thread.
+    # its next task at once instead of idling through a round trip to this thread. Not from a
+    # shared queue: a task waiting in Ray's queue is one another consumer cannot have.
     running = max(workers, 1)
     cpus = float(ray.cluster_resources().get("CPU", 0))
-    limit = 2 * running if cpus <= running * min(cpus_per_task, largest) else running
+    limit = (2 * running if take is None and cpus <= running * min(cpus_per_task, largest)
+             else running)
     outcomes: list[TaskOutcome | None] = [None] * len(args)
-    queue = list(enumerate(args))
+    pending = list(range(len(args)))
+    take = take or (lambda: pending.pop(0) if pending else None)
     in_flight: dict[Any, tuple[int, float]] = {}
-    while queue or in_flight:
-        while queue and len(in_flight) < limit:
-            index, a = queue.pop(0)
-            in_flight[remote.remote(*a)] = (index, time.perf_counter())
+    exhausted = False
+    while not exhausted or in_flight:
+        while not exhausted and len(in_flight) < limit:
+            index = take()
+            if index is None:
+                exhausted = True
+            else:
+                in_flight[remote.remote(*args[index])] = (index, time.perf_counter())
+        if not in_flight:
+            break
         done, _ = ray.wait(list(in_flight), num_returns=1)
         for ref in done:
             index, t_submit = in_flight.pop(ref)
@@ -278,12 +298,15 @@ class Job:
 
 
 class ScriptChunks:
-    """Jobs (key -> :class:`Job`) from ``script`` as Ray tasks of a chunk of items each, at most
-    ``workers`` at a time, submitted in job order from a background thread as soon as this is
-    made; :meth:`results` waits for one job's chunks only, so the caller can work through
-    finished jobs while the rest run."""
+    """Jobs (key -> :class:`Job`) from ``script`` in chunks of items, taken in job order from one
+    queue by Ray tasks (at most ``workers`` at a time, once :meth:`attach` is called) and, with
+    ``local``, by a thread of this process, which starts at once: in the embedded local cluster
+    this process is one of the workers (it would otherwise only wait), and it works while Ray is
+    still starting. :meth:`results` waits for one job's chunks only, so the caller can work
+    through finished jobs while the rest run."""
 
-    def __init__(self, script: str | Path, jobs: dict[Any, Job], workers: int) -> None:
+    def __init__(self, script: str | Path, jobs: dict[Any, Job], workers: int,
+                 local: bool = False) -> None:
         auto = chunk_sizes(len(jobs), max((len(j.items) for j in jobs.values()), default=1),
                            workers)
         self._plan = [(key, first, job.chunk or auto) for key, job in jobs.items()
@@ -291,14 +314,33 @@ class ScriptChunks:
         self._outcomes: dict[int, TaskOutcome] = {}
         self._failure: BaseException | None = None
         self._ready = threading.Condition()
-        args = [(str(script), jobs[key].function, *jobs[key].arguments,
-                 jobs[key].items[first:first + size]) for key, first, size in self._plan]
-        self._thread = threading.Thread(target=self._run, args=(args, workers), daemon=True)
-        self._thread.start()
+        self._args = [(str(script), jobs[key].function, *jobs[key].arguments,
+                       jobs[key].items[first:first + size]) for key, first, size in self._plan]
+        self._queue = list(range(len(self._args)))[::-1]      # popped from the end: job order
+        if local:
+            threading.Thread(target=self._run_local, daemon=True).start()
 
-    def _run(self, args: list[tuple], workers: int) -> None:
+    def attach(self, workers: int) -> None:
+        """Send chunks to the connected Ray cluster (:func:`start`), ``workers`` at a time."""
+        threading.Thread(target=self._run, args=(workers,), daemon=True).start()
+
+    def _take(self) -> int | None:
+        with self._ready:
+            return self._queue.pop() if self._queue else None
+
+    def _run_local(self) -> None:
+        while (index := self._take()) is not None:
+            outcome, t0 = TaskOutcome(index), time.perf_counter()
+            try:
+                outcome.value = call_script(*self._args[index])
+            except Exception as err:  # noqa: BLE001  (reported by results(), as a task's)
+                outcome.error = f"{type(err).__name__}: {err}"
+            outcome.wall_s = round(time.perf_counter() - t0, 3)
+            self._store(outcome)
+
+    def _run(self, workers: int) -> None:
         try:
-            run_tasks(call_script, args, workers, self._store)
+            run_tasks(call_script, self._args, workers, self._store, take=self._take)
         except BaseException as err:  # noqa: BLE001  (handed to the waiting caller)
             with self._ready:
                 self._failure = err

@@ -286,6 +286,42 @@ def test_failed_tasks_keep_their_error_and_order(tmp_path) -> None:
     assert outcomes[2].error.startswith("worker died")
 
 
+CHUNK_SCRIPT = ("import os, time\n"
+                "def f(tag, items):\n"
+                "    time.sleep(0.05)\n"
+                "    if tag == 'bad':\n"
+                "        raise ValueError('bad chunk')\n"
+                "    return [(tag, x * 10, os.getpid()) for x in items]\n")
+
+
+def test_script_chunks_share_one_queue_between_this_process_and_ray(tmp_path) -> None:
+    """ScriptChunks(local=True): this process takes chunks from the start, Ray's workers from
+    attach() on, from one queue; every job's results in item order, each chunk run once."""
+    script = tmp_path / "chunks.py"
+    script.write_text(CHUNK_SCRIPT)
+    jobs = {k: distributed.Job("f", (k,), list(range(12)), chunk=2) for k in ("a", "b", "c")}
+    chunks = distributed.ScriptChunks(script, jobs, workers=2, local=True)
+    chunks.attach(1)
+    results = {k: chunks.results(k) for k in jobs}
+    for k in jobs:
+        assert [(tag, value) for tag, value, _ in results[k]] == [(k, 10 * x) for x in range(12)]
+    pids = {pid for k in jobs for _, _, pid in results[k]}
+    assert os.getpid() in pids and len(pids) == 2      # both consumers ran chunks
+
+
+def test_script_chunks_in_this_process_alone_and_a_failing_chunk(tmp_path) -> None:
+    """Without attach() (Ray did not start) this process runs every chunk; a chunk that raises
+    fails its own job's results() with the job's name, and the other jobs still complete."""
+    script = tmp_path / "chunks.py"
+    script.write_text(CHUNK_SCRIPT)
+    jobs = {k: distributed.Job("f", (k,), list(range(5)), chunk=2) for k in ("a", "bad", "c")}
+    chunks = distributed.ScriptChunks(script, jobs, workers=2, local=True)
+    assert [v for _, v, _ in chunks.results("c")] == [0, 10, 20, 30, 40]
+    assert {pid for _, _, pid in chunks.results("a")} == {os.getpid()}
+    with pytest.raises(RuntimeError, match="bad: ValueError: bad chunk"):
+        chunks.results("bad")
+
+
 def test_two_trial_search_with_ray_tune_and_optuna(tiny_config, tmp_path) -> None:
     space = tmp_path / "space.yaml"
     space.write_text("ppo.learning_rate: {loguniform: [1.0e-4, 1.0e-3]}\n"
