@@ -13,7 +13,8 @@ Along each sweep the previous value's start is also tried as it is (for a higher
 scaled to the same amperes: a start at the lower limit is a start at the higher one), so a
 search miss cannot make the time rise with the current limit; every point keeps its actions.
 "No start" is what the search found within the 2 s episode, not a proof; the bound's argument
-(lg_env.optimal.bound) drops the back-EMF, so it says nothing about low bus voltages.
+(lg_env.optimal.bound) counts the bus's power but not its back-EMF limit, so it cannot exclude
+a start at a low bus voltage.
 
 Every point records its fingerprint (lg_env.optimal.provenance); ``--check`` recomputes them
 and exits 1 if any differs (the curves were computed from another plant or code version).

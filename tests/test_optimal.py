@@ -15,6 +15,7 @@ import pytest
 from scipy import stats
 
 import lg_env  # noqa: F401
+from lg_env.config import load_plant_config
 from lg_env.envs import task
 from lg_env.optimal import rollout as R
 from lg_env.optimal.bound import lower_bound, peak_force_n
@@ -193,7 +194,7 @@ def test_lower_bound_is_below_every_recorded_start():
                 u = ep.env.unwrapped
                 lo, hi = ep.window_mm
                 cache[key] = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3,
-                                         (lo * 1e-3, hi * 1e-3)).t_lb_s
+                                         (lo * 1e-3, hi * 1e-3), drive=u.drive).t_lb_s
                 ep.env.close()
             assert cache[key] <= e["time_s"], (row["agent"], key)
             checked += 1
@@ -253,6 +254,63 @@ def test_the_bound_without_the_leak_assumption_is_the_cogging_only_bound_and_low
                           leak_allowance=a).t_lb_s for a in (0.0, 0.3, 0.6, 1.0)]
     assert all(a > b for a, b in zip(bounds, bounds[1:])) and bounds[-1] > 0.0
     ep.env.close()
+
+
+@pytest.mark.parametrize("bus_v, commutation, drive", [
+    (40.0, "six_step", "current"), (60.0, "six_step", "current"),
+    (60.0, "square_wave", "current"), (150.0, "six_step", "current"),
+    (60.0, "six_step", "voltage")])
+def test_the_bus_power_cap_holds_at_every_step(bus_v, commutation, drive):
+    """The premise of the bound's power cap (lg_env/optimal/bound.py): at every control step the
+    bus energy less the copper loss, and so the motor's work, is at most P_cap t, and the
+    power's mean over each step at most P_cap (the pointwise claim: measured up to 0.77 of it
+    at 60 V); under commands that pump (full set point with the motion) and random ones."""
+    from lg_env.optimal.bound import power_cap_w
+    rng = np.random.default_rng(int(bus_v))
+    for pump in (True, False):
+        env = gym.make("FreePistonStart-v0", plant={"bus_voltage": bus_v}, drive=drive,
+                       commutation=commutation, time_limit_s=0.6)
+        u = env.unwrapped
+        env.reset(seed=int(bus_v))
+        cap = power_cap_w(u.config, drive)
+        r = u.config.si["phase_resistance"]
+        steps, worst, last = 0, 0.0, (0.0, 0.0)
+        while True:
+            v = u.S[layout.S_V]
+            a = np.sign(v) if pump and v != 0.0 else rng.uniform(-1.0, 1.0)
+            a *= 0.3 if drive == "voltage" else 1.0       # a duty of 0.3 trips only at speed
+            _, _, terminated, truncated, _ = env.step(np.array([a], dtype=np.float32))
+            t = u.S[layout.S_T]
+            supplied = u.S[layout.S_EBUS] - r * u.S[layout.S_I2]
+            # the step's mean of p_bus - R sum i^2 (the pointwise claim, averaged), and the
+            # integrals the bound uses
+            worst = max(worst, (supplied - last[1]) / (cap * (t - last[0])),
+                        supplied / (cap * t), u.S[layout.S_WMOT] / (cap * t))
+            last = (t, supplied)
+            steps += 1
+            if terminated or truncated:
+                break
+        assert worst <= 1.0 and steps > 50, (pump, steps, worst)
+        env.close()
+
+
+def test_power_cap_formula_and_where_it_moves_the_bound():
+    """P_cap = V I - 1.5 R I^2 while the vertex 2 V / (3 R) lies beyond 2 I, else V^2 / (6 R);
+    none for the ideal force drive. It leaves the 150 V bound as it was and raises the 60 V
+    one, as the shipped solutions record (python -m lg_env.optimal.restamp --rebound)."""
+    from lg_env.optimal.bound import power_cap_w
+    cfg = load_plant_config()
+    assert power_cap_w(cfg) == pytest.approx(150.0 * 34.0 - 1.5 * 0.5 * 34.0 ** 2)
+    assert power_cap_w(cfg.replace(bus_voltage=40.0)) == pytest.approx(40.0 ** 2 / 3.0)
+    assert power_cap_w(cfg, "force") == float("inf")
+    with pytest.raises(ValueError, match="drive must be"):
+        power_cap_w(cfg, "hydraulic")
+    window = (0.034, 0.0355)
+    for bus_v, moves in ((150.0, False), (60.0, True)):
+        c = cfg.replace(bus_voltage=bus_v)
+        capped = lower_bound(c, "six_step", 0.01, window).t_lb_s
+        uncapped = lower_bound(c, "six_step", 0.01, window, drive="force").t_lb_s
+        assert (capped > uncapped) if moves else (capped == uncapped)
 
 
 # --- scores --------------------------------------------------------------------------------------

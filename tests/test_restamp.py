@@ -47,6 +47,27 @@ def test_a_moved_number_writes_nothing(tmp_path):
 
 def test_a_moved_bound_writes_nothing(tmp_path):
     def bound(entry):
-        entry["t_lower_bound_s"] *= 1.0 + 1e-15
+        entry["t_lower_bound_s"] *= 1.0 + 1e-9      # small, but far above rounding
     path = _small_file(tmp_path, bound)
     assert not restamp.restamp(path, say=lambda m: None)
+
+
+def test_rounding_across_cpus_is_not_a_difference(tmp_path):
+    # Another CPU's numpy kernels move the last bits (measured: up to 3.7e-16 relative); the
+    # stored numbers are kept as they were, not replaced by this machine's.
+    def ulps(entry):
+        entry["t_lower_bound_s"] *= 1.0 + 4e-16
+        entry["energy_shaping_t_s"] *= 1.0 - 4e-16
+    path = _small_file(tmp_path, ulps)
+    stored = json.loads(path.read_text())["scenarios"]["nominal"]
+    assert restamp.restamp(path, say=lambda m: None)
+    assert json.loads(path.read_text())["scenarios"]["nominal"].keys() == stored.keys()
+    for seed, entry in json.loads(path.read_text())["scenarios"]["nominal"].items():
+        assert entry["t_lower_bound_s"] == stored[seed]["t_lower_bound_s"]
+        assert entry["energy_shaping_t_s"] == stored[seed]["energy_shaping_t_s"]
+
+
+def test_same_is_equality_but_for_rounding():
+    assert restamp.same(0.074, 0.074 * (1 + 4e-16)) and restamp.same(None, None)
+    assert restamp.same(3, 3) and not restamp.same(3, 4)
+    assert not restamp.same(0.074, 0.074 * (1 + 1e-9)) and not restamp.same(None, 0.074)

@@ -3,10 +3,10 @@
     python docs/experiments/bound_without_assumption.py [--json FILE]
 
 For every scenario and every one of its 100 default episodes: the shipped T_lb (leak allowance
-0.30, lg_env/optimal/bound.py; recomputed here and checked equal to the shipped value), T_lb
-with no assumption on blow-by (allowance 1: the gas part of the potential floor dropped, a bound
-for every controller), and the shipped T_opt; prints per scenario the medians and the median
-gaps T_opt / T_lb.
+0.30, lg_env/optimal/bound.py; recomputed here and checked equal to the shipped value to
+rounding, lg_env.optimal.restamp.same), T_lb with no assumption on blow-by (allowance 1: the gas
+part of the potential floor dropped, a bound for every controller), and the shipped T_opt;
+prints per scenario the medians and the median gaps T_opt / T_lb.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import lg_env  # noqa: F401  (registers the environments)
 from lg_env import scenarios
 from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE, lower_bound
 from lg_env.optimal.episode import make_episode
+from lg_env.optimal.restamp import same
 from lg_env.optimal.solutions import References
 from lg_env.run_record import run_record
 
@@ -44,12 +45,13 @@ def main() -> None:
             u = ep.env.unwrapped
             lo, hi = ep.window_mm
             args_ = (u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3))
-            again = lower_bound(*args_, leak_allowance=DEFAULT_LEAK_ALLOWANCE).t_lb_s
-            if again != entry["t_lower_bound_s"]:
+            again = lower_bound(*args_, leak_allowance=DEFAULT_LEAK_ALLOWANCE,
+                                drive=u.drive).t_lb_s
+            if not same(again, entry["t_lower_bound_s"]):
                 raise SystemExit(f"{sc} seed {seed}: T_lb {again} != shipped "
                                  f"{entry['t_lower_bound_s']}")
-            shipped.append(again)
-            free.append(lower_bound(*args_, leak_allowance=1.0).t_lb_s)
+            shipped.append(entry["t_lower_bound_s"])
+            free.append(lower_bound(*args_, leak_allowance=1.0, drive=u.drive).t_lb_s)
             t_opt.append(entry["t_opt_s"])
             ep.env.close()
         started = [k for k, t in enumerate(t_opt) if t is not None]

@@ -18,7 +18,27 @@ zero for ambient gas; at fixed mass dX/dV = -(p - p_a), so X is the potential of
 
 So for every controller, at every time t, with D(t) the distance travelled so far:
 
-    (1)   1/2 M v^2 + X_1 + X_2 + U_cog(x)  <=  E~(0) + F_max D(t),     E~(0) = U_cog(x0).
+    (1)   1/2 M v^2 + X_1 + X_2 + U_cog(x)  <=  E~(0) + W(t),     E~(0) = U_cog(x0),
+
+where W(t) <= F_max D(t) is the motor's work so far.
+
+**The bus's power (current and voltage drive).** The motor's work is also paid from the bus:
+W(t) = E_bus(t) - R int sum_j i_j^2 dt - L/2 sum_j i_j^2 (drive.py; the phases start at zero
+current), so W(t) <= int (p_bus - R sum_j i_j^2) dt. Every leg voltage lies between the rails,
+|u_j| <= V/2, so p_bus = sum_j u_j i_j <= V/2 sum_{j in S} |i_j| over the legs S that draw power
+(u_j i_j > 0; a diode-clamped leg returns it, a floating one carries none). The premise: those
+legs carry at most I_max each, so a = sum_{j in S} |i_j| <= 2 I_max (the three currents sum to
+zero); with the feed-forward regulator the env uses, every regulated phase stays within I_max
+(drive.py), and a voltage drive trips at it (tests/test_optimal.py checks the integral on
+episodes at 60 and 150 V). With sum_j i_j^2 >= 3 a^2 / 8 (the least for a given a, with sum
+zero), p_bus - R sum_j i_j^2 <= max over 0 <= a <= 2 I_max of V a / 2 - 3 R a^2 / 8 = P_cap
+(``power_cap_w``: V I_max - 1.5 R I_max^2 while 2 V / (3 R) >= 2 I_max, else V^2 / (6 R)). So
+
+    (1')  W(t) <= min(F_max D(t), P_cap t).
+
+At 150 V it does not bind within the nominal bound (P_cap = 4.2 kW), at 60 V it does (1.2 kW);
+the back-EMF itself is still not counted (a voltage relaxation of the commutation would be).
+The ideal force drive (``drive="force"``) has no bus: P_cap = inf.
 
 **The leak allowance (the one assumption).** Blow-by softens a spring while it is compressed,
 so it lowers X at a given position: X_s >= X+(m_low, V_s(x)) needs a floor m_low on the
@@ -29,7 +49,7 @@ the oracle's, energy shaping's and the slow 300 N bang-bang's starts lose at mos
 controller holding the translator half-compressed for a long time could lose more, and for it
 the bound is not proven. ``leak_allowance = 1`` drops the assumption: m_low = 0, so the gas
 part of the floor vanishes (X >= 0 always) and Phi = U_cog, a bound for every controller, at
-the price of a lower T_lb (17-19 % lower on evaluate.py's default episodes: README). With
+the price of a lower T_lb (17-20 % lower on evaluate.py's default episodes: README). With
 m_low, Phi(x) = U_cog(x) + sum over closed cylinders of X+(m_low, V_s(x)) (X+ = X where
 m_low / V >= rho_a, else 0; X >= 0 always) is a floor of the potential part.
 
@@ -39,8 +59,9 @@ there), then travel over the whole segment from A to B = -sign(A) lo. From (1):
 (a) reaching A at rest needs Phi(A) <= E~(0) + F_max D, so D(t_A) >= D_req(A) = (Phi(A) -
     E~(0)) / F_max; and |v| <= sqrt(2 (E~(0) - Phi_min + F_max D) / M) everywhere, so D grows
     at most like a free mass pushed by F_max: D(t) <= D_free(t), hence t_A >= t_free(D_req(A));
+    by (1') also t_A >= (Phi(A) - E~(0)) / P_cap;
 (b) on the way from A to B, at any time up to T, |v| <= sqrt(2 (E(T) - Phi(x)) / M) with
-    E(T) = E~(0) + F_max D_free(T), so covering [B, A] takes at least
+    E(T) = E~(0) + min(F_max D_free(T), P_cap T), so covering [B, A] takes at least
     tau(T, A) = int_B^A dx / sqrt(2 (E(T) - Phi(x)) / M).
 
 A start at time T therefore needs T >= t_free(D_req(A)) + tau(T, A) for some A in the window
@@ -75,6 +96,20 @@ def peak_force_n(config: PlantConfig, commutation: str) -> float:
     if factor is None:
         raise ValueError(f"commutation must be 'six_step' or 'square_wave', got {commutation!r}")
     return si["current_limit"] * si["force_constant"] * factor
+
+
+def power_cap_w(config: PlantConfig, drive: str = "current") -> float:
+    """P_cap, W: the most the bus can deliver to the motor at any instant beyond the copper
+    loss, max over 0 <= a <= 2 I_max of V a / 2 - 3 R a^2 / 8 (module docstring); inf for the
+    ideal force drive, which has no bus."""
+    if drive not in ("current", "voltage", "force"):
+        raise ValueError(f"drive must be 'current', 'voltage' or 'force', got {drive!r}")
+    if drive == "force":
+        return math.inf
+    si = config.si
+    v, r, i_max = si["bus_voltage"], si["phase_resistance"], si["current_limit"]
+    a = min(2.0 * i_max, 2.0 * v / (3.0 * r))       # the vertex, or the current limit
+    return 0.5 * v * a - 0.375 * r * a * a
 
 
 @dataclass(frozen=True)
@@ -147,6 +182,7 @@ class LowerBound:
     turning_point_mm: float    # the A of the minimising side (signed)
     f_max_n: float
     leak_allowance: float
+    power_cap_w: float = math.inf
 
 
 def _free_time(e0: float, distance: float, f: float, mass: float) -> float:
@@ -161,11 +197,13 @@ def _free_distance(e0: float, t: float, f: float, mass: float) -> float:
 
 def lower_bound(config: PlantConfig, commutation: str, x0_m: float,
                 window_m: tuple[float, float], *,
-                leak_allowance: float = DEFAULT_LEAK_ALLOWANCE) -> LowerBound:
+                leak_allowance: float = DEFAULT_LEAK_ALLOWANCE,
+                drive: str = "current") -> LowerBound:
     """T_lb for a start from rest at x0 (module docstring), s."""
     if not 0.0 <= leak_allowance <= 1.0:
         raise ValueError(f"leak_allowance must be in [0, 1] (1: no assumption on blow-by), "
                          f"got {leak_allowance}")
+    p_cap = power_cap_w(config, drive)
     rp = RelaxedPlant.from_config(config, commutation)
     lo, hi = window_m
     f, mass = rp.f_max, rp.mass
@@ -189,14 +227,16 @@ def lower_bound(config: PlantConfig, commutation: str, x0_m: float,
         # the lowest potential at a turning point in the window on this side
         k = int(np.argmin(np.where(a_cells, phi, np.inf)))
         a_pos, phi_a = float(x[k]), float(phi[k])
-        t_a = _free_time(e0_kin, max(phi_a - e_start, 0.0) / f, f, mass)
+        t_a = max(_free_time(e0_kin, max(phi_a - e_start, 0.0) / f, f, mass),
+                  max(phi_a - e_start, 0.0) / p_cap)
         seg = (side * x <= side * a_pos) & (side * x >= -lo)
         phi_seg = phi[seg]
         slack = GRID_M * slope[seg]            # |dPhi/dx| allowance over one interval, J
         slack = np.maximum(slack[:-1], slack[1:])
 
         def tau(t_total: float) -> float:
-            e_end = e_start + f * _free_distance(e0_kin, t_total, f, mass)
+            e_end = e_start + min(f * _free_distance(e0_kin, t_total, f, mass),
+                                  p_cap * t_total)
             room = e_end - phi_seg
             if np.any(room <= 0.0):
                 return math.inf
@@ -219,4 +259,4 @@ def lower_bound(config: PlantConfig, commutation: str, x0_m: float,
                 t_lo = mid
         if t_hi < best[0]:
             best = (t_hi, a_pos)
-    return LowerBound(float(best[0]), best[1] * 1e3, f, leak_allowance)
+    return LowerBound(float(best[0]), best[1] * 1e3, f, leak_allowance, p_cap)

@@ -6,28 +6,42 @@
 A solution's fingerprint hashes the source of every file that can move it
 (:data:`lg_env.optimal.provenance.CODE_FILES`), so a rename or a restructuring of the plant or
 the task refuses all 600 shipped solutions, and regenerating them costs about an hour of two
-cores. A refactor that leaves the compiled numbers bit for bit as they were is shown so here,
+cores. A refactor that leaves the compiled numbers as they were (to rounding) is shown so here,
 per entry, before the new code hash is written:
+
+Numbers are compared to ``SAME_REL`` (1e-12 relative), not bit for bit: numpy's vectorised
+kernels take other paths on another CPU (AVX-512 against AVX2), so the same code gives
+answers a few ulps apart on two machines (measured: up to 3.7e-16 relative between the machine
+that shipped the file and an AMD EPYC one, in 38 of 600 entries, energy shaping's time and the
+lower bound; every replay bit for bit). A change that moves the physics moves a number by far
+more than 1e-12.
 
 1. the episode: ``env.reset(seed)`` leaves the same start state, packed plant and task arrays
    (the ``episode`` part of the fingerprint is unchanged);
-2. the answer: the stored actions, replayed through ``env.step``, start the engine at exactly
-   the stored time with the stored strokes, largest turning point and peak pressure;
+2. the answer: the stored actions, replayed through ``env.step``, start the engine at the
+   stored time with the stored strokes, largest turning point and peak pressure;
 3. the search's starting point: the energy-shaping starter's episode ends at the stored time
    (or fails, as stored);
-4. the lower bound: recomputed, the stored value exactly;
+4. the lower bound: recomputed, the stored value;
 5. the search itself, on a sample: ``--resolve N`` episodes per scenario solved again from
    scratch give the stored entry (wall time aside).
 
 One difference anywhere and nothing is written: the change moved a number, and the solutions
 must be recomputed (``python -m lg_env.optimal.regenerate``). This is for refactors only; a
 physics change fails check 2 by design.
+
+    python -m lg_env.optimal.restamp --rebound       # a change to the bound alone (bound.py)
+
+``--rebound``: checks 1-3 (and 5) must hold as above; a lower bound that differs (check 4) is
+replaced by the recomputed one, and the entry's ``gap`` with it (the oracle's answer does not
+depend on the bound). How many moved is recorded in the file's ``restamped`` field.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any, Iterator
@@ -37,6 +51,16 @@ from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import code_hash, combined_hash, fingerprint, versions
 from lg_env.optimal.solutions import DATA_FILE, ENTRY_KEYS, entry_of, load_file
 from lg_env.optimal.solve import energy_shaping_actions, replay_in_env, solve_episode
+
+SAME_REL = 1e-12    # rounding across CPUs, module docstring
+
+
+def same(got: Any, stored: Any) -> bool:
+    """Equal, or for two floats within SAME_REL of each other (module docstring)."""
+    if isinstance(got, float) and isinstance(stored, float):
+        return math.isclose(got, stored, rel_tol=SAME_REL, abs_tol=0.0)
+    return got == stored
+
 
 # Entry keys a fresh solve must reproduce (wall time and the fingerprint's code part differ).
 RESOLVE_KEYS = tuple(k for k in ENTRY_KEYS if k not in ("wall_s", "fingerprint"))
@@ -48,8 +72,11 @@ def _entries(data: dict[str, Any]) -> Iterator[tuple[str, str, dict[str, Any]]]:
             yield scenario, seed, entry
 
 
-def check_entry(scenario: str, seed: int, entry: dict[str, Any]) -> list[str]:
-    """What differs between the stored entry and the present code (empty: nothing)."""
+def check_entry(scenario: str, seed: int, entry: dict[str, Any], rebound: bool = False
+                ) -> list[str]:
+    """What differs between the stored entry and the present code (empty: nothing). With
+    ``rebound`` a differing lower bound is not a difference: the entry gets the recomputed one
+    (and its gap)."""
     from lg_env.scenarios import SCENARIOS
     spec = SCENARIOS[scenario]
     env_id, kwargs = spec.env_id, dict(spec.oracle_env_kwargs or {})
@@ -64,16 +91,24 @@ def check_entry(scenario: str, seed: int, entry: dict[str, Any]) -> list[str]:
                 "max_turning_point_mm": entry["max_turning_point_mm"],
                 "peak_pressure_bar": entry["peak_pressure_bar"]}
         problems += [f"replay {k}: {got[k]!r} != stored {v!r}" for k, v in want.items()
-                     if got[k] != v]
+                     if not same(got[k], v)]
     _, es_ok, es_t = energy_shaping_actions(ep)
-    if (es_t if es_ok else None) != entry["energy_shaping_t_s"]:
+    if not same(es_t if es_ok else None, entry["energy_shaping_t_s"]):
         problems.append(f"energy shaping {es_t if es_ok else None!r} != stored "
                         f"{entry['energy_shaping_t_s']!r}")
     u = ep.env.unwrapped
     lo, hi = ep.window_mm
-    bound = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3))
-    if bound.t_lb_s != entry["t_lower_bound_s"]:
-        problems.append(f"lower bound {bound.t_lb_s!r} != stored {entry['t_lower_bound_s']!r}")
+    bound = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3),
+                        drive=u.drive)
+    if not same(bound.t_lb_s, entry["t_lower_bound_s"]):
+        if rebound:
+            entry["rebound_from_s"] = entry["t_lower_bound_s"]     # popped before writing
+            entry["t_lower_bound_s"] = bound.t_lb_s
+            t_opt = entry["t_opt_s"]
+            entry["gap"] = t_opt / bound.t_lb_s if t_opt and bound.t_lb_s > 0 else None
+        else:
+            problems.append(f"lower bound {bound.t_lb_s!r} != stored "
+                            f"{entry['t_lower_bound_s']!r}")
     ep.env.close()
     return problems
 
@@ -84,24 +119,31 @@ def resolve_matches(scenario: str, seed: int, entry: dict[str, Any]) -> list[str
     spec = SCENARIOS[scenario]
     fresh = entry_of(solve_episode(spec.env_id, seed, spec.oracle_env_kwargs or None))
     return [f"re-solved {k}: {fresh[k]!r} != stored {entry[k]!r}" for k in RESOLVE_KEYS
-            if k != "actions" and fresh[k] != entry[k]] + (
+            if k != "actions" and not same(fresh[k], entry[k])] + (
         ["re-solved actions differ"] if fresh["actions"] != entry["actions"] else [])
 
 
 def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
-            say=lambda m: print(m, file=sys.stderr, flush=True)) -> bool:
-    """Check every entry of the solutions file at path; if all hold, write the new code hash."""
+            say=lambda m: print(m, file=sys.stderr, flush=True), rebound: bool = False) -> bool:
+    """Check every entry of the solutions file at path; if all hold, write the new code hash
+    (with ``rebound``: and the recomputed lower bounds)."""
     data = load_file(path)
     code = code_hash()
     failures = 0
     checked = 0
+    moved: dict[str, int] = {}
     for scenario, seed, entry in _entries(data):
-        problems = check_entry(scenario, int(seed), entry)
+        problems = check_entry(scenario, int(seed), entry, rebound)
         checked += 1
+        if "rebound_from_s" in entry:
+            moved[scenario] = moved.get(scenario, 0) + 1
+            say(f"  {scenario} {seed}: lower bound {entry.pop('rebound_from_s')!r} -> "
+                f"{entry['t_lower_bound_s']!r}")
         if problems:
             failures += 1
             say(f"  {scenario} {seed}: " + "; ".join(problems))
-    say(f"checked {checked} entries: {failures} differ")
+    say(f"checked {checked} entries: {failures} differ"
+        + (f"; lower bound recomputed in {sum(moved.values())} ({moved})" if rebound else ""))
     per_scenario: dict[str, int] = {}
     for scenario, seed, entry in _entries(data):
         if per_scenario.get(scenario, 0) >= resolve:
@@ -121,9 +163,11 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
             fp["config_hash"] = combined_hash(fp["episode"], code)
         data.update({"code": code, "versions": versions(),
                      "restamped": {"command": "python -m lg_env.optimal.restamp"
-                                              + (f" --resolve {resolve}" if resolve else ""),
+                                              + (f" --resolve {resolve}" if resolve else "")
+                                              + (" --rebound" if rebound else ""),
                                    "entries_checked": checked,
-                                   "episodes_resolved": sum(per_scenario.values())}})
+                                   "episodes_resolved": sum(per_scenario.values()),
+                                   **({"lower_bounds_recomputed": moved} if rebound else {})}})
         path.write_text(json.dumps(data, separators=(",", ":")))
         say(f"re-stamped {path} with code {code[:12]}")
     return True
@@ -135,11 +179,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resolve", type=int, default=0, metavar="N",
                    help="also solve N episodes per scenario again from scratch (about 10 s each)")
     p.add_argument("--check", action="store_true", help="check only, write nothing")
+    p.add_argument("--rebound", action="store_true",
+                   help="the bound alone changed: store the recomputed lower bounds")
     p.add_argument("--file", type=Path, default=DATA_FILE)
     args = p.parse_args(argv)
     if args.resolve < 0:
         p.error(f"--resolve must be >= 0, got {args.resolve}")
-    return 0 if restamp(args.file, args.resolve, write=not args.check) else 1
+    return 0 if restamp(args.file, args.resolve, write=not args.check,
+                        rebound=args.rebound) else 1
 
 
 if __name__ == "__main__":

@@ -84,12 +84,14 @@ def solve_episode(env_id: str, seed: int, env_kwargs: Mapping[str, Any] | None =
     u = ep.env.unwrapped
     lo, hi = ep.window_mm
     bound = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3),
-                        leak_allowance=leak_allowance)
+                        leak_allowance=leak_allowance, drive=u.drive)
     result: dict[str, Any] = {
         "env_id": env_id, "env_kwargs": dict(env_kwargs or {}), "seed": ep.seed,
         "x0_mm": ep.x0_mm, "t_lower_bound_s": bound.t_lb_s,
         "lower_bound": {"f_max_n": bound.f_max_n, "leak_allowance": bound.leak_allowance,
-                        "turning_point_mm": bound.turning_point_mm},
+                        "turning_point_mm": bound.turning_point_mm,
+                        "power_cap_w": (None if bound.power_cap_w == float("inf")
+                                        else bound.power_cap_w)},
         "energy_shaping_t_s": es_time if es_ok else None,
         "strategy": found["strategy"], "evaluations": found["evaluations"],
     }
