@@ -39,9 +39,11 @@ DEFAULT_RANDOMIZATION: dict[str, tuple[float, float]] = {
 }
 
 # The generalisation test (held out: never trained, validated or tuned on). Wider than any
-# range used in training, and including parameters that no training config varies: the gas
-# springs' geometry and law (clearance, port timing, polytropic index), the winding impedance
-# and the current loop. Uniform per reset; nominal values in brackets.
+# range used in training, and including parameters that the shipped starters' training never
+# varies: the gas springs' geometry and law (clearance, port timing, polytropic index) and the
+# breakaway friction. The winding impedance and the current loop are varied +-20 % in the wide
+# randomisation (ppo_wide_randomized.yaml, dagger_robust.yaml); here about three times as wide.
+# Uniform per reset; nominal values in brackets.
 GENERALIZATION_RANGES: dict[str, tuple[float, float]] = {
     # varied in training (DEFAULT_RANDOMIZATION), here about twice as wide
     "translator_mass": (3.6, 6.0),            # [4.523 kg] -20 % .. +33 % (similar machines 4.8-7)
@@ -49,7 +51,7 @@ GENERALIZATION_RANGES: dict[str, tuple[float, float]] = {
     "leak_area": (1.0, 3.5),                  # [2.165 mm^2] -54 % .. +62 %
     "bus_voltage": (120.0, 180.0),            # [150 V] +-30 V
     "cogging_peak": (200.0, 400.0),           # [300 N] +-100 N
-    # never varied in training
+    # never varied in the shipped starters' training (the winding and current loop: +-20 %)
     "clearance_length": (5.5, 8.5),           # [6.8 mm] +-20 %: compression ratio, peak pressure
     "exhaust_port_from_bdc": (21.0, 27.0),    # [24 mm] +-3 mm: where the gas spring starts
     "polytropic_index": (1.30, 1.40),         # [1.38] heat loss to the walls .. near-adiabatic
