@@ -1,0 +1,194 @@
+"""DAgger with the expert's online plant estimates as inputs: does identification generalise?
+
+    python docs/experiments/dagger_with_estimates.py --seed 0 --json docs/results/learned/dagger_estimates_seed0.json
+
+The DAgger students (agents/imitation.py) imitate energy shaping from the observation alone
+and over-compress on held-out plants whose gas spring is softer than any in training
+(docs/experiments/generalization_failures.py); energy shaping itself fits the clearance,
+polytropic index, mass and friction online. Here the student gets those fits as five more
+inputs beside its 4 stacked observations: an energy-shaping starter runs beside it as an
+*observer* (its action discarded), and after each observation its model's mass, friction,
+clearance and polytropic index (relative to the data sheet) and its aim point are read. In
+training the expert is that same object (it is called at every step anyway). Everything else
+is `configs/train/dagger_robust_gas.yaml` (the same training plants as the gas students, the
+same rounds, labels and validation on randomised seeds 10000-10049, the best round kept).
+
+Then the kept student runs evaluate.py's episodes of the randomised and the generalisation
+scenarios (--seed 0, the same plants as the table's); a report, nothing is selected on them.
+An experiment: the student is not a policy file evaluate.py can load (its extra inputs need
+the observer), so nothing is shipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+import yaml
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+import lg_env  # noqa: F401  (registers the environments)
+from agents.catalogue import DriveSettings, make_starter
+from agents.episode import play_episode
+from agents.frame_stack import FrameStack
+from agents.imitation import DaggerSettings, fit, student_mean
+from lg_env import scenarios
+from lg_env.run_record import run_record
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "configs" / "train" / "dagger_robust_gas.yaml"
+N_FEATURES = 5
+
+
+def estimates(es) -> np.ndarray:
+    """The observer's present fits, scaled to about +-1 over the held-out ranges."""
+    m = es.model
+    (m0, f0), (c0, k0) = es.nominal, es.nominal_gas
+    return np.array([3.0 * (m.mass / m0 - 1.0), 2.0 * (m.friction / f0 - 1.0),
+                     4.0 * (m.clearance / c0 - 1.0), (m.k - k0) / 0.05,
+                     (es._aim - es.aim_m) / 1e-3], np.float32)
+
+
+class EstimateStudent:
+    """The student as a starter: its frame stack and the observer's estimates."""
+
+    name = "dagger_estimates"
+
+    def __init__(self, policy, size: int, k: int, observer) -> None:
+        self.policy, self.stack, self.observer = policy, FrameStack(size, k), observer
+
+    def reset(self) -> None:
+        self.stack.reset()
+        self.observer.reset()
+
+    def act(self, obs, info=None):
+        self.observer.act(obs, info)                 # updates its fits; the action is unused
+        x = np.concatenate([self.stack.push(np.asarray(obs, np.float32)),
+                            estimates(self.observer)])
+        with torch.no_grad():
+            a = student_mean(self.policy, torch.as_tensor(x[None, :]))
+        return np.array([float(np.clip(a.numpy().ravel()[0], -1.0, 1.0))], np.float32)
+
+
+def run_round(env, expert, student: EstimateStudent, seeds, beta, rng):
+    xs, ys = [], []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        expert.reset()
+        student.stack.reset()
+        while True:
+            label = float(np.asarray(expert.act(obs, info)).ravel()[0])
+            x = np.concatenate([student.stack.push(np.asarray(obs, np.float32)),
+                                estimates(expert)])
+            xs.append(x)
+            ys.append(label)
+            if rng.random() < beta:
+                a = label
+            else:
+                with torch.no_grad():
+                    a = float(np.clip(student_mean(student.policy, torch.as_tensor(x[None, :]))
+                                      .numpy().ravel()[0], -1.0, 1.0))
+            obs, _, terminated, truncated, info = env.step(np.array([a], np.float32))
+            if terminated or truncated:
+                break
+    return np.array(xs, np.float32), np.array(ys, np.float32)
+
+
+def episodes(env, student, seeds) -> dict:
+    ends = [play_episode(env, student, s) for s in seeds]
+    times = [e["sim_time_s"] for e in ends if e["is_success"]]
+    failures: dict[str, int] = {}
+    for e in ends:
+        if not e["is_success"]:
+            reason = e["failure"] or "timeout"      # as evaluate.py names a truncated episode
+            failures[reason] = failures.get(reason, 0) + 1
+    return {"episodes": len(seeds), "successes": len(times),
+            "median_start_s": float(np.median(times)) if times else None,
+            "failures": failures,
+            "per_episode": [{"seed": s, "success": bool(e["is_success"]),
+                             "time_s": e["sim_time_s"] if e["is_success"] else None}
+                            for s, e in zip(seeds, ends)]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--rounds", type=int, help="DAgger rounds (default: the config's)")
+    ap.add_argument("--test-episodes", type=int, default=100)
+    args = ap.parse_args()
+    t_start = time.perf_counter()
+    torch.set_num_threads(1)
+    cfg = yaml.safe_load(CONFIG.read_text())
+    seed, k = args.seed, cfg["frame_stack"]
+    torch.manual_seed(seed)
+    d = cfg["dagger"]
+    if args.rounds is not None:
+        d["rounds"] = args.rounds
+    settings = DaggerSettings(**{key: d[key] for key in d if key not in ("expert", "expert_view")},
+                              validation_episodes=cfg["eval"]["n_episodes"],
+                              validation_seed_start=cfg["eval"]["seed_start"])
+    train_env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
+    u = train_env.unwrapped
+    drive = DriveSettings(u.commutation, u.control_period_s, observation="full",
+                          delay_periods=0)
+    new_es = lambda: make_starter("energy_shaping", u.base_config, drive)  # noqa: E731
+    expert = new_es()
+    size = train_env.observation_space.shape[0]
+    space = gym.spaces.Box(-np.inf, np.inf, (size * k + N_FEATURES,), np.float32)
+    policy = ActorCriticPolicy(space, train_env.action_space, lambda _: settings.learning_rate,
+                               net_arch=cfg["ppo"]["policy_kwargs"]["net_arch"])
+    student = EstimateStudent(policy, size, k, new_es())
+    validation_env = gym.make(cfg["eval"]["env_id"], **cfg["eval"]["env_kwargs"])
+    val_seeds = list(range(settings.validation_seed_start,
+                           settings.validation_seed_start + settings.validation_episodes))
+    rng = np.random.default_rng(seed)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=settings.learning_rate)
+    xs, ys, history, best = [], [], [], None
+    for r in range(settings.rounds):
+        t0 = time.perf_counter()
+        first = settings.train_seed_start + 100_000 * seed + r * settings.episodes_per_round
+        x, y = run_round(train_env, expert, student,
+                         list(range(first, first + settings.episodes_per_round)),
+                         settings.beta0 ** r, rng)
+        xs.append(x)
+        ys.append(y)
+        loss = fit(policy, np.concatenate(xs), np.concatenate(ys), settings, rng, optimizer)
+        val = episodes(validation_env, student, val_seeds)
+        rate = val["successes"] / len(val_seeds)
+        history.append({"round": r, "loss": loss, "validation_success": rate,
+                        "median_start_s": val["median_start_s"],
+                        "wall_s": round(time.perf_counter() - t0, 1)})
+        print(f"round {r}: loss {loss:.4f}, validation {rate:.0%} ({history[-1]['wall_s']} s)",
+              flush=True)
+        key = (rate, -(val["median_start_s"] or math.inf))
+        if best is None or key > best[0]:
+            best = (key, {n: t.detach().clone() for n, t in policy.state_dict().items()}, r)
+    policy.load_state_dict(best[1])
+    train_wall = time.perf_counter() - t_start
+    sys.path.insert(0, str(ROOT))
+    from evaluate import episode_seeds
+    tests = {}
+    for sc in ("randomized", "generalization"):
+        env = gym.make(scenarios.get(sc).env_id)
+        tests[sc] = episodes(env, student, episode_seeds(0, sc, args.test_episodes))
+        print(f"{sc}: {tests[sc]['successes']}/{args.test_episodes} started, median "
+              f"{tests[sc]['median_start_s']}, failures {tests[sc]['failures']}", flush=True)
+    out = {"what": __doc__.splitlines()[0], "config": str(CONFIG.relative_to(ROOT)),
+           "kept_round": best[2], "history": history,
+           "train_wall_s": round(train_wall, 1), "tests": tests,
+           **run_record(seed=seed, command=" ".join(["python", *sys.argv]))}
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
