@@ -191,10 +191,7 @@ def test_lower_bound_is_below_every_recorded_start():
             key = (row["env_id"], e["seed"])
             if key not in cache:
                 ep = make_episode(row["env_id"], e["seed"])
-                u = ep.env.unwrapped
-                lo, hi = ep.window_mm
-                cache[key] = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3,
-                                         (lo * 1e-3, hi * 1e-3), drive=u.drive).t_lb_s
+                cache[key] = ep.lower_bound().t_lb_s
                 ep.env.close()
             assert cache[key] <= e["time_s"], (row["agent"], key)
             checked += 1
@@ -243,15 +240,14 @@ def test_the_bound_without_the_leak_assumption_is_the_cogging_only_bound_and_low
     """leak_allowance = 1 (no floor on any charge's mass): the potential floor is the cogging
     energy alone, so the bound holds for every controller; it lies below the default one, and
     the bound falls as the allowance grows (less assumed, less claimed)."""
-    from lg_env.optimal.bound import RelaxedPlant, lower_bound
+    from lg_env.optimal.bound import RelaxedPlant
     ep = make_episode("FreePistonStartRandomized-v0", 3)
     u = ep.env.unwrapped
     lo, hi = ep.window_mm
     rp = RelaxedPlant.from_config(u.config, u.commutation)
     x = np.linspace(-hi * 1e-3, hi * 1e-3, 501)
     assert np.array_equal(rp.potential_floor(x, (0.0, 0.0)), rp.cogging_energy(x))
-    bounds = [lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3),
-                          leak_allowance=a).t_lb_s for a in (0.0, 0.3, 0.6, 1.0)]
+    bounds = [ep.lower_bound(a).t_lb_s for a in (0.0, 0.3, 0.6, 1.0)]
     assert all(a > b for a, b in zip(bounds, bounds[1:])) and bounds[-1] > 0.0
     ep.env.close()
 

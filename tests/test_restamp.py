@@ -71,3 +71,16 @@ def test_same_is_equality_but_for_rounding():
     assert restamp.same(0.074, 0.074 * (1 + 4e-16)) and restamp.same(None, None)
     assert restamp.same(3, 3) and not restamp.same(3, 4)
     assert not restamp.same(0.074, 0.074 * (1 + 1e-9)) and not restamp.same(None, 0.074)
+
+
+def test_rebound_stores_the_recomputed_bound_and_gap(tmp_path):
+    def bound(entry):
+        entry["t_lower_bound_s"] *= 1.0 + 1e-9
+    path = _small_file(tmp_path, bound)
+    shipped = load_file(DATA_FILE)["scenarios"]["nominal"]     # what the code recomputes
+    assert restamp.restamp(path, say=lambda m: None, rebound=True)
+    data = json.loads(path.read_text())
+    for seed, entry in data["scenarios"]["nominal"].items():
+        assert restamp.same(entry["t_lower_bound_s"], shipped[seed]["t_lower_bound_s"])
+        assert entry["gap"] == entry["t_opt_s"] / entry["t_lower_bound_s"]
+    assert data["restamped"]["lower_bounds_recomputed"] == {"nominal": 1}

@@ -20,7 +20,7 @@ import numpy as np
 
 import lg_env  # noqa: F401  (registers the environments)
 from lg_env import scenarios
-from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE, lower_bound
+from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.restamp import same
 from lg_env.optimal.solutions import References
@@ -42,16 +42,12 @@ def main() -> None:
         for seed in episode_seeds(0, sc, 100):
             entry = references.get(sc, spec.env_id, seed, spec.oracle_env_kwargs)
             ep = make_episode(spec.env_id, seed, spec.oracle_env_kwargs)
-            u = ep.env.unwrapped
-            lo, hi = ep.window_mm
-            args_ = (u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3))
-            again = lower_bound(*args_, leak_allowance=DEFAULT_LEAK_ALLOWANCE,
-                                drive=u.drive).t_lb_s
+            again = ep.lower_bound(DEFAULT_LEAK_ALLOWANCE).t_lb_s
             if not same(again, entry["t_lower_bound_s"]):
                 raise SystemExit(f"{sc} seed {seed}: T_lb {again} != shipped "
                                  f"{entry['t_lower_bound_s']}")
             shipped.append(entry["t_lower_bound_s"])
-            free.append(lower_bound(*args_, leak_allowance=1.0, drive=u.drive).t_lb_s)
+            free.append(ep.lower_bound(1.0).t_lb_s)
             t_opt.append(entry["t_opt_s"])
             ep.env.close()
         started = [k for k, t in enumerate(t_opt) if t is not None]

@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from lg_env.envs import task
+from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE, LowerBound, lower_bound
 
 import lg_env
 
@@ -56,6 +57,14 @@ class Episode:
     @property
     def max_steps(self) -> int:
         return int(round(self.time_limit_s / self.control_period_s))
+
+    def lower_bound(self, leak_allowance: float = DEFAULT_LEAK_ALLOWANCE) -> LowerBound:
+        """T_lb of this episode (lg_env.optimal.bound): its own plant, commutation and drive,
+        from its start position into its window."""
+        u = self.env.unwrapped
+        lo, hi = self.window_mm
+        return lower_bound(u.config, u.commutation, self.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3),
+                           leak_allowance=leak_allowance, drive=u.drive)
 
 
 def check_env_id(env_id: str) -> None:

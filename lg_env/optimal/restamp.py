@@ -46,7 +46,6 @@ import sys
 from pathlib import Path
 from typing import Any, Iterator
 
-from lg_env.optimal.bound import lower_bound
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import code_hash, combined_hash, fingerprint, versions
 from lg_env.optimal.solutions import DATA_FILE, ENTRY_KEYS, entry_of, load_file
@@ -72,11 +71,10 @@ def _entries(data: dict[str, Any]) -> Iterator[tuple[str, str, dict[str, Any]]]:
             yield scenario, seed, entry
 
 
-def check_entry(scenario: str, seed: int, entry: dict[str, Any], rebound: bool = False
-                ) -> list[str]:
-    """What differs between the stored entry and the present code (empty: nothing). With
-    ``rebound`` a differing lower bound is not a difference: the entry gets the recomputed one
-    (and its gap)."""
+def check_entry(scenario: str, seed: int, entry: dict[str, Any]
+                ) -> tuple[list[str], float | None]:
+    """What differs between the stored entry and the present code but the lower bound (empty:
+    nothing), and the recomputed lower bound where it differs from the stored one (else None)."""
     from lg_env.scenarios import SCENARIOS
     spec = SCENARIOS[scenario]
     env_id, kwargs = spec.env_id, dict(spec.oracle_env_kwargs or {})
@@ -96,21 +94,9 @@ def check_entry(scenario: str, seed: int, entry: dict[str, Any], rebound: bool =
     if not same(es_t if es_ok else None, entry["energy_shaping_t_s"]):
         problems.append(f"energy shaping {es_t if es_ok else None!r} != stored "
                         f"{entry['energy_shaping_t_s']!r}")
-    u = ep.env.unwrapped
-    lo, hi = ep.window_mm
-    bound = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3),
-                        drive=u.drive)
-    if not same(bound.t_lb_s, entry["t_lower_bound_s"]):
-        if rebound:
-            entry["rebound_from_s"] = entry["t_lower_bound_s"]     # popped before writing
-            entry["t_lower_bound_s"] = bound.t_lb_s
-            t_opt = entry["t_opt_s"]
-            entry["gap"] = t_opt / bound.t_lb_s if t_opt and bound.t_lb_s > 0 else None
-        else:
-            problems.append(f"lower bound {bound.t_lb_s!r} != stored "
-                            f"{entry['t_lower_bound_s']!r}")
+    t_lb = ep.lower_bound().t_lb_s
     ep.env.close()
-    return problems
+    return problems, (None if same(t_lb, entry["t_lower_bound_s"]) else t_lb)
 
 
 def resolve_matches(scenario: str, seed: int, entry: dict[str, Any]) -> list[str]:
@@ -133,12 +119,16 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
     checked = 0
     moved: dict[str, int] = {}
     for scenario, seed, entry in _entries(data):
-        problems = check_entry(scenario, int(seed), entry, rebound)
+        problems, t_lb = check_entry(scenario, int(seed), entry)
         checked += 1
-        if "rebound_from_s" in entry:
+        if t_lb is not None and rebound:      # the entry gets the recomputed bound and gap
             moved[scenario] = moved.get(scenario, 0) + 1
-            say(f"  {scenario} {seed}: lower bound {entry.pop('rebound_from_s')!r} -> "
-                f"{entry['t_lower_bound_s']!r}")
+            say(f"  {scenario} {seed}: lower bound {entry['t_lower_bound_s']!r} -> {t_lb!r}")
+            t_opt = entry["t_opt_s"]
+            entry["t_lower_bound_s"] = t_lb
+            entry["gap"] = t_opt / t_lb if t_opt and t_lb > 0 else None
+        elif t_lb is not None:
+            problems.append(f"lower bound {t_lb!r} != stored {entry['t_lower_bound_s']!r}")
         if problems:
             failures += 1
             say(f"  {scenario} {seed}: " + "; ".join(problems))

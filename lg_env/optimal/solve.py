@@ -18,7 +18,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE, lower_bound
+from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE
 from lg_env.optimal.episode import Episode, make_episode
 from lg_env.optimal.oracle import Oracle
 from lg_env.optimal.provenance import fingerprint, versions
@@ -81,10 +81,7 @@ def solve_episode(env_id: str, seed: int, env_kwargs: Mapping[str, Any] | None =
     oracle = Oracle(ep, margin_mm=margin_mm, budget_evaluations=budget, seed=search_seed,
                     progress=say)
     found = oracle.solve((es_actions, es_ok), guesses)
-    u = ep.env.unwrapped
-    lo, hi = ep.window_mm
-    bound = lower_bound(u.config, u.commutation, ep.x0_mm * 1e-3, (lo * 1e-3, hi * 1e-3),
-                        leak_allowance=leak_allowance, drive=u.drive)
+    bound = ep.lower_bound(leak_allowance)
     result: dict[str, Any] = {
         "env_id": env_id, "env_kwargs": dict(env_kwargs or {}), "seed": ep.seed,
         "x0_mm": ep.x0_mm, "t_lower_bound_s": bound.t_lb_s,
