@@ -31,6 +31,9 @@ def main() -> None:
     ap.add_argument("--agents", nargs="+", required=True)
     ap.add_argument("--scenario", default="generalization")
     args = ap.parse_args()
+    for path in (args.results, args.train_config):
+        if not path.is_file():
+            raise SystemExit(f"{path}: no such file")
     rows = {(r["agent"], r["scenario"]): r for r in json.loads(args.results.read_text())["results"]}
     train = yaml.safe_load(args.train_config.read_text())["env_kwargs"]["randomize"]
     env = gym.make(scenarios.get(args.scenario).env_id)
