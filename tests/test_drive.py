@@ -249,7 +249,7 @@ ELECTRICAL = {
 
 # The property test below keeps its text as shipped (``L`` for layout): Hypothesis derives a
 # derandomized test's examples from its source, so a reformatted copy draws other parameter
-# sets; one reformat drew the corner recorded in test_energy_balance_at_the_coarsest_corner.
+# sets; one reformat drew the corner recorded in MISSES_ENERGY_BALANCE below.
 L = layout
 
 
@@ -284,18 +284,34 @@ def test_every_valid_drive_runs_clean(values, commutation, seed):
     assert abs(residual) <= 1e-3 * max(abs(e_bus), 1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap, not fixed: at the coarsest valid corner "
-                   "(500 us substep, h (1/tau_i + R/L) = 0.5 = STIFF_HL, one RK4 step, a 1 kg "
-                   "translator) the energy balance misses by 1.01e-3 of the bus energy (spec "
-                   "1e-3); it converges as h^4 (5.7e-5 at 250 us, 2.3e-5 at 200 us)")
-def test_energy_balance_at_the_coarsest_corner():
-    """The parameter set Hypothesis found (values as it printed them): the balance within 1e-3
-    of the bus energy, as the property test asks of every valid set."""
-    cfg = load_plant_config().replace(
+# Parameter sets that miss the property test's energy balance (known gap, not fixed; README,
+# "Known limits"). The first is the corner the property test drew (500 us substep, h lambda =
+# 0.5 = STIFF_HL, one RK4 step): 1.01e-3. The second is at the shipped 200 us substep (h lambda =
+# 0.497, one RK4 step; a 13.4 A limit, so every command saturates: a bang-bang start): 3.3e-3,
+# found by docs/experiments/energy_balance_search.py ("boundary", seed 1589; values rounded).
+# Twice the RK4 steps per substep would bring them to 5.7e-5 and 2e-4, but the search still
+# finds misses then (README).
+MISSES_ENERGY_BALANCE = {
+    "coarsest_corner": ("six_step", dict(
         phase_inductance=12.0, phase_resistance=9.0, current_loop_time_constant=4.0,
         bus_voltage=12.0, force_constant=42.0, pole_pitch=5.0, current_limit=1.0,
-        substep=500.0, translator_mass=1.0, coulomb_friction=0.0)
-    plant = Plant(cfg, drive="current", commutation="six_step")
+        substep=500.0, translator_mass=1.0, coulomb_friction=0.0)),
+    "shipped_substep": ("six_step", dict(
+        phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
+        bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4,
+        substep=200.0, translator_mass=19.5, coulomb_friction=278.0)),
+}
+
+
+@pytest.mark.xfail(strict=True, reason="known gap, not fixed: one RK4 step per substep at h "
+                   "(1/tau_i + R/L) near STIFF_HL misses the 1e-3 energy balance on some valid "
+                   "parameter sets (1.01e-3 and 3.3e-3 here)")
+@pytest.mark.parametrize("case", sorted(MISSES_ENERGY_BALANCE))
+def test_energy_balance_where_the_split_rule_is_too_coarse(case):
+    """The balance within 1e-3 of the bus energy, as the property test asks of every valid set."""
+    commutation, values = MISSES_ENERGY_BALANCE[case]
+    cfg = load_plant_config().replace(**values)
+    plant = Plant(cfg, drive="current", commutation=commutation)
     plant.reset(0.0)
     rule = _commands("random_with_motion", np.random.default_rng(0))
     for _ in range(150):
