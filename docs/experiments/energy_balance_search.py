@@ -24,8 +24,11 @@ stuck     the shipped plant's electrics (so h lambda = 0.45) with the translator
 which is what a tighter rule would cost. --order instead runs tests/test_drive.py's
 "shipped_substep" miss (a bang-bang start at 200 us), the same with square-wave commutation, and
 the shipped plant, each at 1, 2, 4 and 8 times the RK4 steps, and prints the miss and its ratio
-to the previous one (16 for a fourth-order method, 4 for second order). Reads nothing, writes
-only --json.
+to the previous one (16 for a fourth-order method, 4 for second order). --scenarios N instead
+runs the first N plants of every evaluate.py scenario (its reset seeds for --seed; the drawn
+plant, the translator started at mid-stroke) under the property test's rule and under
+full-current bang-bang with the motion: are the benchmark's own plants inside the spec?
+Reads nothing, writes only --json.
 """
 
 from __future__ import annotations
@@ -68,9 +71,14 @@ def draw(kind: str, rng: np.random.Generator) -> tuple[dict[str, float], str]:
     return values, str(rng.choice(["six_step", "square_wave"]))
 
 
-def residual(values: dict[str, float], commutation: str, seed: int, split_factor: int) -> dict:
+def residual(values: dict[str, float], commutation: str, seed: int, split_factor: int,
+             packed: np.ndarray | None = None, bang_bang: bool = False) -> dict:
+    """150 ms of the property test's command rule (or full-current bang-bang with the motion)
+    on the config's plant, or on an environment's drawn plant (packed)."""
     plant = Plant(load_plant_config().replace(**values), drive="current",
                   commutation=commutation)
+    if packed is not None:
+        plant.P = packed.copy()
     plant.P[layout.P_NSPLIT] *= split_factor
     plant.reset(0.0)
     rng, direction, moved = np.random.default_rng(seed), 1.0, False
@@ -80,7 +88,7 @@ def residual(values: dict[str, float], commutation: str, seed: int, split_factor
             direction, moved = float(np.sign(v)), True
         elif moved:
             direction = -direction
-        plant.step(direction * rng.uniform(0.5, 1.0) * I_CMD, 1e-3)
+        plant.step(direction * (1.0 if bang_bang else rng.uniform(0.5, 1.0)) * I_CMD, 1e-3)
         if plant.head_strike:
             break
     S, P = plant.S, plant.P
@@ -88,9 +96,7 @@ def residual(values: dict[str, float], commutation: str, seed: int, split_factor
                                       + S[layout.S_IC] ** 2)
     e_bus = float(S[layout.S_EBUS])
     miss = e_bus - (S[layout.S_WMOT] + P[layout.P_R] * S[layout.S_I2] + magnetic)
-    h = plant.config.values["substep"] * 1e-6
-    lam = 1e3 / plant.config.values["current_loop_time_constant"] + (
-        plant.config.values["phase_resistance"] / (plant.config.values["phase_inductance"] * 1e-3))
+    h, lam = P[layout.P_H], 1.0 / P[layout.P_TAU_I] + P[layout.P_R] / P[layout.P_L]
     return {"relative_miss": abs(miss) / max(abs(e_bus), 1e-3), "bus_energy_j": e_bus,
             "h_lambda_per_rk4_step": h * lam / P[layout.P_NSPLIT],
             "rk4_steps_per_substep": int(P[layout.P_NSPLIT]),
@@ -115,16 +121,50 @@ def convergence_order() -> None:
               f"{' / '.join(f'{m:.2g}' for m in misses)}; ratios {' / '.join(ratios)}")
 
 
+def scenario_plants(episodes: int, base_seed: int) -> dict:
+    """The plants evaluate.py's scenarios draw (its reset seeds), each under both command rules."""
+    import gymnasium as gym
+
+    import lg_env  # noqa: F401  (registers the environments)
+    from lg_env.scenarios import SCENARIOS, episode_seeds
+    out = {}
+    for name, sc in SCENARIOS.items():
+        env = gym.make(sc.env_id)
+        misses = []
+        for k, seed in enumerate(episode_seeds(base_seed, sc, episodes)):
+            env.reset(seed=seed)
+            for bang_bang in (False, True):
+                misses.append(residual({}, "six_step", k, 1, packed=env.unwrapped.P,
+                                       bang_bang=bang_bang)["relative_miss"])
+        out[name] = {"plants": episodes, "runs": len(misses), "max_miss": max(misses),
+                     "median_miss": float(np.median(misses)),
+                     "over_spec": sum(int(m > SPEC) for m in misses)}
+        print(f"{name:15s} {episodes} plants x 2 rules: max miss {max(misses):.2g}, median "
+              f"{np.median(misses):.2g}, over {SPEC:g}: {out[name]['over_spec']}", flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--draws", type=int, default=400, help="parameter sets per kind")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--split-factor", type=int, default=1, choices=(1, 2, 3, 4, 8))
     ap.add_argument("--order", action="store_true", help="the convergence-order check only")
+    ap.add_argument("--scenarios", type=int, metavar="N",
+                    help="instead: the first N plants of every evaluate.py scenario")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     if args.order:
         convergence_order()
+        return
+    if args.scenarios:
+        results = scenario_plants(args.scenarios, args.seed)
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(run_record(
+                command=["python", "docs/experiments/energy_balance_search.py", "--scenarios",
+                         str(args.scenarios), "--seed", str(args.seed)],
+                seed=args.seed, spec=SPEC, results=results), indent=1))
         return
     t0, out = time.perf_counter(), {}
     for k, kind in enumerate(("uniform", "boundary", "log_boundary", "stuck")):
