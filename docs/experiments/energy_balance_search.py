@@ -125,10 +125,11 @@ def scenario_plants(episodes: int, base_seed: int) -> dict:
     """The plants evaluate.py's scenarios draw (its reset seeds), each under both command rules."""
     import gymnasium as gym
 
-    import lg_env  # noqa: F401  (registers the environments)
+    from lg_env import ENV_IDS            # importing lg_env registers the environments
     from lg_env.scenarios import SCENARIOS, episode_seeds
     out = {}
     for name, sc in SCENARIOS.items():
+        assert sc.env_id in ENV_IDS
         env = gym.make(sc.env_id)
         misses = []
         for k, seed in enumerate(episode_seeds(base_seed, sc, episodes)):
