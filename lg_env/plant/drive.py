@@ -47,7 +47,13 @@ voltages are turned into leg voltages knowing which leg is off:
     off leg floating:                   u_p = -u_n = (v_p* - v_n*) / 2      (centred PWM)
     off leg clamped at u_f:             u_p = 2 v_p* + v_n* + u_f,  u_n = v_p* + 2 v_n* + u_f
                                         (so that u_j - u_N = v_j* for both); if one leg clips,
-                                        the other is set to hold its own phase voltage.
+                                        the other is set to hold its own phase voltage; if
+                                        both would, the two hold rules are blended by how far
+                                        each leg is beyond its rail (w = a / (a + b)), so that
+                                        the leg voltages stay continuous where the second leg
+                                        reaches its rail. Plain clipping of both there (until
+                                        session 13) jumped by up to the whole bus inside an RK4
+                                        step, and the energy balance converged as h^2.
 
 Every leg voltage is clipped to the rails. When the back-EMF exceeds what the bus can drive, the
 clipped legs let the current collapse and, past the bus, reverse through the bridge's diodes:
@@ -164,11 +170,21 @@ def _legs_for_clamped(vp: float, vn: float, uf: float, rail: float):
     up = 2.0 * vp + vn + uf
     un_ = vp + 2.0 * vn + uf
     cp, cn = _clip(up, rail), _clip(un_, rail)
-    if cp != up and cn == un_:
+    p_out, n_out = cp != up, cn != un_
+    if p_out and not n_out:
         cn = _clip(1.5 * vn + 0.5 * (cp + uf), rail)      # hold phase n's voltage
-    elif cn != un_ and cp == up:
+    elif n_out and not p_out:
         cp = _clip(1.5 * vp + 0.5 * (cn + uf), rail)
-    return cp, cn, cp != up or cn != un_
+    elif p_out and n_out:
+        # Both beyond a rail: blend the two hold rules by how far each leg is beyond its rail,
+        # so that the voltages stay continuous where the second leg reaches its rail (plain
+        # clipping, as before, wherever both rules clip to the rails anyway).
+        a, b = abs(up) - rail, abs(un_) - rail
+        w = a / (a + b)
+        hold_n = _clip(1.5 * vn + 0.5 * (cp + uf), rail)  # p at its rail, n held
+        hold_p = _clip(1.5 * vp + 0.5 * (cn + uf), rail)  # n at its rail, p held
+        cp, cn = cp + (1.0 - w) * (hold_p - cp), cn + w * (hold_n - cn)
+    return cp, cn, p_out or n_out
 
 
 @njit(cache=True, error_model="numpy")
