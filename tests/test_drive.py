@@ -284,39 +284,111 @@ def test_every_valid_drive_runs_clean(values, commutation, seed):
     assert abs(residual) <= 1e-3 * max(abs(e_bus), 1e-3)
 
 
-# Parameter sets that miss the property test's energy balance (known gap, not fixed; README,
-# "Known limits"). The first is the corner the property test drew (500 us substep, h lambda =
-# 0.5 = STIFF_HL, one RK4 step): 1.01e-3. The second is at the shipped 200 us substep (h lambda =
-# 0.497, one RK4 step; a 13.4 A limit, so every command saturates: a bang-bang start): 3.3e-3,
-# found by docs/experiments/energy_balance_search.py ("boundary", seed 1589; values rounded).
-# Twice the RK4 steps per substep would bring them to 5.7e-5 and 2e-4, but the search still
-# finds misses then (README).
-MISSES_ENERGY_BALANCE = {
-    "coarsest_corner": ("six_step", dict(
-        phase_inductance=12.0, phase_resistance=9.0, current_loop_time_constant=4.0,
-        bus_voltage=12.0, force_constant=42.0, pole_pitch=5.0, current_limit=1.0,
-        substep=500.0, translator_mass=1.0, coulomb_friction=0.0)),
-    "shipped_substep": ("six_step", dict(
-        phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
-        bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4,
-        substep=200.0, translator_mass=19.5, coulomb_friction=278.0)),
-}
-
-
-@pytest.mark.xfail(strict=True, reason="known gap, not fixed: one RK4 step per substep at h "
-                   "(1/tau_i + R/L) near STIFF_HL misses the 1e-3 energy balance on some valid "
-                   "parameter sets (1.01e-3 and 3.3e-3 here)")
-@pytest.mark.parametrize("case", sorted(MISSES_ENERGY_BALANCE))
-def test_energy_balance_where_the_split_rule_is_too_coarse(case):
-    """The balance within 1e-3 of the bus energy, as the property test asks of every valid set."""
-    commutation, values = MISSES_ENERGY_BALANCE[case]
-    cfg = load_plant_config().replace(**values)
-    plant = Plant(cfg, drive="current", commutation=commutation)
+def _run_energy_case(values, commutation, rule_kind, rk4_factor=1):
+    """150 ms of a command rule on a config's plant; the energy residual relative to the bus
+    energy (as the property test normalises it)."""
+    plant = Plant(load_plant_config().replace(**values), drive="current",
+                  commutation=commutation)
+    plant.P[layout.P_NSPLIT] *= rk4_factor
     plant.reset(0.0)
-    rule = _commands("random_with_motion", np.random.default_rng(0))
+    rule = _commands(rule_kind, np.random.default_rng(0))
     for _ in range(150):
         plant.step(rule(plant), 1e-3)
         if plant.head_strike:
             break
     residual, e_bus = _energy_residual(plant)
-    assert abs(residual) <= 1e-3 * max(abs(e_bus), 1e-3)
+    return abs(residual) / max(abs(e_bus), 1e-3)
+
+
+# Parameter sets that miss the property test's energy balance (known gap, not fixed; README,
+# "Known limits"): RK4's truncation error at h (1/tau_i + R/L) near STIFF_HL, one RK4 step per
+# substep, converging as h^4. The first is the corner the property test drew (500 us substep,
+# h lambda = 0.5: 1.01e-3); the second is at the shipped 200 us substep (square wave, h lambda
+# = 0.44, 0.04 ohm, a 2.3 J net bus energy: 4.1e-2), found by
+# docs/experiments/energy_balance_search.py ("log_boundary", values rounded).
+MISSES_ENERGY_BALANCE = {
+    "coarsest_corner": ("six_step", dict(
+        phase_inductance=12.0, phase_resistance=9.0, current_loop_time_constant=4.0,
+        bus_voltage=12.0, force_constant=42.0, pole_pitch=5.0, current_limit=1.0,
+        substep=500.0, translator_mass=1.0, coulomb_friction=0.0)),
+    "shipped_substep": ("square_wave", dict(
+        phase_inductance=0.973, phase_resistance=0.0404, current_loop_time_constant=0.468,
+        bus_voltage=105.0, force_constant=13.4, pole_pitch=15.3, current_limit=76.6,
+        substep=200.0, translator_mass=3.51, coulomb_friction=301.0)),
+}
+
+
+@pytest.mark.xfail(strict=True, reason="known gap, not fixed: one RK4 step per substep at h "
+                   "(1/tau_i + R/L) near STIFF_HL misses the 1e-3 energy balance on some valid "
+                   "parameter sets (1.01e-3 and 4.1e-2 here; fourth-order convergence)")
+@pytest.mark.parametrize("case", sorted(MISSES_ENERGY_BALANCE))
+def test_energy_balance_where_the_split_rule_is_too_coarse(case):
+    """The balance within 1e-3 of the bus energy, as the property test asks of every valid set."""
+    commutation, values = MISSES_ENERGY_BALANCE[case]
+    assert _run_energy_case(values, commutation, "random_with_motion") <= 1e-3
+
+
+# A bang-bang start at 200 us whose two switched legs both clip during commutation intervals
+# (docs/experiments/energy_balance_search.py "boundary"; values rounded). Under the present
+# both-clipped rule the leg voltages jump by up to the whole bus inside RK4 steps: a miss of
+# 3.3e-3 converging as h^2 (4.1x per halving of the step); with the fix 8.7e-5, 16x.
+BOTH_LEGS_CLIP = dict(
+    phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
+    bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4, substep=200.0,
+    translator_mass=19.5, coulomb_friction=278.0)
+
+
+# Strict xfails on main: the fix (lg_env/plant/drive.py, branch drive-continuous) moves the
+# shipped oracle solutions and every result downstream, and waits for their regeneration
+# (README, "Known limits").
+JUMP_NOT_FIXED = pytest.mark.xfail(strict=True, reason=(
+    "known defect, fixed on branch drive-continuous and not yet landed: with the off leg "
+    "clamped, the leg voltages jump where the second switched leg reaches its rail"))
+
+
+@JUMP_NOT_FIXED
+def test_energy_balance_converges_at_fourth_order_where_both_legs_clip():
+    """Within 1e-3, and at least 10x smaller with twice the RK4 steps (RK4: 16x): no jump of
+    the right-hand side left unlocated inside a step."""
+    once = _run_energy_case(BOTH_LEGS_CLIP, "six_step", "bang_bang")
+    twice = _run_energy_case(BOTH_LEGS_CLIP, "six_step", "bang_bang", rk4_factor=2)
+    assert once <= 1e-3
+    assert once / twice >= 10.0
+
+
+@JUMP_NOT_FIXED
+def test_clamped_leg_voltages_are_continuous_in_the_demand():
+    """With the off leg clamped, the two switched legs' voltages are continuous in the demanded
+    phase voltages across every clip surface (both legs clipped included): along random lines
+    through the clipped region, every 0.5-V interval whose leg voltages change by more than 10x
+    its length is bisected 24 times toward its larger half; a jump stays a jump (its slope
+    grows without bound: 5e9 V/V under the present rule), a kink does not."""
+    from lg_env.plant.drive import _legs_for_clamped
+    rng = np.random.default_rng(0)
+    rail = 75.0
+
+    def legs(t, start, direction, uf):
+        vp, vn = start + t * direction
+        return np.array(_legs_for_clamped(vp, vn, uf, rail)[:2])
+
+    steepest = 0.0
+    for _ in range(40):
+        uf = rail * rng.choice([-1.0, 1.0])
+        start, direction = rng.uniform(-300.0, 300.0, 2), rng.normal(size=2)
+        direction /= np.linalg.norm(direction)
+        ts = np.arange(0.0, 600.0, 0.5)
+        us = [legs(t, start, direction, uf) for t in ts]
+        assert np.all(np.abs(us) <= rail)
+        for i in range(len(ts) - 1):
+            lo, hi, u_lo, u_hi = ts[i], ts[i + 1], us[i], us[i + 1]
+            if np.max(np.abs(u_hi - u_lo)) <= 10.0 * (hi - lo):
+                continue
+            for _ in range(24):
+                mid = 0.5 * (lo + hi)
+                u_mid = legs(mid, start, direction, uf)
+                if np.max(np.abs(u_mid - u_lo)) >= np.max(np.abs(u_hi - u_mid)):
+                    hi, u_hi = mid, u_mid
+                else:
+                    lo, u_lo = mid, u_mid
+            steepest = max(steepest, float(np.max(np.abs(u_hi - u_lo))) / (hi - lo))
+    assert steepest < 10.0
