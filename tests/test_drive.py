@@ -331,7 +331,7 @@ def test_energy_balance_where_the_split_rule_is_too_coarse(case):
 # A bang-bang start at 200 us whose two switched legs both clip during commutation intervals
 # (docs/experiments/energy_balance_search.py "boundary"; values rounded). Under the old
 # both-clipped rule the leg voltages jumped by up to the whole bus inside RK4 steps: a miss of
-# 3.3e-3 converging as h^2 (4.1x per halving of the step).
+# 3.3e-3 converging as h^2 (4.1x per halving of the step); with the blend 8.7e-5, 16x.
 BOTH_LEGS_CLIP = dict(
     phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
     bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4, substep=200.0,
@@ -352,7 +352,7 @@ def test_clamped_leg_voltages_are_continuous_in_the_demand():
     phase voltages across every clip surface (both legs clipped included): along random lines
     through the clipped region, every 0.5-V interval whose leg voltages change by more than 10x
     its length is bisected 24 times toward its larger half; a jump stays a jump (its slope
-    grows without bound), a kink does not."""
+    grows without bound: 5e9 V/V under the old rule), a kink does not."""
     from lg_env.plant.drive import _legs_for_clamped
     rng = np.random.default_rng(0)
     rail = 75.0
