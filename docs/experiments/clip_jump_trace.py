@@ -1,0 +1,101 @@
+"""Where does the drive's right-hand side jump inside an RK4 step? A trace of the clip branches.
+
+    python docs/experiments/clip_jump_trace.py            # the 200-us miss and the shipped plant
+
+Runs the compiled core as plain Python (NUMBA_DISABLE_JIT=1, set before numba is imported) and
+wraps the two switched legs' voltage functions of lg_env/plant/drive.py, so that every RK4 step
+records which clip branch each of its four stages took: with the off leg clamped, neither leg
+clipped, one (the other then holds its phase voltage) or both; with it floating, clipped or
+not. A step whose stages take different branches has a clip surface inside it, which no event
+locates. Where both legs are beyond a rail, the script also computes how far the one-clipped
+rule's value lies from the value the step used: today's law jumps there by that much (a kink is
+harmless to RK4's order, a jump is not). Prints, for a bang-bang start of 150 ms, the count of
+steps per branch pair and the steps with a jump above 1 uV with their total. Writes nothing.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+
+os.environ["NUMBA_DISABLE_JIT"] = "1"      # before any compiled module is imported
+
+from lg_env.config import load_plant_config  # noqa: E402
+from lg_env.plant import drive, integrator  # noqa: E402
+from lg_env.plant.model import Plant  # noqa: E402
+
+# tests/test_drive.py BOTH_LEGS_CLIP: a bang-bang start at the shipped 200 us substep
+BOTH_LEGS_CLIP = dict(
+    phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
+    bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4, substep=200.0,
+    translator_mass=19.5, coulomb_friction=278.0)
+
+
+def _clip(u: float, rail: float) -> float:
+    return min(max(u, -rail), rail)
+
+
+def trace(values: dict[str, float]) -> tuple[collections.Counter, int, float]:
+    branches: list[tuple] = []
+    jumps: list[float] = []
+    clamped, legs, rk4 = drive._legs_for_clamped, drive._legs, integrator._rk4
+
+    def traced_clamped(vp, vn, uf, rail):
+        up, un = 2.0 * vp + vn + uf, vp + 2.0 * vn + uf
+        p_out, n_out = abs(up) > rail, abs(un) > rail
+        if p_out and n_out:            # the one-clipped rules' values against plain clipping
+            cp, cn = _clip(up, rail), _clip(un, rail)
+            jumps.append(max(abs(_clip(1.5 * vn + 0.5 * (cp + uf), rail) - cn),
+                             abs(_clip(1.5 * vp + 0.5 * (cn + uf), rail) - cp)))
+        branches.append(("clamped", bool(p_out), bool(n_out)))
+        return clamped(vp, vn, uf, rail)
+
+    def traced_legs(vp, vn, uf, floating, rail):
+        if floating:
+            branches.append(("floating", bool(abs(0.5 * (vp - vn)) > rail)))
+        return legs(vp, vn, uf, floating, rail)
+
+    pairs: collections.Counter = collections.Counter()
+    jump_steps, jump_total = 0, 0.0
+
+    def traced_rk4(S, P, command, h):
+        nonlocal jump_steps, jump_total
+        branches.clear()
+        jumps.clear()
+        out = rk4(S, P, command, h)
+        if len(set(branches)) > 1:
+            pairs[" <-> ".join(map(str, sorted(set(branches), key=str)))] += 1
+            if jumps and max(jumps) > 1e-6:
+                jump_steps += 1
+                jump_total += max(jumps)
+        return out
+
+    drive._legs_for_clamped, drive._legs, integrator._rk4 = (traced_clamped, traced_legs,
+                                                             traced_rk4)
+    try:
+        plant = Plant(load_plant_config().replace(**values), drive="current",
+                      commutation="six_step")
+        plant.reset(0.0)
+        direction, moved = 1.0, False
+        for _ in range(150):                # tests/test_drive.py's "bang_bang" rule, 34 A
+            v = plant.velocity_m_s
+            if v != 0.0:
+                direction, moved = (1.0 if v > 0.0 else -1.0), True
+            elif moved:
+                direction = -direction
+            plant.step(34.0 * direction, 1e-3)
+    finally:
+        drive._legs_for_clamped, drive._legs, integrator._rk4 = clamped, legs, rk4
+    return pairs, jump_steps, jump_total
+
+
+def main() -> None:
+    for name, values in (("200-us miss (BOTH_LEGS_CLIP)", BOTH_LEGS_CLIP), ("shipped plant", {})):
+        pairs, steps, total = trace(values)
+        print(f"{name}: RK4 steps with a jump > 1 uV: {steps} (jumps summed {total:.0f} V)")
+        for pair, n in pairs.most_common():
+            print(f"  {n:4d} steps cross {pair}")
+
+
+if __name__ == "__main__":
+    main()
