@@ -20,15 +20,9 @@ import os
 
 os.environ["NUMBA_DISABLE_JIT"] = "1"      # before any compiled module is imported
 
-from lg_env.config import load_plant_config  # noqa: E402
-from lg_env.plant import drive, integrator  # noqa: E402
-from lg_env.plant.model import Plant  # noqa: E402
+from energy_balance_search import BOTH_LEGS_CLIP, residual  # noqa: E402  (this folder)
 
-# tests/test_drive.py BOTH_LEGS_CLIP: a bang-bang start at the shipped 200 us substep
-BOTH_LEGS_CLIP = dict(
-    phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
-    bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4, substep=200.0,
-    translator_mass=19.5, coulomb_friction=278.0)
+from lg_env.plant import drive, integrator  # noqa: E402
 
 
 def _clip(u: float, rail: float) -> float:
@@ -72,18 +66,8 @@ def trace(values: dict[str, float]) -> tuple[collections.Counter, int, float]:
 
     drive._legs_for_clamped, drive._legs, integrator._rk4 = (traced_clamped, traced_legs,
                                                              traced_rk4)
-    try:
-        plant = Plant(load_plant_config().replace(**values), drive="current",
-                      commutation="six_step")
-        plant.reset(0.0)
-        direction, moved = 1.0, False
-        for _ in range(150):                # tests/test_drive.py's "bang_bang" rule, 34 A
-            v = plant.velocity_m_s
-            if v != 0.0:
-                direction, moved = (1.0 if v > 0.0 else -1.0), True
-            elif moved:
-                direction = -direction
-            plant.step(34.0 * direction, 1e-3)
+    try:                                   # 150 ms of full-current bang-bang with the motion
+        residual(values, "six_step", 0, 1, bang_bang=True)
     finally:
         drive._legs_for_clamped, drive._legs, integrator._rk4 = clamped, legs, rk4
     return pairs, jump_steps, jump_total

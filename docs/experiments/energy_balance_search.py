@@ -104,15 +104,15 @@ def residual(values: dict[str, float], commutation: str, seed: int, split_factor
             "values": values, "seed": seed}
 
 
-SHIPPED_SUBSTEP_MISS = dict(          # tests/test_drive.py MISSES_ENERGY_BALANCE["shipped_substep"]
+BOTH_LEGS_CLIP = dict(                # tests/test_drive.py BOTH_LEGS_CLIP: a bang-bang start at 200 us
     phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
     bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4, substep=200.0,
     translator_mass=19.5, coulomb_friction=278.0)
 
 
 def convergence_order() -> None:
-    for name, values, commutation in (("200-us miss, six-step", SHIPPED_SUBSTEP_MISS, "six_step"),
-                                      ("200-us miss, square wave", SHIPPED_SUBSTEP_MISS,
+    for name, values, commutation in (("200-us miss, six-step", BOTH_LEGS_CLIP, "six_step"),
+                                      ("200-us miss, square wave", BOTH_LEGS_CLIP,
                                        "square_wave"),
                                       ("shipped plant, six-step", {}, "six_step")):
         misses = [residual(values, commutation, 0, k)["relative_miss"] for k in (1, 2, 4, 8)]
