@@ -137,6 +137,10 @@ class FreePistonStartEnv(gym.Env):
     * v0, later: ``info["rms_current_a"]`` (RMS phase current since reset) and the read-only
       ``tdc_window_mm`` / ``time_limit_s``; the info and observation fields are declared in
       lg_env/envs/fields.py. Additive: every earlier result holds.
+    * v0, later (session 14): the six-step drive's clamped-leg saturation law is continuous
+      where both switched legs clip (it jumped by up to the bus voltage inside an integration
+      step). Results move in the episodes that reach it (README, "What the drive-law fix
+      moved"); same id, as for the per-phase drive.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
