@@ -8,9 +8,13 @@ records which clip branch each of its four stages took: with the off leg clamped
 clipped, one (the other then holds its phase voltage) or both; with it floating, clipped or
 not. A step whose stages take different branches has a clip surface inside it, which no event
 locates. Where both legs are beyond a rail, the script also computes how far the one-clipped
-rule's value lies from the value the step used: today's law jumps there by that much (a kink is
-harmless to RK4's order, a jump is not). Prints, for a bang-bang start of 150 ms, the count of
-steps per branch pair and the steps with a jump above 1 uV with their total. Writes nothing.
+rule's value lies from plain clipping: the jump that the law before session 14's fix (plain
+clipping there) made at that surface (a kink is harmless to RK4's order, a jump is not). The law
+in use blends the two rules and is continuous (tests/test_drive.py), so on today's code this
+counts the old law's jumps along today's trajectory: 9 steps, 3392 V for the 200-us case; the
+README's 11 steps and 5780 V are what the code before the fix (84a088e) printed along its own.
+Prints, for a bang-bang start of 150 ms, the count of steps per branch pair and the steps with
+such a jump above 1 uV with their total. Writes nothing.
 """
 
 from __future__ import annotations
@@ -76,7 +80,8 @@ def trace(values: dict[str, float]) -> tuple[collections.Counter, int, float]:
 def main() -> None:
     for name, values in (("200-us miss (BOTH_LEGS_CLIP)", BOTH_LEGS_CLIP), ("shipped plant", {})):
         pairs, steps, total = trace(values)
-        print(f"{name}: RK4 steps with a jump > 1 uV: {steps} (jumps summed {total:.0f} V)")
+        print(f"{name}: RK4 steps where the pre-fix law jumps by > 1 uV: {steps} "
+              f"(jumps summed {total:.0f} V)")
         for pair, n in pairs.most_common():
             print(f"  {n:4d} steps cross {pair}")
 
