@@ -10,14 +10,16 @@ sweep     a seed sweep of configs/train/ppo.yaml (--seeds, --total-steps: the fu
           seeds, 2 workers, the default 1M steps: docs/results/bench_sweep_default_steps.json).
 evaluate  ``evaluate.py --workers W`` against ``--workers 1`` (serial, no Ray) on the default run
           (every starter, scenario, 100 episodes; --eval-episodes for fewer), wall times and
-          their ratio (target >= 1.7 at 2 workers), and whether the rows are equal.
+          their ratio (target >= 1.7 at 2 workers), and whether the rows are equal; with
+          --repeat N the two alternate N times and the median ratio is reported.
 startup   what a worker costs before it works: the compiled core compiled cold (an empty numba
           cache) and loaded warm, in a fresh process; a fresh Ray cluster's start; and in each of
           W fresh workers the package import and the compiled core's cache load.
 
 Each part runs its commands as subprocesses of this checkout's train.py / evaluate.py, one after
 the other (never both at once). Wall times depend on what else the machine runs: the load average
-is recorded at the start and end of every part.
+is recorded at the start and end of every part, and over every command the machine's busy and
+stolen CPU seconds (steal: a virtual machine's CPUs given to another guest by the host).
 """
 
 from __future__ import annotations
@@ -40,17 +42,34 @@ PARTS = ("startup", "evaluate", "sweep")
 PYTHON = sys.executable
 
 
+def cpu_seconds() -> dict[str, float]:
+    """This machine's CPU time so far, all cores (Linux /proc/stat; empty elsewhere), s: busy
+    (user, nice, system) and steal, the time the hypervisor gave our virtual CPUs to another
+    guest. A wall time measured while steal grows is the host's noise, not ours."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+    except OSError:
+        return {}
+    tick = os.sysconf("SC_CLK_TCK")
+    vals = [int(f) / tick for f in fields]
+    return {"busy_s": vals[0] + vals[1] + vals[2], "steal_s": vals[7] if len(vals) > 7 else 0.0}
+
+
 def timed(cmd: list[str], env: dict[str, str] | None = None) -> dict[str, Any]:
-    """Run a command from the checkout; wall time, exit code, the load average around it."""
+    """Run a command from the checkout; wall time, exit code, the load average around it, and
+    the machine's busy and stolen CPU seconds over it (cpu_seconds)."""
     load0 = os.getloadavg()
+    cpu0 = cpu_seconds()
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True,
                           env={**os.environ, **(env or {})})
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}: {proc.stderr[-1500:]}")
+    cpu1 = cpu_seconds()
     return {"command": [Path(c).name if c == PYTHON else c for c in cmd],
-            "wall_s": round(wall, 2), "load_avg_before": load0, "load_avg_after": os.getloadavg()}
+            "wall_s": round(wall, 2), "load_avg_before": load0, "load_avg_after": os.getloadavg(),
+            **{f"machine_{k}": round(cpu1[k] - cpu0[k], 1) for k in cpu0}}
 
 
 def bench_sweep(seeds: list[int], total_steps: int, workers: int, out: Path) -> dict[str, Any]:
@@ -76,17 +95,29 @@ def bench_sweep(seeds: list[int], total_steps: int, workers: int, out: Path) -> 
             "sweep_run_learn_s": [r["wall_s"]["learn"] for r in summary["runs"]]}
 
 
-def bench_evaluate(workers: int, episodes: int | None, out: Path) -> dict[str, Any]:
+def bench_evaluate(workers: int, episodes: int | None, out: Path,
+                   repeat: int = 1) -> dict[str, Any]:
+    """Serial then parallel, ``repeat`` times alternated: each pair's ratio, and their median
+    (a slow spell of the host moves one pair, not the median of several)."""
     extra = [] if episodes is None else ["--episodes", str(episodes)]
-    runs = {}
-    for w in (1, workers):
-        runs[w] = timed([PYTHON, "evaluate.py", "--workers", str(w), *extra, "--json",
-                         str(out / f"eval_w{w}.json"), "--plots", str(out / f"plots_w{w}")])
-    rows = [json.loads((out / f"eval_w{w}.json").read_text())["results"] for w in (1, workers)]
-    return {"episodes": episodes or 100, "workers": workers, "serial": runs[1],
-            "parallel": runs[workers], "speedup": round(runs[1]["wall_s"] /
-                                                        runs[workers]["wall_s"], 3),
-            "target": 1.7, "rows_equal": rows[0] == rows[1]}
+    pairs = []
+    for k in range(repeat):
+        runs = {}
+        for w in (1, workers):
+            runs[w] = timed([PYTHON, "evaluate.py", "--workers", str(w), *extra, "--json",
+                             str(out / f"eval_w{w}_{k}.json"), "--plots",
+                             str(out / f"plots_w{w}_{k}")])
+        rows = [json.loads((out / f"eval_w{w}_{k}.json").read_text())["results"]
+                for w in (1, workers)]
+        pairs.append({"serial": runs[1], "parallel": runs[workers],
+                      "speedup": round(runs[1]["wall_s"] / runs[workers]["wall_s"], 3),
+                      "rows_equal": rows[0] == rows[1]})
+    ratios = sorted(p["speedup"] for p in pairs)
+    median = (ratios[(len(ratios) - 1) // 2] + ratios[len(ratios) // 2]) / 2
+    return {"episodes": episodes or 100, "workers": workers, "serial": pairs[0]["serial"],
+            "parallel": pairs[0]["parallel"], "pairs": pairs, "speedup": round(median, 3),
+            "speedups": [p["speedup"] for p in pairs], "target": 1.7,
+            "rows_equal": all(p["rows_equal"] for p in pairs)}
 
 
 WARM = ("import json, time; t = time.perf_counter(); from lg_env import compiled_cache; "
@@ -149,10 +180,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="training steps per run of the sweep part (default 60000; the config's "
                     "1M is ~3 min a run)")
     ap.add_argument("--eval-episodes", type=int, help="episodes per cell (default: evaluate.py's)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="evaluate part: alternate serial and parallel this many times and "
+                    "report the median ratio (default 1)")
     ap.add_argument("--out", type=Path, help="scratch folder (default: a temporary one)")
     args = ap.parse_args(argv)
     if args.workers < 2:
         ap.error(f"--workers must be >= 2 (the peer is serial), got {args.workers}")
+    if args.repeat < 1:
+        ap.error(f"--repeat must be >= 1, got {args.repeat}")
     return args
 
 
@@ -173,7 +209,8 @@ def main(argv: list[str] | None = None) -> int:
         if part == "startup":
             results[part] = bench_startup(args.workers)
         elif part == "evaluate":
-            results[part] = bench_evaluate(args.workers, args.eval_episodes, where)
+            results[part] = bench_evaluate(args.workers, args.eval_episodes, where,
+                                            args.repeat)
         else:
             results[part] = bench_sweep(args.seeds, args.total_steps, args.workers, where)
         headline = {k: v for k, v in results[part].items() if not isinstance(v, (list, dict))}

@@ -4,6 +4,8 @@
   start of one episode over the environment's own action space, replayed through ``env.step``;
 * :func:`lower_bound`: a time no controller can beat on that plant (the argument is in
   :mod:`lg_env.optimal.bound`);
+* :mod:`lg_env.optimal.ceiling`: what the bound's argument caps within an episode (turning
+  point, pressure);
 * :mod:`lg_env.optimal.toy`: the search machinery on a spring-mass with a closed-form answer;
 * :mod:`lg_env.optimal.solutions`: the shipped solutions for evaluate.py's default episodes,
   with what they were computed from, checked on load.
