@@ -102,7 +102,8 @@ LEARNED: dict[str, tuple[str, Path, str]] = {
                        "shaping on wide randomisation (configs/train/dagger_robust.yaml)",
                        DEFAULT_POLICY.with_name("learned_robust.zip"), "full"),
     "learned_rig": ("the best learned starter on the rig's sensors: DAgger from a privileged "
-                    "teacher (configs/train/dagger_rig.yaml)",
+                    "teacher, learning rate annealed over the rounds "
+                    "(configs/train/dagger_rig_annealed.yaml)",
                     DEFAULT_POLICY.with_name("learned_rig.zip"), "rig"),
 }
 ALL_NAMES: tuple[str, ...] = (*HAND_DESIGNED, *LEARNED)
