@@ -14,7 +14,8 @@ scaled to the same amperes: a start at the lower limit is a start at the higher 
 search miss cannot make the time rise with the current limit; every point keeps its actions.
 "No start" is what the search found within the 2 s episode, not a proof; the bound's argument
 (lg_env.optimal.bound) counts the bus's power but not its back-EMF limit, so it cannot exclude
-a start at a low bus voltage.
+a start at a low bus voltage; what it does cap at 60 V (lg_env.optimal.ceiling) is recorded
+beside the oracle's 60 V point.
 
 Every point records its fingerprint (lg_env.optimal.provenance); ``--check`` recomputes them
 and exits 1 if any differs (the curves were computed from another plant or code version).
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import asdict
 import sys
 import time
 from pathlib import Path
@@ -31,6 +33,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from lg_env.optimal.ceiling import episode_ceiling
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import ROOT, code_hash, fingerprint, versions
 from lg_env.optimal.solve import DEFAULT_BUDGET, solve_episode
@@ -173,6 +176,13 @@ def main(argv: list[str] | None = None) -> int:
     say("lowest starting bus voltage at the nominal current limit:")
     lowest = lowest_starting_bus(args.seed, args.budget, say=say)
     sixty = next(p for p in points if p["parameter"] == "bus_voltage" and p["value"] == 60.0)
+    # What no controller can exceed there, from the lower bound's argument (optimal/ceiling.py)
+    ep = make_episode(ENV_ID, args.seed, {"plant": {"bus_voltage": 60.0}})
+    ceiling_60v = asdict(episode_ceiling(ep))
+    ep.env.close()
+    say(f"60 V: the oracle reached {sixty['max_turning_point_mm']:.2f} mm and "
+        f"{sixty['peak_pressure_bar']:.2f} bar; the bound's ceiling {ceiling_60v['turning_point_mm']:.3f} mm "
+        f"(the head at {ceiling_60v['head_mm']:.3f} mm), {ceiling_60v['peak_pressure_bar']:.3g} bar")
     from lg_env.config import load_plant_config
     nominal = load_plant_config().values
     record = {
@@ -181,8 +191,9 @@ def main(argv: list[str] | None = None) -> int:
         "budget": args.budget, "code": code_hash(), "versions": versions(),
         "nominal": {k: nominal[k] for k in SWEEPS}, "points": points,
         "lowest_starting_bus": lowest,
-        "bus_60v": {k: sixty[k] for k in ("t_opt_s", "max_turning_point_mm",
-                                          "peak_pressure_bar")},
+        "bus_60v": {**{k: sixty[k] for k in ("t_opt_s", "max_turning_point_mm",
+                                             "peak_pressure_bar")},
+                    "ceiling_from_bound": ceiling_60v},
         "wall_s": time.perf_counter() - t0,
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
