@@ -28,6 +28,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -112,8 +113,7 @@ def bench_evaluate(workers: int, episodes: int | None, out: Path,
         pairs.append({"serial": runs[1], "parallel": runs[workers],
                       "speedup": round(runs[1]["wall_s"] / runs[workers]["wall_s"], 3),
                       "rows_equal": rows[0] == rows[1]})
-    ratios = sorted(p["speedup"] for p in pairs)
-    median = (ratios[(len(ratios) - 1) // 2] + ratios[len(ratios) // 2]) / 2
+    median = statistics.median(p["speedup"] for p in pairs)
     return {"episodes": episodes or 100, "workers": workers, "serial": pairs[0]["serial"],
             "parallel": pairs[0]["parallel"], "pairs": pairs, "speedup": round(median, 3),
             "speedups": [p["speedup"] for p in pairs], "target": 1.7,

@@ -21,7 +21,7 @@ from lg_env.optimal import rollout as R
 from lg_env.optimal.bound import lower_bound, peak_force_n
 from lg_env.optimal.cli import main as cli_main
 from lg_env.optimal.episode import make_episode
-from lg_env.optimal.scores import episode_score, iqm, iqm_ci95, success_ci95
+from lg_env.optimal.scores import episode_score, iqm, iqm_ci95, mean_ci95, success_ci95
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, load_file
 from lg_env.optimal.solve import solve_episode
 from lg_env.optimal.toy import SpringMass, search_minimum_time
@@ -329,6 +329,16 @@ def test_score_interval_stays_within_the_sample():
         x[0] = 1.0
         point, (low, high) = iqm_ci95(x)
         assert x.min() <= low <= point <= high <= x.max()
+
+
+def test_the_mean_counts_failures_the_iqm_drops():
+    """Twenty failed episodes (score 0) of 100 fall in the IQM's trimmed lowest quarter: it does
+    not see them; the mean does (docs/experiments/mean_scores.py)."""
+    x = np.array([0.0] * 20 + [0.9] * 80)
+    assert iqm(x) == pytest.approx(0.9)
+    mean, (low, high) = mean_ci95(x)
+    assert mean == pytest.approx(0.72) and low <= mean <= high < 0.9
+    assert mean_ci95([1.0] * 5) == (1.0, [1.0, 1.0])
 
 
 def test_iqm_and_intervals_come_from_scipy():

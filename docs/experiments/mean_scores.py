@@ -4,8 +4,8 @@
 
 The interquartile mean drops the lowest quarter of the episodes, so a starter that fails up to
 a quarter of them (score 0) loses nothing in it; the mean counts every failure. Prints, per
-row of the scenario: success rate, IQM (as evaluate.py reports it) and the mean score with a 95 %
-percentile-bootstrap interval (scipy.stats.bootstrap, 2000 resamples, random_state 0).
+row of the scenario: success rate, IQM (as evaluate.py reports it) and the mean score with its
+95 % bootstrap interval (lg_env.optimal.scores.mean_ci95, the same bootstrap as the IQM's).
 """
 
 from __future__ import annotations
@@ -14,8 +14,7 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-from scipy import stats
+from lg_env.optimal.scores import mean_ci95
 
 
 def main() -> None:
@@ -29,11 +28,9 @@ def main() -> None:
         raise SystemExit(f"no rows for scenario {args.scenario!r} in {args.json}")
     print("| starter | success | score IQM | score mean [95 % CI] |\n|---|---|---|---|")
     for r in rows:
-        s = np.array([e["score"] for e in r["per_episode"]], dtype=float)
-        ci = stats.bootstrap((s,), np.mean, confidence_level=0.95, n_resamples=2000,
-                             random_state=0, method="percentile").confidence_interval
+        mean, (low, high) = mean_ci95([e["score"] for e in r["per_episode"]])
         print(f"| {r['agent']} | {r['successes']}/{r['episodes']} | {r['score_iqm']:.3f} | "
-              f"{s.mean():.3f} [{ci.low:.3f}, {ci.high:.3f}] |")
+              f"{mean:.3f} [{low:.3f}, {high:.3f}] |")
 
 
 if __name__ == "__main__":

@@ -41,17 +41,26 @@ def iqm(scores: Sequence[float]) -> float:
 
 def iqm_ci95(scores: Sequence[float], seed: int = 0) -> tuple[float, list[float]]:
     """(IQM, [low, high]) of the scores; a constant sample has the point as its interval."""
+    return _bootstrap_ci95(scores, lambda a, axis=-1: stats.trim_mean(a, 0.25, axis=axis), seed)
+
+
+def mean_ci95(scores: Sequence[float], seed: int = 0) -> tuple[float, list[float]]:
+    """(mean, [low, high]) of the scores: unlike the IQM it counts every failed episode."""
+    return _bootstrap_ci95(scores, np.mean, seed)
+
+
+def _bootstrap_ci95(scores: Sequence[float], statistic, seed: int) -> tuple[float, list[float]]:
     x = np.asarray(scores, dtype=float)
     if x.size == 0:
         raise ValueError("no scores to summarise")
-    point = iqm(x)
+    point = float(statistic(x))
     if np.all(x == x[0]):
         return point, [point, point]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=stats.DegenerateDataWarning)
-        res = stats.bootstrap((x,), lambda a, axis=-1: stats.trim_mean(a, 0.25, axis=axis),
-                              confidence_level=CONFIDENCE, n_resamples=BOOTSTRAP_RESAMPLES,
-                              method="percentile", random_state=np.random.default_rng(seed))
+        res = stats.bootstrap((x,), statistic, confidence_level=CONFIDENCE,
+                              n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
+                              random_state=np.random.default_rng(seed))
     low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
     if not (np.isfinite(low) and np.isfinite(high)):
         low = high = point
