@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 
 class MassFrictionEstimator:
@@ -55,14 +56,35 @@ class MassFrictionEstimator:
     def estimate(self, min_samples: int = 10) -> tuple[float, float]:
         """(M kg, F_c N); the nominal values until the data can tell them apart."""
         m0, f0 = self.nominal
-        ata = np.array([[self._aa, self._as], [self._as, self._ss]])
-        if self.samples < min_samples or np.linalg.cond(ata) > 1e12:
+        if self.samples < min_samples or _condition_number(self._aa, self._as, self._ss) > 1e12:
             return m0, f0
-        m, f = np.linalg.solve(ata, np.array([self._ab, self._sb]))
+        m, f = _solve_2x2(self._aa, self._as, self._as, self._ss, self._ab, self._sb)
         # A sanity box: outside it the data are not what the model thinks they are.
         if not (0.5 * m0 <= m <= 2.0 * m0) or not (0.0 <= f <= 3.0 * f0 + 100.0):
             return m0, f0
-        return float(m), float(f)
+        return m, f
+
+
+# The 2 x 2 normal equations solved on plain floats, every control period (numpy.linalg's
+# per-call cost on a 2 x 2 was most of this estimator's time).
+def _condition_number(a: float, b: float, d: float) -> float:
+    """2-norm condition number of the symmetric positive semi-definite [[a, b], [b, d]]: the
+    ratio of its eigenvalues (its singular values); inf if singular."""
+    mean, radius = 0.5 * (a + d), math.hypot(0.5 * (a - d), b)
+    low = mean - radius
+    return (mean + radius) / low if low > 0.0 else math.inf
+
+
+def _solve_2x2(a00: float, a01: float, a10: float, a11: float, b0: float, b1: float
+               ) -> tuple[float, float]:
+    """[[a00, a01], [a10, a11]] x = b by LU with partial pivoting, as LAPACK's dgesv computes it
+    (the pivot's reciprocal scales the column): the bits numpy.linalg.solve gives (checked on
+    2e5 random normal equations of this estimator's scale)."""
+    if abs(a10) > abs(a00):
+        a00, a01, a10, a11, b0, b1 = a10, a11, a00, a01, b1, b0
+    lower = a10 * (1.0 / a00)
+    x1 = (b1 - lower * b0) / (a11 - lower * a01)
+    return (b0 - a01 * x1) / a00, x1
 
 
 class GasSpringEstimator:
@@ -118,31 +140,103 @@ class GasSpringEstimator:
         """(clearance m, polytropic index); the nominal values until a compression is seen."""
         return self._estimate
 
-    def _residual(self, c: float) -> tuple[float, float]:
-        """(sum of squared residuals, k) of the fit with clearance c."""
-        num = den = 0.0
-        parts = []
-        for side, xs, yc in self._done:
-            z = np.log(self.x_tdc + c - side * xs)
-            zc = z - np.add.reduce(z) / z.size     # z.mean(), without its wrapper's cost
-            num += float(zc @ yc)
-            den += float(zc @ zc)
-            parts.append((zc, yc))
-        k = -num / den if den > 0.0 else self.nominal[1]
-        return sum(float(((yc + k * zc) ** 2).sum()) for zc, yc in parts), k
-
     def _fit(self) -> tuple[float, float]:
+        sides = np.array([side for side, _, _ in self._done], dtype=np.float64)
+        ends = np.cumsum([xs.size for _, xs, _ in self._done])
+        xs = np.concatenate([xs for _, xs, _ in self._done])
+        yc = np.concatenate([yc for _, _, yc in self._done])
         lo, hi = self.c_range
-        g = (math.sqrt(5.0) - 1.0) / 2.0
-        a, b = lo, hi
-        for _ in range(40):                        # golden section to ~1e-9 of the range
-            c1, c2 = b - g * (b - a), a + g * (b - a)
-            if self._residual(c1)[0] < self._residual(c2)[0]:
-                b = c2
-            else:
-                a = c1
-        c = 0.5 * (a + b)
-        k = self._residual(c)[1]
+        c, k = _golden_section_fit(sides, ends, xs, yc, self.x_tdc, lo, hi, self.nominal[1])
         if not (self.k_range[0] <= k <= self.k_range[1]) or not (lo < c < hi):
             return self.nominal                    # the data are not what the model thinks
         return c, k
+
+
+# The fit, compiled: 81 evaluations of the residual per compression seen, on arrays of a few
+# tens of samples, where numpy's per-call cost was most of the starter's time. Its sums are
+# numpy's: pairwise summation (_pairwise_sum) and BLAS's dot (np.dot), so that it gives the
+# bits the numpy version gave (checked action for action on every energy-shaping episode of
+# the default evaluate.py run: docs/experiments/starter_code_change.py).
+@njit(cache=True)
+def _pairwise_sum(a, lo, n):
+    """numpy's pairwise summation of a[lo:lo + n] (what np.add.reduce does on a contiguous
+    float64 array: eight partial sums in blocks of up to 128, halves above)."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - n % 8:
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+
+
+@njit(cache=True)
+def _residual(sides, ends, xs, yc, x_tdc, c, k_nominal):
+    """(sum of squared residuals, k) of the fit with clearance c: compression j holds samples
+    ends[j-1]:ends[j] of xs (position) and yc (centred log p), in cylinder sides[j]."""
+    zc = np.empty(xs.size)
+    num = den = 0.0
+    start = 0
+    for j in range(ends.size):
+        n = ends[j] - start
+        for i in range(start, ends[j]):
+            zc[i] = math.log(x_tdc + c - sides[j] * xs[i])
+        mean = _pairwise_sum(zc, start, n) / n
+        for i in range(start, ends[j]):
+            zc[i] -= mean
+        num += np.dot(zc[start:ends[j]], yc[start:ends[j]])
+        den += np.dot(zc[start:ends[j]], zc[start:ends[j]])
+        start = ends[j]
+    k = -num / den if den > 0.0 else k_nominal
+    squares = np.empty(xs.size)
+    for i in range(xs.size):
+        r = yc[i] + k * zc[i]
+        squares[i] = r * r
+    ssr, start = 0.0, 0
+    for j in range(ends.size):
+        ssr += _pairwise_sum(squares, start, ends[j] - start)
+        start = ends[j]
+    return ssr, k
+
+
+@njit(cache=True)
+def _golden_section_fit(sides, ends, xs, yc, x_tdc, lo, hi, k_nominal):
+    """(clearance, k) minimising the residual over clearances [lo, hi]."""
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    for _ in range(40):                        # golden section to ~1e-9 of the range
+        c1, c2 = b - g * (b - a), a + g * (b - a)
+        if (_residual(sides, ends, xs, yc, x_tdc, c1, k_nominal)[0]
+                < _residual(sides, ends, xs, yc, x_tdc, c2, k_nominal)[0]):
+            b = c2
+        else:
+            a = c1
+    c = 0.5 * (a + b)
+    return c, _residual(sides, ends, xs, yc, x_tdc, c, k_nominal)[1]
+
+
+def warm() -> None:
+    """Compile (or load from numba's cache) the fit: before workers fan out."""
+    xs = np.array([0.030, 0.032, 0.034, 0.030, 0.032])
+    _golden_section_fit(np.array([1.0, -1.0]), np.array([3, 5]), xs, np.zeros(5), 0.034,
+                        0.003, 0.014, 1.38)

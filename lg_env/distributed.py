@@ -18,8 +18,9 @@ shared filesystem does not share a cache between machines. :func:`start` connect
 core compiled before any work is submitted: each machine compiles once, and no two workers race
 to write the same cache (measured by lg_env.bench_sweep: without it, every fresh worker on a
 cold cache compiled for itself). On a cluster, :func:`warm_every_node` runs
-:func:`lg_env.compiled_cache.warm` once on every alive node, one task per node, and waits for
-all of them; in the embedded cluster the driver warms the shared folder itself while Ray starts.
+:func:`lg_env.compiled_cache.warm` (and the energy-shaping starter's compiled balance and fits,
+agents.stroke_model and agents.identification) once on every alive node, one task per node, and
+waits for all of them; in the embedded cluster the driver warms the shared folder itself while Ray starts.
 """
 
 from __future__ import annotations
@@ -149,9 +150,14 @@ def process_age_s() -> float | None:
 def _warm() -> dict[str, Any]:
     """Runs in a worker: warm the compiled core; what it cost, and the worker's age after it
     (for a fresh worker: its whole start-up, interpreter, Ray, imports and numba)."""
+    from agents import identification, stroke_model
     from lg_env import compiled_cache
-    return {**compiled_cache.warm(), "node": os.uname().nodename,
-            "worker_age_s": process_age_s()}
+    warmed = compiled_cache.warm()
+    t0 = time.perf_counter()
+    stroke_model.warm()            # energy shaping's compiled balance and fits
+    identification.warm()
+    warmed["seconds"] = round(warmed["seconds"] + time.perf_counter() - t0, 3)
+    return {**warmed, "node": os.uname().nodename, "worker_age_s": process_age_s()}
 
 
 def warm_every_node() -> list[dict[str, Any]]:

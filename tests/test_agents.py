@@ -292,9 +292,9 @@ def test_force_map_is_the_drive_force_at_speed_and_the_model_plans_with_it(nomin
     k_mean = nominal.si["force_constant"] * 3.0 / math.pi        # mean of cos over +-30 deg
     for frac, speed in ((1.0, 5.0), (-1.0, 5.0), (0.5, 4.0)):
         f = force_at_speed(nominal, speed, current_a=frac * 34.0)["mean_force_n"]
-        eta = mapped._force_ratio(frac, speed)
+        eta = mapped.force_ratio(frac, speed)
         assert eta == pytest.approx(f / (frac * 34.0 * k_mean), rel=2e-3)
-    assert mapped._force_ratio(1.0, 5.0) < 0.5 < 0.9 < mapped._force_ratio(-1.0, 5.0)
+    assert mapped.force_ratio(1.0, 5.0) < 0.5 < 0.9 < mapped.force_ratio(-1.0, 5.0)
     m = ideal.rho_a * ideal.volume(ideal.x_port, +1)              # ambient gas at the port
     fast = (-0.02, 5.0, m, m, 0.03)                              # x0, v0, m1, m2, x
     slow = (-0.02, 0.3, m, m, -0.015)
@@ -333,6 +333,42 @@ def test_gas_spring_estimator_recovers_clearance_and_index_from_exact_compressio
         est.add(side * 0.034, 0.0, side, compressing=False)      # the turning point
     c_fit, k_fit = est.estimate()
     assert c_fit == pytest.approx(c, rel=1e-5) and k_fit == pytest.approx(k, rel=1e-6)
+
+
+def test_the_compiled_sums_are_numpys():
+    """The gas fit's compiled pairwise sum is numpy's summation, bit for bit, at every length
+    (so the compiled fit keeps the numpy version's numbers); its residual and the mass
+    estimator's 2 x 2 solve and condition number agree with numpy (the solve and the dots go
+    through BLAS, which may order its sums otherwise on another machine: to rounding there)."""
+    from agents.identification import _condition_number, _pairwise_sum, _residual, _solve_2x2
+    rng = np.random.default_rng(7)
+    for n in list(range(1, 140)) + [255, 300, 1000]:
+        a = rng.normal(size=n + 5) * 10.0 ** rng.uniform(-3, 3)
+        assert _pairwise_sum(a, 5, n) == np.add.reduce(a[5:])
+    x_tdc, c = 0.0345, 0.0081
+    done = [(side, rng.uniform(0.012, 0.034, n), rng.normal(size=n))
+            for side, n in ((1, 7), (-1, 23), (1, 40))]
+    num = den = 0.0
+    for side, xs, yc in done:                     # the numpy formulation of the residual
+        z = np.log(x_tdc + c - side * xs)
+        zc = z - z.mean()
+        num, den = num + float(zc @ yc), den + float(zc @ zc)
+    k = -num / den
+    ssr = sum(float(((yc + k * (np.log(x_tdc + c - s * xs) - np.log(x_tdc + c - s * xs).mean()))
+                     ** 2).sum()) for s, xs, yc in done)
+    got = _residual(np.array([1.0, -1.0, 1.0]), np.cumsum([7, 23, 40]),
+                    np.concatenate([d[1] for d in done]), np.concatenate([d[2] for d in done]),
+                    x_tdc, c, 1.38)
+    assert got == pytest.approx((ssr, k), rel=1e-12)
+    for _ in range(200):
+        a = rng.normal(size=(2, 2)) * 10.0 ** rng.uniform(-3, 3, size=(2, 2))
+        ata, b = a.T @ a, rng.normal(size=2)
+        assert _solve_2x2(*ata.ravel(), *b) == pytest.approx(np.linalg.solve(ata, b), rel=1e-9)
+        # the closed form is good to about cond * 1e-16: plenty for the 1e12 threshold
+        cond = np.linalg.cond(ata)
+        assert _condition_number(ata[0, 0], ata[0, 1], ata[1, 1]) == pytest.approx(
+            cond, rel=max(1e-9, 1e-14 * cond))
+    assert _condition_number(1.0, 1.0, 1.0) == math.inf        # singular
 
 
 def test_energy_shaping_identifies_a_larger_clearance_and_starts_the_plant(nominal):
