@@ -62,6 +62,9 @@ class Sensors:
         """Measurements (rows x m, float32) of the selected rows of S: the compiled raw
         observation with position and current replaced by their measured values."""
         m = np.empty((len(rows), self.m), dtype=np.float32)
+        if len(rows) == 1:
+            self._measure_row(S[rows[0]], P[rows[0]], raw[rows[0]], rngs[rows[0]], m[0])
+            return m
         if not self.rig:
             m[:] = raw[rows]
         x = S[rows, layout.S_X]
@@ -75,6 +78,22 @@ class Sensors:
             m[:, self.i_index] = i / P[rows, layout.P_IMAX]
         return m
 
+    def _measure_row(self, s: np.ndarray, p: np.ndarray, raw: np.ndarray,
+                     rng: np.random.Generator, out: np.ndarray) -> None:
+        """measure() of one row on scalars (the single env: numpy's per-call cost on 1-row
+        arrays was most of its step), the same operations, draw and float32 rounding."""
+        if not self.rig:
+            out[:] = raw
+        x = s[layout.S_X]
+        if self.resolution_m > 0.0:
+            x = self.resolution_m * np.round(x / self.resolution_m)
+        out[self.x_index] = x / p[layout.P_XTDC]
+        if self.i_index is not None:
+            i = s[layout.S_I] + self.offset_a
+            if self.noise_a > 0.0:
+                i = i + self.noise_a * rng.standard_normal()
+            out[self.i_index] = i / p[layout.P_IMAX]
+
     def reset_rows(self, rows: np.ndarray, m: np.ndarray, obs: np.ndarray) -> None:
         """After a reset: fill the rows' pipelines with their first measurement."""
         self.pipe[rows] = m[:, None, :]
@@ -84,6 +103,17 @@ class Sensors:
     def step_rows(self, rows: np.ndarray, m: np.ndarray, commands: np.ndarray,
                   obs: np.ndarray) -> None:
         """After a step: push the rows' new measurements, write what the controller sees."""
+        if len(rows) == 1:         # one row: plain indexing (views), no fancy-index copies
+            r = rows[0]
+            pipe = self.pipe[r]
+            if self.delay:
+                pipe[:-1] = pipe[1:]
+            pipe[-1] = m[0]
+            self.last_command[r:r + 1] = commands
+            obs[r, :self.m] = pipe[0]
+            if self.rig:
+                obs[r, self.command_index] = self.last_command[r]
+            return
         if self.delay:
             self.pipe[rows, :-1] = self.pipe[rows, 1:]
         self.pipe[rows, -1] = m
