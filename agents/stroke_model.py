@@ -443,7 +443,7 @@ class StrokeModel:
 
     def turning_point(self, x0: float, v0: float, m1: float, m2: float, direction: int,
                       current_a: float = 0.0, resolution_m: float = 1e-5) -> float:
-        """Position where K reaches zero moving in ``direction`` (or the head if it never does), m."""
+        """Where K reaches zero moving in ``direction`` (or the head if it never does), m."""
         return turning_point(self._p, float(x0), float(v0), float(m1), float(m2),
                              int(direction), float(current_a), float(resolution_m))
 
@@ -457,14 +457,22 @@ class StrokeModel:
 
 
 def warm() -> None:
-    """Compile (or load from numba's cache) every function above: before workers fan out."""
+    """Compile (or load from numba's cache) every function above that the starters and the
+    observers call: before workers fan out."""
     from lg_env.config import load_plant_config
-    model = StrokeModel(load_plant_config(), force_map=(np.array([-1.0, -0.5, 0.5, 1.0]), np.array([0.0, 6.0]),
-                                           np.ones((4, 2))))
+    model = StrokeModel(load_plant_config(), force_map=(
+        np.array([-1.0, -0.5, 0.5, 1.0]), np.array([0.0, 6.0]), np.ones((4, 2))))
     m = model.trapped_mass(0.0, 1, model.p_a)
     model.current_to_turn_at(-0.02, 3.0, m, m, 0.034)
     model.turning_point(0.02, -1.0, m, m, -1)
     model.acceleration(0.0, 1.0, m, m, 10.0)
     model.motor_work(-0.02, 3.0, m, m, 0.03, 10.0)
+    model.kinetic_energy_left(-0.02, 3.0, m, m, 0.03)
     model.force_ratio(0.5, 1.0)
     model.gas_energy(m, 0.03, 1)
+    model.pressure(m, 0.03, 1)
+    model.volume(0.03, 1)
+    model.is_closed(0.03, 1)
+    model.force_constant(0.01)
+    model.motor_work_per_ampere(0.0, 0.01)
+    model.cogging_energy(0.01)

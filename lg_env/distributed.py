@@ -20,7 +20,8 @@ to write the same cache (measured by lg_env.bench_sweep: without it, every fresh
 cold cache compiled for itself). On a cluster, :func:`warm_every_node` runs
 :func:`lg_env.compiled_cache.warm` (and the energy-shaping starter's compiled balance and fits,
 agents.stroke_model and agents.identification) once on every alive node, one task per node, and
-waits for all of them; in the embedded cluster the driver warms the shared folder itself while Ray starts.
+waits for all of them; in the embedded cluster the driver warms the shared folder itself while
+Ray starts.
 """
 
 from __future__ import annotations
