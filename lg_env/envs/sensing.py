@@ -61,10 +61,8 @@ class Sensors:
                 rngs: Sequence[np.random.Generator], rows: np.ndarray) -> np.ndarray:
         """Measurements (rows x m, float32) of the selected rows of S: the compiled raw
         observation with position and current replaced by their measured values."""
-        m = np.empty((len(rows), self.m), dtype=np.float32)
-        if len(rows) == 1:
-            self._measure_row(S[rows[0]], P[rows[0]], raw[rows[0]], rngs[rows[0]], m[0])
-            return m
+        rows, indices = _basic(rows)
+        m = np.empty((len(indices), self.m), dtype=np.float32)
         if not self.rig:
             m[:] = raw[rows]
         x = S[rows, layout.S_X]
@@ -74,28 +72,13 @@ class Sensors:
         if self.i_index is not None:
             i = S[rows, layout.S_I] + self.offset_a
             if self.noise_a > 0.0:
-                i = i + self.noise_a * np.array([rngs[r].standard_normal() for r in rows])
+                i = i + self.noise_a * np.array([rngs[r].standard_normal() for r in indices])
             m[:, self.i_index] = i / P[rows, layout.P_IMAX]
         return m
 
-    def _measure_row(self, s: np.ndarray, p: np.ndarray, raw: np.ndarray,
-                     rng: np.random.Generator, out: np.ndarray) -> None:
-        """measure() of one row on scalars (the single env: numpy's per-call cost on 1-row
-        arrays was most of its step), the same operations, draw and float32 rounding."""
-        if not self.rig:
-            out[:] = raw
-        x = s[layout.S_X]
-        if self.resolution_m > 0.0:
-            x = self.resolution_m * np.round(x / self.resolution_m)
-        out[self.x_index] = x / p[layout.P_XTDC]
-        if self.i_index is not None:
-            i = s[layout.S_I] + self.offset_a
-            if self.noise_a > 0.0:
-                i = i + self.noise_a * rng.standard_normal()
-            out[self.i_index] = i / p[layout.P_IMAX]
-
     def reset_rows(self, rows: np.ndarray, m: np.ndarray, obs: np.ndarray) -> None:
         """After a reset: fill the rows' pipelines with their first measurement."""
+        rows, _ = _basic(rows)
         self.pipe[rows] = m[:, None, :]
         self.last_command[rows] = 0.0
         self._emit(rows, obs)
@@ -103,17 +86,7 @@ class Sensors:
     def step_rows(self, rows: np.ndarray, m: np.ndarray, commands: np.ndarray,
                   obs: np.ndarray) -> None:
         """After a step: push the rows' new measurements, write what the controller sees."""
-        if len(rows) == 1:         # one row: plain indexing (views), no fancy-index copies
-            r = rows[0]
-            pipe = self.pipe[r]
-            if self.delay:
-                pipe[:-1] = pipe[1:]
-            pipe[-1] = m[0]
-            self.last_command[r:r + 1] = commands
-            obs[r, :self.m] = pipe[0]
-            if self.rig:
-                obs[r, self.command_index] = self.last_command[r]
-            return
+        rows, _ = _basic(rows)
         if self.delay:
             self.pipe[rows, :-1] = self.pipe[rows, 1:]
         self.pipe[rows, -1] = m
@@ -130,3 +103,13 @@ class Sensors:
         env's resets run on a single-env template)."""
         self.pipe[dst] = src.pipe[src_row]
         self.last_command[dst] = src.last_command[src_row]
+
+
+def _basic(rows: np.ndarray) -> tuple[np.ndarray | slice, Sequence[int]]:
+    """(what to index with, the row numbers): one row as a slice, so that the single env's
+    sensing indexes views instead of copying through an index array (numpy's per-call cost on
+    1-row arrays was most of its step)."""
+    if len(rows) == 1:
+        r = int(rows[0])
+        return slice(r, r + 1), (r,)
+    return rows, rows
