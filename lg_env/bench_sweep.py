@@ -11,7 +11,12 @@ sweep     a seed sweep of configs/train/ppo.yaml (--seeds, --total-steps: the fu
 evaluate  ``evaluate.py --workers W`` against ``--workers 1`` (serial, no Ray) on the default run
           (every starter, scenario, 100 episodes; --eval-episodes for fewer), wall times and
           their ratio (target >= 1.7 at 2 workers), and whether the rows are equal; with
-          --repeat N the two alternate N times and the median ratio is reported.
+          --repeat N the two alternate N times (ABBA: serial first in even pairs, parallel
+          first in odd ones, so that a drift of the host favours neither) and the median ratio
+          is reported. Around every pair, the machine's own ceiling: W copies of a fixed job
+          (ceiling_job, the env stepping pre-sampled actions) run at once against one alone,
+          ceiling = W t_alone / t_together, the most any W-way split could gain at that moment
+          (2 on an idle machine with W free cores; less when the host slows the second core).
 startup   what a worker costs before it works: the compiled core compiled cold (an empty numba
           cache) and loaded warm, in a fresh process; a fresh Ray cluster's start; and in each of
           W fresh workers the package import and the compiled core's cache load.
@@ -96,27 +101,89 @@ def bench_sweep(seeds: list[int], total_steps: int, workers: int, out: Path) -> 
             "sweep_run_learn_s": [r["wall_s"]["learn"] for r in summary["runs"]]}
 
 
+# The ceiling's fixed job: the single-env bench's loop (gym.make, pre-sampled actions), CPU-bound
+# in the same mix of Python and compiled core as evaluate.py's episodes, about 5 s on one core.
+# Every copy imports first and starts its timed loop at the same wall-clock instant (start_at),
+# so that copies run together through the whole of their timed loops.
+CEILING_JOB = """
+import json, time, gymnasium as gym, numpy as np, lg_env
+env = gym.make("FreePistonStart-v0")
+env.reset(seed=0)
+actions = np.random.default_rng(0).uniform(-1, 1, ({steps}, 1)).astype(np.float32)
+for a in actions[:1000]:
+    env.step(a)
+env.reset(seed=0)
+time.sleep(max({start_at} - time.time(), 0.0))
+t0 = time.perf_counter()
+for a in actions:
+    if any(env.step(a)[2:4]):
+        env.reset()
+print(json.dumps({{"seconds": time.perf_counter() - t0, "late_s": time.time() - {start_at}}}))
+"""
+
+
+def machine_ceiling(workers: int, steps: int = 400_000, samples: int = 3) -> dict[str, Any]:
+    """W copies of CEILING_JOB at once against one alone (each its own timer, imports excluded),
+    ``samples`` times alternated: ceiling = W median(t_alone) / median(t_together), the speed-up
+    a perfect W-way split would get now (one sample of a few seconds moves by +-30 % on a noisy
+    host, hence the medians)."""
+
+    def start(at: float) -> subprocess.Popen:
+        return subprocess.Popen([PYTHON, "-c", CEILING_JOB.format(steps=steps, start_at=at)],
+                                cwd=ROOT, stdout=subprocess.PIPE, text=True)
+
+    def seconds(proc: subprocess.Popen) -> float:
+        out, _ = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"the ceiling job exited {proc.returncode}")
+        return json.loads(out)["seconds"]
+
+    cpu0 = cpu_seconds()
+    alone, together = [], []
+    for _ in range(samples):
+        alone.append(seconds(start(time.time() + 5.0)))
+        at = time.time() + 5.0                # time enough for every copy's imports
+        together.append(max(seconds(p) for p in [start(at) for _ in range(workers)]))
+    cpu1 = cpu_seconds()
+    return {"steps": steps, "alone_s": [round(t, 3) for t in alone],
+            "together_s": [round(t, 3) for t in together],
+            "ceiling": round(workers * statistics.median(alone) / statistics.median(together), 3),
+            **{f"machine_{k}": round(cpu1[k] - cpu0[k], 1) for k in cpu0}}
+
+
 def bench_evaluate(workers: int, episodes: int | None, out: Path,
                    repeat: int = 1) -> dict[str, Any]:
-    """Serial then parallel, ``repeat`` times alternated: each pair's ratio, and their median
-    (a slow spell of the host moves one pair, not the median of several)."""
+    """Serial and parallel, ``repeat`` pairs in ABBA order: each pair's ratio, the machine's
+    ceiling before and after it (machine_ceiling), and the median ratio (a slow spell of the
+    host moves one pair, not the median of several)."""
     extra = [] if episodes is None else ["--episodes", str(episodes)]
     pairs = []
+    ceiling_after = machine_ceiling(workers)
     for k in range(repeat):
         runs = {}
-        for w in (1, workers):
+        ceiling_before = ceiling_after            # shared with the pair before
+        for w in ((1, workers) if k % 2 == 0 else (workers, 1)):
             runs[w] = timed([PYTHON, "evaluate.py", "--workers", str(w), *extra, "--json",
                              str(out / f"eval_w{w}_{k}.json"), "--plots",
                              str(out / f"plots_w{w}_{k}")])
+        ceiling_after = machine_ceiling(workers)
         rows = [json.loads((out / f"eval_w{w}_{k}.json").read_text())["results"]
                 for w in (1, workers)]
-        pairs.append({"serial": runs[1], "parallel": runs[workers],
-                      "speedup": round(runs[1]["wall_s"] / runs[workers]["wall_s"], 3),
-                      "rows_equal": rows[0] == rows[1]})
+        speedup = runs[1]["wall_s"] / runs[workers]["wall_s"]
+        ceiling = 0.5 * (ceiling_before["ceiling"] + ceiling_after["ceiling"])
+        pairs.append({"order": "serial first" if k % 2 == 0 else "parallel first",
+                      "serial": runs[1], "parallel": runs[workers],
+                      "speedup": round(speedup, 3), "rows_equal": rows[0] == rows[1],
+                      "ceiling_before": ceiling_before, "ceiling_after": ceiling_after,
+                      "ceiling": round(ceiling, 3),
+                      "share_of_ceiling": round(speedup / ceiling, 3)})
     median = statistics.median(p["speedup"] for p in pairs)
     return {"episodes": episodes or 100, "workers": workers, "serial": pairs[0]["serial"],
             "parallel": pairs[0]["parallel"], "pairs": pairs, "speedup": round(median, 3),
             "speedups": [p["speedup"] for p in pairs], "target": 1.7,
+            "ceilings": [p["ceiling"] for p in pairs],
+            "median_share_of_ceiling": round(statistics.median(
+                p["share_of_ceiling"] for p in pairs), 3),
             "rows_equal": all(p["rows_equal"] for p in pairs)}
 
 
