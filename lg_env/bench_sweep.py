@@ -7,7 +7,8 @@ sweep     a seed sweep of configs/train/ppo.yaml (--seeds, --total-steps: the fu
           ~3 min a run on a 2-core machine, so the default is 60k) as ``train.py --seeds ...
           --workers W`` against the same runs one after another, each its own ``train.py --seed
           N`` process (as by hand). Runs per hour of each, and their ratio (target >= 1.8 at 4
-          seeds, 2 workers, the default 1M steps: docs/results/bench_sweep_default_steps.json).
+          seeds, 2 workers, the default 1M steps: docs/results/bench_sweep_default_steps.json),
+          with the machine's ceiling (below) before and after.
 evaluate  ``evaluate.py --workers W`` against ``--workers 1`` (serial, no Ray) on the default run
           (every starter, scenario, 100 episodes; --eval-episodes for fewer), wall times and
           their ratio (target >= 1.7 at 2 workers), and whether the rows are equal; with
@@ -80,10 +81,12 @@ def timed(cmd: list[str], env: dict[str, str] | None = None) -> dict[str, Any]:
 
 def bench_sweep(seeds: list[int], total_steps: int, workers: int, out: Path) -> dict[str, Any]:
     common = ["--total-steps", str(total_steps), "--out", str(out)]
+    ceiling_before = machine_ceiling(workers)
     serial = [timed([PYTHON, "train.py", "--seed", str(s), "--run-name", f"serial_seed{s}",
                      "--no-progress-bar", *common]) for s in seeds]
     swept = timed([PYTHON, "train.py", "--seeds", *map(str, seeds), "--workers", str(workers),
                    "--run-name", "sweep", *common])
+    ceiling_after = machine_ceiling(workers)
     serial_wall = sum(r["wall_s"] for r in serial)
     summary = json.loads((out / "sweep" / "summary.json").read_text())
     same = all(json.loads((out / f"serial_seed{s}" / "record.json").read_text())
@@ -96,6 +99,8 @@ def bench_sweep(seeds: list[int], total_steps: int, workers: int, out: Path) -> 
             "runs_per_hour_serial": round(3600 * len(seeds) / serial_wall, 1),
             "runs_per_hour_sweep": round(3600 * len(seeds) / swept["wall_s"], 1),
             "speedup": round(serial_wall / swept["wall_s"], 3), "target": 1.8,
+            "ceiling_before": ceiling_before, "ceiling_after": ceiling_after,
+            "ceiling": round(0.5 * (ceiling_before["ceiling"] + ceiling_after["ceiling"]), 3),
             "same_validation_episodes_as_serial": same,
             "sweep_numba_warm": summary["sweep"]["numba_warm"],
             "sweep_run_learn_s": [r["wall_s"]["learn"] for r in summary["runs"]]}

@@ -67,8 +67,8 @@ def _solve(seed: int) -> dict:
                               "fingerprint", "wall_s")}
 
 
-def solve(jobs: int) -> None:
-    seeds = list(range(FIRST_SEED, FIRST_SEED + N_PLANTS))
+def solve(jobs: int, plants: int, path: Path) -> None:
+    seeds = list(range(FIRST_SEED, FIRST_SEED + plants))
     t0 = time.perf_counter()
     with ProcessPoolExecutor(jobs) as pool:
         solved = []
@@ -76,18 +76,18 @@ def solve(jobs: int) -> None:
             solved.append(r)
             print(f"[{k + 1}/{len(seeds)}] seed {r['seed']}: t_opt {r['t_opt_s']} "
                   f"({r['wall_s']:.1f} s)", flush=True)
-    SOLUTIONS.parent.mkdir(parents=True, exist_ok=True)
-    SOLUTIONS.write_text(json.dumps({
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({
         "what": "oracle solutions of oracle_imitation.py's training plants",
         "env_id": CONFIG["env_id"], "env_kwargs": CONFIG["env_kwargs"], "solutions": solved,
         "wall_s": round(time.perf_counter() - t0, 1),
         **run_record(command=["python", *sys.argv], seed=FIRST_SEED)}, separators=(",", ":")))
 
 
-def dataset() -> tuple[np.ndarray, np.ndarray, int]:
+def dataset(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
     """(stacked observations, oracle actions, episodes used) from the replayed solutions."""
     from agents.frame_stack import FrameStack
-    data = json.loads(SOLUTIONS.read_text())
+    data = json.loads(path.read_text())
     env = gym.make(data["env_id"], **data["env_kwargs"])
     size = env.observation_space.shape[0]
     xs, ys, used = [], [], 0
@@ -111,16 +111,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solve", action="store_true", help="solve the training plants and stop")
     ap.add_argument("--jobs", type=int, default=1, help="--solve: processes")
+    ap.add_argument("--plants", type=int, default=N_PLANTS,
+                    help=f"--solve: training plants (default {N_PLANTS}; fewer for a smoke test)")
+    ap.add_argument("--solutions", type=Path, default=SOLUTIONS,
+                    help="the solutions file (default: the shipped one)")
+    ap.add_argument("--finetune-steps", type=int, default=FINETUNE["steps"],
+                    help="PPO steps (default: the fixed protocol's; fewer for a smoke test)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--save-policy", action="store_true",
                     help="write docs/policies/oracle_bc[_finetuned]_seed<N>.zip")
     args = ap.parse_args()
     if args.solve:
-        solve(args.jobs)
+        solve(args.jobs, args.plants, args.solutions)
         return
-    if not SOLUTIONS.exists():
-        raise SystemExit(f"{SOLUTIONS} not found: run this script with --solve first")
+    if not args.solutions.exists():
+        raise SystemExit(f"{args.solutions} not found: run this script with --solve first")
     from stable_baselines3 import PPO
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.vec_env import VecFrameStack
@@ -133,7 +139,7 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
     t0 = time.perf_counter()
-    x, y, used = dataset()
+    x, y, used = dataset(args.solutions)
     venv = VecFrameStack(make_sb3_vec_env("FreePistonStart-v0", n_envs=8, seed=args.seed,
                                           **WIDE), n_stack=FRAMES)
     model = PPO("MlpPolicy", venv, seed=args.seed, device="cpu", n_steps=256, batch_size=256,
@@ -163,8 +169,8 @@ def main() -> None:
     with torch.no_grad():
         policy.log_std.fill_(FINETUNE["log_std"])
     t1 = time.perf_counter()
-    model.learn(FINETUNE["steps"])
-    record["finetuning"] = {**FINETUNE, "learn_s": round(time.perf_counter() - t1, 1), **check()}
+    model.learn(args.finetune_steps)
+    record["finetuning"] = {**FINETUNE, "steps": args.finetune_steps, "learn_s": round(time.perf_counter() - t1, 1), **check()}
     if args.save_policy:
         record["finetuning"]["policy"] = save("oracle_bc_finetuned")
     for stage in ("cloning", "finetuning"):
