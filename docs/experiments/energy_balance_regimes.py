@@ -40,17 +40,14 @@ from lg_env.plant.model import Plant
 from lg_env.run_record import run_record
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
 from energy_balance_search import I_CMD  # noqa: E402
+from test_drive import MISSES_ENERGY_BALANCE  # noqa: E402
 
-CASES = {   # tests/test_drive.py MISSES_ENERGY_BALANCE, the search's worst, the shipped plant
-    "coarsest_corner": ("six_step", dict(
-        phase_inductance=12.0, phase_resistance=9.0, current_loop_time_constant=4.0,
-        bus_voltage=12.0, force_constant=42.0, pole_pitch=5.0, current_limit=1.0,
-        substep=500.0, translator_mass=1.0, coulomb_friction=0.0)),
-    "shipped_substep": ("square_wave", dict(
-        phase_inductance=0.973, phase_resistance=0.0404, current_loop_time_constant=0.468,
-        bus_voltage=105.0, force_constant=13.4, pole_pitch=15.3, current_limit=76.6,
-        substep=200.0, translator_mass=3.51, coulomb_friction=301.0)),
+# The two strict-xfail sets are tests/test_drive.py's (one definition; importing it needs the
+# test extra: pytest, hypothesis); the search's worst log-uniform set and the shipped plant.
+CASES = {
+    **MISSES_ENERGY_BALANCE,
     "search_worst_log_uniform": ("six_step", dict(
         phase_inductance=26.49, phase_resistance=0.028, current_loop_time_constant=1.139,
         bus_voltage=224.487, force_constant=46.088, pole_pitch=23.101, current_limit=1.109,
