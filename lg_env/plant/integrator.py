@@ -176,13 +176,10 @@ def _first_event(S, P, command, h, y, allow_unstick):
     mode = int(P[layout.P_MODE])
     if mode == layout.DRIVE_FORCE:
         return min(best, 1.0), kind
-    if mode == layout.DRIVE_VOLTAGE and not tr:
-        i0, i1, imax = (_max_abs_current(S[layout.S_IA], S[layout.S_IB], S[layout.S_IC]),
-                        _max_abs_current(y[4], y[5], y[6]), P[layout.P_IMAX])
-        if i1 >= imax:
-            s = (imax - i0) / (i1 - i0) if i1 > i0 else 0.0
-            if s < best:
-                best, kind = s, EV_TRIP
+    if _trips(S, P, y):
+        s = _trip_guess(S, P, y)
+        if s < best:
+            best, kind = s, EV_TRIP
     if not stuck:
         # The next sector boundary in the direction of motion (one at a time: a substep that
         # spans several is split at each in turn).
@@ -212,6 +209,32 @@ def _first_event(S, P, command, h, y, allow_unstick):
                 if s < best:
                     best, kind = s, EV_DIODE
     return min(best, 1.0), kind
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _trips(S, P, y) -> bool:
+    """Voltage drive, not yet tripped, and a phase current at I_max by the candidate's end."""
+    return (int(P[layout.P_MODE]) == layout.DRIVE_VOLTAGE and S[layout.S_TRIPPED] < 0.5
+            and _max_abs_current(y[4], y[5], y[6]) >= P[layout.P_IMAX])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _trip_guess(S, P, y) -> float:
+    """The trip's fraction of the candidate step, linear in the largest phase current (0 if the
+    step starts at or above I_max)."""
+    i0 = _max_abs_current(S[layout.S_IA], S[layout.S_IB], S[layout.S_IC])
+    i1 = _max_abs_current(y[4], y[5], y[6])
+    return max((P[layout.P_IMAX] - i0) / (i1 - i0), 0.0) if i1 > i0 else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _refined_trip(S, P, command: float, h: float, s: float, y) -> float:
+    """The trip's fraction of h, to 1e-9 A (_refine_current on the phase largest at the end)."""
+    j = 0 if abs(y[4]) >= max(abs(y[5]), abs(y[6])) else (1 if abs(y[5]) >= abs(y[6]) else 2)
+    level = P[layout.P_IMAX] if y[4 + j] > 0.0 else -P[layout.P_IMAX]
+    if abs(S[layout.S_IA + j]) < P[layout.P_IMAX]:
+        return _refine_current(S, P, command, h, s, y, j, level)
+    return s
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -396,11 +419,14 @@ def _rk4_part(S, P, command: float, h: float, allow_unstick: bool) -> bool:
                 s = _refine_current(S, P, command, remaining, s, y,
                                     int(pattern(S[layout.S_SECTOR], P)[3]), 0.0)
             elif kind == EV_TRIP:
-                j = 0 if abs(y[4]) >= max(abs(y[5]), abs(y[6])) else (
-                    1 if abs(y[5]) >= abs(y[6]) else 2)
-                level = P[layout.P_IMAX] if y[4 + j] > 0.0 else -P[layout.P_IMAX]
-                if abs(S[layout.S_IA + j]) < P[layout.P_IMAX]:
-                    s = _refine_current(S, P, command, remaining, s, y, j, level)
+                s = _refined_trip(S, P, command, remaining, s, y)
+            elif _trips(S, P, y):
+                # The trip's linear guess can fall after the crossing itself; an event between
+                # the two (a turning point) would then carry the current past I_max: compare
+                # with the refined trip instead.
+                s_trip = _refined_trip(S, P, command, remaining, _trip_guess(S, P, y), y)
+                if s_trip < s:
+                    s, kind = s_trip, EV_TRIP
             hs = s * remaining
             if hs > 0.0:
                 _commit(S, P, command, _rk4(S, P, command, hs), hs)
