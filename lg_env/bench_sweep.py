@@ -14,10 +14,10 @@ evaluate  ``evaluate.py --workers W`` against ``--workers 1`` (serial, no Ray) o
           their ratio (target >= 1.7 at 2 workers), and whether the rows are equal; with
           --repeat N the two alternate N times (ABBA: serial first in even pairs, parallel
           first in odd ones, so that a drift of the host favours neither) and the median ratio
-          is reported. Around every pair, the machine's own ceiling: W copies of a fixed job
-          (ceiling_job, the env stepping pre-sampled actions) run at once against one alone,
-          ceiling = W t_alone / t_together, the most any W-way split could gain at that moment
-          (2 on an idle machine with W free cores; less when the host slows the second core).
+          is reported. Around every pair, the machine's own ceiling (machine_ceiling): W copies
+          of a fixed job (CEILING_JOB, the env stepping pre-sampled actions) run at once against
+          one alone, ceiling = W t_alone / t_together, the most any W-way split could gain at
+          that moment (W on an idle machine with W free cores; less when the host slows them).
 startup   what a worker costs before it works: the compiled core compiled cold (an empty numba
           cache) and loaded warm, in a fresh process; a fresh Ray cluster's start; and in each of
           W fresh workers the package import and the compiled core's cache load.
@@ -123,7 +123,7 @@ t0 = time.perf_counter()
 for a in actions:
     if any(env.step(a)[2:4]):
         env.reset()
-print(json.dumps({{"seconds": time.perf_counter() - t0, "late_s": time.time() - {start_at}}}))
+print(json.dumps({{"seconds": time.perf_counter() - t0}}))
 """
 
 

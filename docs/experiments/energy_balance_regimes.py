@@ -30,8 +30,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from lg_env.config import load_plant_config
 from lg_env.plant import layout
 from lg_env.plant.commutation import pattern
@@ -41,8 +39,8 @@ from lg_env.run_record import run_record
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
-from energy_balance_search import I_CMD  # noqa: E402
-from test_drive import MISSES_ENERGY_BALANCE  # noqa: E402
+from energy_balance_search import motion_rule  # noqa: E402
+from test_drive import MISSES_ENERGY_BALANCE, _energy_residual  # noqa: E402
 
 # The two strict-xfail sets are tests/test_drive.py's (one definition; importing it needs the
 # test extra: pytest, hypothesis); the search's worst log-uniform set and the shipped plant.
@@ -54,13 +52,6 @@ CASES = {
         substep=500.0, translator_mass=16.132, coulomb_friction=45.648)),
     "shipped_plant": ("six_step", {}),
 }
-
-
-def residual_j(S, P) -> float:
-    magnetic = 0.5 * P[layout.P_L] * (S[layout.S_IA] ** 2 + S[layout.S_IB] ** 2
-                                      + S[layout.S_IC] ** 2)
-    return float(S[layout.S_EBUS] - (S[layout.S_WMOT] + P[layout.P_R] * S[layout.S_I2]
-                                     + magnetic))
 
 
 def regulated(S, P, command: float) -> bool:
@@ -88,21 +79,16 @@ def run(commutation: str, values: dict, seed: int = 0) -> dict:
     S, P = plant.S, plant.P
     h = float(P[layout.P_H])
     per_period = int(round(1e-3 / h))
-    rng, direction, moved = np.random.default_rng(seed), 1.0, False
+    rule = motion_rule(seed)              # energy_balance_search.residual's rule, as drawn there
     books = {"regulated": [0.0, 0.0, 0], "clipped": [0.0, 0.0, 0], "commutation": [0.0, 0.0, 0]}
-    before = residual_j(S, P)
+    before = _energy_residual(plant)[0]
     for _ in range(150):
-        v = plant.velocity_m_s            # energy_balance_search.residual's rule, as drawn there
-        if v != 0.0:
-            direction, moved = float(np.sign(v)), True
-        elif moved:
-            direction = -direction
-        command = direction * rng.uniform(0.5, 1.0) * I_CMD
+        command = rule(plant)
         for _ in range(per_period):
             start = regulated(S, P, command)
             sector0 = S[layout.S_SECTOR]
             plant.step(command, h)
-            after = residual_j(S, P)
+            after = _energy_residual(plant)[0]
             if S[layout.S_SECTOR] != sector0:
                 kind = "commutation"
             else:
@@ -113,8 +99,7 @@ def run(commutation: str, values: dict, seed: int = 0) -> dict:
             before = after
         if plant.head_strike:
             break
-    e_bus = float(S[layout.S_EBUS])
-    total = residual_j(S, P)
+    total, e_bus = (float(r) for r in _energy_residual(plant))
     return {"commutation": commutation, "values": values, "bus_energy_j": e_bus,
             "residual_j": total, "relative_miss": abs(total) / max(abs(e_bus), 1e-3),
             "h_lambda_per_rk4_step": h * (1.0 / P[layout.P_TAU_I] + P[layout.P_R] / P[layout.P_L])

@@ -71,6 +71,21 @@ def draw(kind: str, rng: np.random.Generator) -> tuple[dict[str, float], str]:
     return values, str(rng.choice(["six_step", "square_wave"]))
 
 
+def motion_rule(seed: int, bang_bang: bool = False):
+    """The property test's "random_with_motion" rule (plant -> command, A, each 1 ms): along the
+    motion (the other way once stopped), 50-100 % of I_CMD at random, or all of it."""
+    rng, state = np.random.default_rng(seed), {"d": 1.0, "moved": False}
+
+    def rule(plant) -> float:
+        v = plant.velocity_m_s
+        if v != 0.0:
+            state["d"], state["moved"] = float(np.sign(v)), True
+        elif state["moved"]:
+            state["d"] = -state["d"]
+        return state["d"] * (1.0 if bang_bang else rng.uniform(0.5, 1.0)) * I_CMD
+    return rule
+
+
 def residual(values: dict[str, float], commutation: str, seed: int, split_factor: int,
              packed: np.ndarray | None = None, bang_bang: bool = False) -> dict:
     """150 ms of the property test's command rule (or full-current bang-bang with the motion)
@@ -81,14 +96,9 @@ def residual(values: dict[str, float], commutation: str, seed: int, split_factor
         plant.P = packed.copy()
     plant.P[layout.P_NSPLIT] *= split_factor
     plant.reset(0.0)
-    rng, direction, moved = np.random.default_rng(seed), 1.0, False
+    rule = motion_rule(seed, bang_bang)
     for _ in range(150):
-        v = plant.velocity_m_s                     # the property test's "random_with_motion"
-        if v != 0.0:
-            direction, moved = float(np.sign(v)), True
-        elif moved:
-            direction = -direction
-        plant.step(direction * (1.0 if bang_bang else rng.uniform(0.5, 1.0)) * I_CMD, 1e-3)
+        plant.step(rule(plant), 1e-3)
         if plant.head_strike:
             break
     S, P = plant.S, plant.P

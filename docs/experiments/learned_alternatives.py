@@ -44,19 +44,24 @@ STUDENT = ROOT / "agents/policies/learned_robust.zip"
 STUDENT_FRAMES = 4
 
 
+def student_ppo(seed: int, learning_rate: float, env_kwargs: dict | None = None):
+    """PPO over the student's layout (128 x 128 MlpPolicy, the last STUDENT_FRAMES observations)
+    on 8 envs of the wide randomisation, as every fine-tuning here runs; weights as initialised."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecFrameStack
+    venv = VecFrameStack(make_sb3_vec_env("FreePistonStart-v0", n_envs=8, seed=seed,
+                                          **(env_kwargs or WIDE)), n_stack=STUDENT_FRAMES)
+    return PPO("MlpPolicy", venv, seed=seed, device="cpu", n_steps=256, batch_size=256,
+               n_epochs=10, learning_rate=learning_rate, gamma=0.99,
+               policy_kwargs={"net_arch": [128, 128]})
+
+
 def build(algo: str, seed: int, log_std: float = -2.0, learning_rate: float = 1e-4,
           env_kwargs: dict | None = None):
     torch.set_num_threads(1)
     if algo == "finetune_dagger":
-        from stable_baselines3 import PPO
-        from stable_baselines3.common.vec_env import VecFrameStack
-
         from agents.policy_file import read_state_dict
-        venv = VecFrameStack(make_sb3_vec_env("FreePistonStart-v0", n_envs=8, seed=seed,
-                                              **(env_kwargs or WIDE)), n_stack=STUDENT_FRAMES)
-        model = PPO("MlpPolicy", venv, seed=seed, device="cpu", n_steps=256, batch_size=256,
-                    n_epochs=10, learning_rate=learning_rate, gamma=0.99,
-                    policy_kwargs={"net_arch": [128, 128]})
+        model = student_ppo(seed, learning_rate, env_kwargs)
         state = {k: torch.as_tensor(v) for k, v in read_state_dict(STUDENT).items()}
         state["log_std"] = torch.full_like(state["log_std"], log_std)
         model.policy.load_state_dict(state)     # every key: a layout mismatch raises here

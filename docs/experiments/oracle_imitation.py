@@ -53,10 +53,12 @@ from lg_env.run_record import run_record
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from learned_alternatives import STUDENT_FRAMES, WIDE, student_ppo, validate_student  # noqa: E402
+
 CONFIG = yaml.safe_load((ROOT / "configs/train/dagger_robust.yaml").read_text())
 SOLUTIONS = ROOT / "docs/results/learned/oracle_bc_solutions.json"
 FIRST_SEED, N_PLANTS = 3_000_000, 144
-FRAMES, EPOCHS, BATCH, LR = 4, 200, 256, 1e-3
+EPOCHS, BATCH, LR = 200, 256, 1e-3
 FINETUNE = dict(steps=200_000, learning_rate=1e-4, log_std=-2.0)
 
 
@@ -95,7 +97,7 @@ def dataset(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
         if not sol["replay_success"]:
             continue
         used += 1
-        stack = FrameStack(size, FRAMES)
+        stack = FrameStack(size, STUDENT_FRAMES)
         obs, _ = env.reset(seed=sol["seed"])
         for a in sol["actions"]:
             xs.append(stack.push(np.asarray(obs, np.float32)).copy())
@@ -127,24 +129,16 @@ def main() -> None:
         return
     if not args.solutions.exists():
         raise SystemExit(f"{args.solutions} not found: run this script with --solve first")
-    from stable_baselines3 import PPO
     from stable_baselines3.common.policies import ActorCriticPolicy
-    from stable_baselines3.common.vec_env import VecFrameStack
 
     from agents.imitation import DaggerSettings, fit
     from agents.policy_file import save_policy
-    from learned_alternatives import WIDE, validate_student
-    from lg_env.envs.sb3_vec import make_sb3_vec_env
 
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
     t0 = time.perf_counter()
     x, y, used = dataset(args.solutions)
-    venv = VecFrameStack(make_sb3_vec_env("FreePistonStart-v0", n_envs=8, seed=args.seed,
-                                          **WIDE), n_stack=FRAMES)
-    model = PPO("MlpPolicy", venv, seed=args.seed, device="cpu", n_steps=256, batch_size=256,
-                n_epochs=10, learning_rate=FINETUNE["learning_rate"], gamma=0.99,
-                policy_kwargs={"net_arch": [128, 128]})
+    model = student_ppo(args.seed, FINETUNE["learning_rate"])
     policy: ActorCriticPolicy = model.policy
     settings = DaggerSettings(epochs=EPOCHS, batch_size=BATCH, learning_rate=LR)
     optimizer = torch.optim.Adam(policy.parameters(), lr=LR)
@@ -156,7 +150,7 @@ def main() -> None:
                 "generalization": validate_student(policy, "FreePistonStartGeneralization-v0")}
 
     def save(name: str) -> str:
-        model.frame_stack, model.vecnormalize = FRAMES, False    # what agents/ppo.py reads
+        model.frame_stack, model.vecnormalize = STUDENT_FRAMES, False   # as agents/ppo.py reads
         path = ROOT / "docs/policies" / f"{name}_seed{args.seed}.zip"
         save_policy(model, path)
         return str(path.relative_to(ROOT))
@@ -170,7 +164,8 @@ def main() -> None:
         policy.log_std.fill_(FINETUNE["log_std"])
     t1 = time.perf_counter()
     model.learn(args.finetune_steps)
-    record["finetuning"] = {**FINETUNE, "steps": args.finetune_steps, "learn_s": round(time.perf_counter() - t1, 1), **check()}
+    record["finetuning"] = {**FINETUNE, "steps": args.finetune_steps,
+                            "learn_s": round(time.perf_counter() - t1, 1), **check()}
     if args.save_policy:
         record["finetuning"]["policy"] = save("oracle_bc_finetuned")
     for stage in ("cloning", "finetuning"):
@@ -182,7 +177,7 @@ def main() -> None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({
             "what": __doc__.splitlines()[0], **record,
-            "settings": {"frames": FRAMES, "epochs": EPOCHS, "batch": BATCH, "lr": LR,
+            "settings": {"frames": STUDENT_FRAMES, "epochs": EPOCHS, "batch": BATCH, "lr": LR,
                          "plants": [FIRST_SEED, FIRST_SEED + N_PLANTS]},
             **run_record(seed=args.seed, command=["python", *sys.argv],
                          config={"env_kwargs": WIDE, "finetune": FINETUNE})}, indent=1))
