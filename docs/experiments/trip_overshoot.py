@@ -1,0 +1,44 @@
+"""How often does the voltage drive's phase current pass I_max? The env test's loop over action seeds.
+
+    python docs/experiments/trip_overshoot.py --seeds 300
+
+tests/test_env.py::test_phase_current_within_34_a_in_every_action_mode runs 500 random actions
+on the voltage drive (reset seed 1, 0.5 s episodes) and asks that the peak phase current stay
+within 34 A (1e-9 relative). Until session 17 its action space was unseeded; this script runs
+the same loop for action seeds 0..N-1 and lists those whose peak passed the limit (before the
+trip fix of session 17: 1 of 60, seed 57, 34.018 A). Reads nothing, writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import gymnasium as gym
+
+import lg_env  # noqa: F401  (registers the environments)
+
+LIMIT = 34.0 * (1 + 1e-9)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=60, help="action seeds 0..N-1 (default 60)")
+    args = ap.parse_args()
+    env = gym.make("FreePistonStart-v0", time_limit_s=0.5, drive="voltage")
+    over = []
+    for seed in range(args.seeds):
+        env.reset(seed=1)
+        env.action_space.seed(seed)
+        peak = 0.0
+        for _ in range(500):
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            peak = max(peak, info["peak_current_a"])
+            if terminated or truncated:
+                env.reset()
+        if peak > LIMIT:
+            over.append((seed, round(peak, 6)))
+    print(f"{len(over)} of {args.seeds} action seeds passed 34 A: {over}")
+
+
+if __name__ == "__main__":
+    main()
