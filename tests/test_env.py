@@ -278,16 +278,21 @@ def test_info_keys_and_units():
                                     {"commutation": "square_wave"}, {"drive": "voltage"},
                                     {"plant": {"bus_voltage": 60.0}}])
 def test_phase_current_within_34_a_in_every_action_mode(kwargs):
-    env = gym.make("FreePistonStart-v0", time_limit_s=0.5, **kwargs)
+    assert _peak_current(gym.make("FreePistonStart-v0", time_limit_s=0.5, **kwargs), 0) \
+        <= 34.0 * (1 + 1e-9)
+
+
+def _peak_current(env, action_seed: int) -> float:
+    """The largest phase current over 500 random actions from reset seed 1."""
     env.reset(seed=1)
-    env.action_space.seed(0)             # the space's own generator: unseeded, every run differs
+    env.action_space.seed(action_seed)   # the space's own generator: unseeded, every run differs
     peak = 0.0
     for _ in range(500):
         _, _, te, tr, info = env.step(env.action_space.sample())
         peak = max(peak, info["peak_current_a"])
         if te or tr:
             env.reset()
-    assert peak <= 34.0 * (1 + 1e-9)
+    return peak
 
 
 def test_a_trip_just_before_a_turning_point_stops_at_34_a():
@@ -295,15 +300,7 @@ def test_a_trip_just_before_a_turning_point_stops_at_34_a():
     once let the current run to 34.018 A before the trip was applied (action seed 57, found by
     a fresh run of the test above while its action space was unseeded)."""
     env = gym.make("FreePistonStart-v0", time_limit_s=0.5, drive="voltage")
-    env.reset(seed=1)
-    env.action_space.seed(57)
-    peak = 0.0
-    for _ in range(500):
-        _, _, te, tr, info = env.step(env.action_space.sample())
-        peak = max(peak, info["peak_current_a"])
-        if te or tr:
-            env.reset()
-    assert peak <= 34.0 * (1 + 1e-9)
+    assert _peak_current(env, 57) <= 34.0 * (1 + 1e-9)
 
 
 # --- bad input --------------------------------------------------------------------------------------

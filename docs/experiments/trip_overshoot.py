@@ -12,10 +12,15 @@ trip fix of session 17: 1 of 60, seed 57, 34.018 A). Reads nothing, writes nothi
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 
 import lg_env  # noqa: F401  (registers the environments)
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
+from test_env import _peak_current  # noqa: E402  (the test's loop; needs the test extra)
 
 LIMIT = 34.0 * (1 + 1e-9)
 
@@ -25,18 +30,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=60, help="action seeds 0..N-1 (default 60)")
     args = ap.parse_args()
     env = gym.make("FreePistonStart-v0", time_limit_s=0.5, drive="voltage")
-    over = []
-    for seed in range(args.seeds):
-        env.reset(seed=1)
-        env.action_space.seed(seed)
-        peak = 0.0
-        for _ in range(500):
-            _, _, terminated, truncated, info = env.step(env.action_space.sample())
-            peak = max(peak, info["peak_current_a"])
-            if terminated or truncated:
-                env.reset()
-        if peak > LIMIT:
-            over.append((seed, round(peak, 6)))
+    peaks = [(seed, _peak_current(env, seed)) for seed in range(args.seeds)]
+    over = [(seed, round(peak, 6)) for seed, peak in peaks if peak > LIMIT]
     print(f"{len(over)} of {args.seeds} action seeds passed 34 A: {over}")
 
 
