@@ -20,7 +20,8 @@ no sector boundary in it; "commutation" if a sector boundary is; else "clipped" 
 rail, a diode, a zero current). The last line per case: the miss if the regulated substeps'
 share were removed (what an exact update of the regulated current could reach at best).
 Cases: the two strict-xfail sets of tests/test_drive.py, the worst set of the search's
-log-uniform draws, and the shipped plant. Reads nothing, writes only --json.
+log-uniform draws, and the shipped plant; since session 18 also the shipped plant (six-step and
+square wave) under a new random set point each 1 ms, where its own miss is above the spec. Reads nothing, writes only --json.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from lg_env.config import load_plant_config
 from lg_env.plant import layout
@@ -40,7 +43,7 @@ from lg_env.run_record import run_record
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
 from energy_balance_search import motion_rule  # noqa: E402
-from test_drive import MISSES_ENERGY_BALANCE, _energy_residual  # noqa: E402
+from test_drive import MISSES_ENERGY_BALANCE, _commands, _energy_residual  # noqa: E402
 
 # The two strict-xfail sets are tests/test_drive.py's (one definition; importing it needs the
 # test extra: pytest, hypothesis); the search's worst log-uniform set and the shipped plant.
@@ -52,6 +55,11 @@ CASES = {
         substep=500.0, translator_mass=16.132, coulomb_friction=45.648)),
     "shipped_plant": ("six_step", {}),
 }
+# The shipped plant under a new random set point each 1 ms (tests/test_drive.py's "random" rule:
+# what pre-sampled actions and PPO's exploration send), where its own miss is above the spec
+# (session 18, docs/experiments/energy_balance_control.py).
+RANDOM_SET_POINTS = {"shipped_plant_random_set_points": ("six_step", {}),
+                     "shipped_plant_square_wave_random_set_points": ("square_wave", {})}
 
 
 def regulated(S, P, command: float) -> bool:
@@ -72,14 +80,16 @@ def regulated(S, P, command: float) -> bool:
     return True
 
 
-def run(commutation: str, values: dict, seed: int = 0) -> dict:
+def run(commutation: str, values: dict, seed: int = 0, random_set_points: bool = False) -> dict:
     plant = Plant(load_plant_config().replace(**values), drive="current",
                   commutation=commutation)
     plant.reset(0.0)
     S, P = plant.S, plant.P
     h = float(P[layout.P_H])
     per_period = int(round(1e-3 / h))
-    rule = motion_rule(seed)              # energy_balance_search.residual's rule, as drawn there
+    # energy_balance_search.residual's rule, as drawn there, or the test's uniform random one
+    rule = (_commands("random", np.random.default_rng(seed)) if random_set_points
+            else motion_rule(seed))
     books = {"regulated": [0.0, 0.0, 0], "clipped": [0.0, 0.0, 0], "commutation": [0.0, 0.0, 0]}
     before = _energy_residual(plant)[0]
     for _ in range(150):
@@ -112,8 +122,8 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     results = {}
-    for name, (commutation, values) in CASES.items():
-        r = results[name] = run(commutation, values)
+    for name, (commutation, values) in {**CASES, **RANDOM_SET_POINTS}.items():
+        r = results[name] = run(commutation, values, random_set_points=name in RANDOM_SET_POINTS)
         left = r["residual_j"] - r["regulated"]["net_j"]
         print(f"{name}: miss {r['relative_miss']:.2e} of {r['bus_energy_j']:.3g} J (residual "
               f"{r['residual_j']:.3g} J); without the regulated substeps' share "
