@@ -1,5 +1,7 @@
 """The per-phase drive: current limit, trip, back-EMF and diode braking, commutation, energy."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -100,9 +102,10 @@ def test_phase_currents_never_exceed_the_rating(cfg, bus_voltage, commutation, k
     assert worst_sum < 1e-9
     residual, e_bus = _energy_residual(plant)
     if kind == "random":
-        # Set points that jump every period keep the currents in transients, where RK4's
-        # truncation of the balance is 1.5e-3 / 2.4e-3 of this small bus energy at h / tau_i =
-        # 0.4; the accounting is consistent if that residual falls at RK4's 4th order.
+        # Set points that jump every period keep the currents in transients, where the
+        # balance's miss is 3.0e-4 / 4.7e-4 of this small bus energy at h / tau_i = 0.4 (RK4
+        # alone: 1.5e-3 / 2.4e-3, before the exact regulated currents); the accounting is
+        # consistent if it falls at least as RK4's 4th order.
         fine = Plant(cfg.replace(bus_voltage=bus_voltage, substep=100.0), drive="current",
                      commutation=commutation)
         fine.reset(0.0)
@@ -300,12 +303,13 @@ def _run_energy_case(values, commutation, rule_kind, rk4_factor=1):
     return abs(residual) / max(abs(e_bus), 1e-3)
 
 
-# Parameter sets that miss the property test's energy balance (known gap, not fixed; README,
-# "Known limits"): RK4's truncation error at h (1/tau_i + R/L) near STIFF_HL, one RK4 step per
-# substep, converging as h^4. The first is the corner the property test drew (500 us substep,
-# h lambda = 0.5: 1.01e-3); the second is at the shipped 200 us substep (square wave, h lambda
-# = 0.44, 0.04 ohm, a 2.3 J net bus energy: 4.1e-2), found by
-# docs/experiments/energy_balance_search.py ("log_boundary", values rounded).
+# Parameter sets that missed the property test's energy balance with the fixed split rule alone
+# (P_NSPLIT RK4 steps per substep; README, "Known limits"): RK4's truncation error at
+# h (1/tau_i + R/L) near STIFF_HL, converging as h^4. The first is the corner the property test
+# drew (500 us substep, h lambda = 0.5: 1.01e-3); the second is at the shipped 200 us substep
+# (square wave, h lambda = 0.44, 0.04 ohm, a 2.3 J net bus energy: 4.1e-2), found by
+# docs/experiments/energy_balance_search.py ("log_boundary", values rounded). Since session 18
+# the integrator redoes a substep that misses the balance with more steps (substep()).
 MISSES_ENERGY_BALANCE = {
     "coarsest_corner": ("six_step", dict(
         phase_inductance=12.0, phase_resistance=9.0, current_loop_time_constant=4.0,
@@ -318,14 +322,79 @@ MISSES_ENERGY_BALANCE = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="known gap, not fixed: one RK4 step per substep at h "
-                   "(1/tau_i + R/L) near STIFF_HL misses the 1e-3 energy balance on some valid "
-                   "parameter sets (1.01e-3 and 4.1e-2 here; fourth-order convergence)")
 @pytest.mark.parametrize("case", sorted(MISSES_ENERGY_BALANCE))
 def test_energy_balance_where_the_split_rule_is_too_coarse(case):
-    """The balance within 1e-3 of the bus energy, as the property test asks of every valid set."""
+    """The balance within 1e-3 of the bus energy, as the property test asks of every valid set,
+    where one RK4 step per substep missed it (1.01e-3 and 4.1e-2)."""
     commutation, values = MISSES_ENERGY_BALANCE[case]
     assert _run_energy_case(values, commutation, "random_with_motion") <= 1e-3
+
+
+def _substeps_refined(values, commutation, rule_kind, periods=150):
+    """Run a command rule substep by substep; count the substeps that substep() did not take in
+    P_NSPLIT plain RK4 steps (each checked against a copy advanced without the balance check)."""
+    from lg_env.plant.integrator import _rk4_part, begin_period, end_period, substep
+    plant = Plant(load_plant_config().replace(**values), drive="current",
+                  commutation=commutation)
+    plant.reset(0.0)
+    S, P = plant.S, plant.P
+    rule = _commands(rule_kind, np.random.default_rng(0))
+    h, n = P[layout.P_H], int(P[layout.P_NSPLIT])
+    scratch, refined, total = np.empty_like(S), 0, 0
+    for _ in range(periods):
+        command = float(rule(plant))
+        begin_period(S, P)
+        for _ in range(int(round(1e-3 / h))):
+            plain = S.copy()
+            allow_unstick = True
+            for _ in range(n):
+                allow_unstick = _rk4_part(plain, P, command, h / n, allow_unstick)
+            substep(S, P, command, h, scratch)
+            refined += not np.array_equal(S[:layout.S_RK4], plain[:layout.S_RK4], equal_nan=True)
+            total += 1
+        end_period(S, P)
+        if plant.head_strike:
+            break
+    return refined, total
+
+
+@pytest.mark.parametrize("commutation", ["six_step", "square_wave"])
+@pytest.mark.parametrize("rule_kind", ["bang_bang", "random_with_motion", "random"])
+def test_the_balance_check_leaves_the_shipped_plant_alone(commutation, rule_kind):
+    """On the shipped plant the balance holds with the split rule's steps (and the exact
+    regulated currents): with six-step commutation (the shipped drive) no substep is redone,
+    not even under a new random set point each period (the speed benchmark's actions); with the
+    square wave few are (2 in 750 under the random rule, when written)."""
+    refined, total = _substeps_refined({}, commutation, rule_kind)
+    assert total == 750
+    assert refined == 0 if commutation == "six_step" else refined <= 0.01 * total
+
+
+def test_refined_substeps_are_where_the_split_rule_missed():
+    """Where one RK4 step per substep missed the balance by 4.1e-2 (9.6e-3 with the exact
+    regulated currents alone: the clipped intervals' share), substeps are redone (177 of 750
+    when written)."""
+    commutation, values = MISSES_ENERGY_BALANCE["shipped_substep"]
+    refined, total = _substeps_refined(values, commutation, "random_with_motion")
+    assert refined > 0
+
+
+def test_a_regulated_current_is_the_laws_exact_solution(cfg):
+    """With no leg clipped, each phase follows di_j/dt = lambda (w_j i* - i_j) and the step
+    takes its closed form: from rest (held by stiction) to a 10-A set point, after one substep
+    i_j = w_j i* (1 - exp(-lambda h)), not RK4's polynomial in h lambda."""
+    plant = Plant(cfg.replace(coulomb_friction=1000.0), drive="current", commutation="six_step")
+    plant.reset(0.0)
+    P = plant.P
+    plant.step(10.0, P[layout.P_H])
+    lam = 1.0 / P[layout.P_TAU_I] + P[layout.P_R] / P[layout.P_L]
+    wa, wb, wc, _ = PATTERN[0, int(plant.S[layout.S_SECTOR]) % 6]
+    exact = 10.0 * (1.0 - math.exp(-lam * P[layout.P_H]))
+    x = lam * P[layout.P_H]
+    rk4 = 10.0 * (x - x ** 2 / 2 + x ** 3 / 6 - x ** 4 / 24)
+    assert abs(exact - rk4) > 1e-3                    # the two differ visibly at h lambda = 0.45
+    for w, i in zip((wa, wb, wc), plant.phase_currents_a):
+        assert i == pytest.approx(w * exact, abs=1e-12)
 
 
 # A bang-bang start at 200 us whose two switched legs both clip during commutation intervals

@@ -166,11 +166,12 @@ def advance_watching_turning_points(S, P, command: float, n_substeps: int, T) ->
     begin_period(S, P)
     h = P[layout.P_H]
     outcome = RUNNING
+    S0 = np.empty_like(S)               # substep's scratch row, once per period
     for _ in range(n_substeps):
         if S[layout.S_HEAD] > 0.5:      # a head strike ends the simulation: the state stays there
             break
         tp0 = S[layout.S_TP_COUNT]
-        substep(S, P, command, h)
+        substep(S, P, command, h, S0)
         if outcome == RUNNING:
             outcome = turning_point_outcome(S, T, tp0)
     end_period(S, P)

@@ -19,7 +19,11 @@ follows. Events:
   diode       a floating off leg's terminal voltage reaches a rail: its diode starts conducting
 
 Each substep is split into P_NSPLIT equal RK4 steps, so that h (1/tau_i + R/L) stays below
-STIFF_HL for every parameter set the config accepts (1 step for the shipped plant).
+STIFF_HL for every parameter set the config accepts (1 step for the shipped plant). Where no
+leg clips, the phase currents and the electrical integrals are not RK4's but the regulated
+law's exact solution (``_rk4``). The drive's energy balance is checked at the end of every
+substep (``balance_holds``); a substep that misses it is redone with 2, 4, ... times the steps
+(``substep``; on the shipped plant only where legs clip through fast set-point changes).
 
 ``advance`` runs one environment, ``advance_batch`` many (one row of S and P each) in one call,
 with the same code, so both give identical numbers.
@@ -43,10 +47,44 @@ _SNAP = 1e-13              # m: puts a snapped position on the intended side of 
 _N_Y = 12                  # integrated quantities, see derivatives()
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _regulated_law(S, P, command: float):
+    """(lambda, i_set, applies): with the back-EMF feed-forward and no leg clipped, every phase
+    follows di_j/dt = lambda (w_j i_set - i_j), lambda = (K_p + R) / L = 1/tau_i + R/L, exactly
+    (drive.py; the off leg too: w_f = 0). Applies to the current drive and to a tripped voltage
+    drive (i_set = 0), not to the plain PI (FF = 0) nor to the ideal force source."""
+    mode = int(P[layout.P_MODE])
+    tripped = S[layout.S_TRIPPED] > 0.5
+    if P[layout.P_FF] != 1.0 or mode == layout.DRIVE_FORCE or (
+            mode == layout.DRIVE_VOLTAGE and not tripped):
+        return 0.0, 0.0, False
+    imax = P[layout.P_IMAX]
+    i_set = 0.0 if tripped else min(max(command, -imax), imax)
+    return (P[layout.P_KP] + P[layout.P_R]) / P[layout.P_L], i_set, True
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _follows_law(d, ia, ib, ic, wa, wb, wc, lam, i_set) -> bool:
+    """Whether the derivatives d at currents (ia, ib, ic) are the regulated law's (no leg
+    clipped): to 1e-9 of the law's scale (clipping moves them by far more)."""
+    tol = 1e-9 * lam * (abs(i_set) + _max_abs_current(ia, ib, ic) + 1e-3)
+    return (abs(d[4] - lam * (wa * i_set - ia)) <= tol and abs(d[5] - lam * (wb * i_set - ib))
+            <= tol and abs(d[6] - lam * (wc * i_set - ic)) <= tol)
+
+
 @njit(cache=True, error_model="numpy")
 def _rk4(S, P, command: float, h: float):
     """One RK4 step from S; returns the candidate (x, v, m1, m2, ia, ib, ic, z, e_bus, i2,
-    w_fric, w_mot)."""
+    w_fric, w_mot).
+
+    Where the regulated law holds (``_regulated_law``) at all four stages, the phase currents
+    are not integrated but taken from its exact solution, i_j(t) = w_j i_set + (i_j(0) -
+    w_j i_set) exp(-lambda t), at each stage and at the end, and so are the electrical
+    integrals, in closed form (the motor work, which involves the motion, by RK4 as the
+    mechanics). RK4's own current update is 4th-order only, and its error at h lambda = 0.45
+    carried most of the energy balance's miss (README "Known limits"). Where a stage finds a
+    leg clipped (or a diode, or the plain PI), the step is taken again as plain RK4.
+    """
     y0 = (S[layout.S_X], S[layout.S_V], S[layout.S_M1], S[layout.S_M2], S[layout.S_IA],
           S[layout.S_IB], S[layout.S_IC], S[layout.S_Z], S[layout.S_EBUS], S[layout.S_I2],
           S[layout.S_WFRIC], S[layout.S_WMOT])
@@ -56,26 +94,62 @@ def _rk4(S, P, command: float, h: float):
     a = derivatives(y0[0], y0[1], y0[2], y0[3], y0[4], y0[5], y0[6], y0[7], command, c1, c2,
                     st, d, tr, sec, off, P)
     hh = 0.5 * h
-    b = derivatives(y0[0] + hh * a[0], y0[1] + hh * a[1], y0[2] + hh * a[2], y0[3] + hh * a[3],
-                    y0[4] + hh * a[4], y0[5] + hh * a[5], y0[6] + hh * a[6], y0[7] + hh * a[7],
-                    command, c1, c2, st, d, tr, sec, off, P)
-    c = derivatives(y0[0] + hh * b[0], y0[1] + hh * b[1], y0[2] + hh * b[2], y0[3] + hh * b[3],
-                    y0[4] + hh * b[4], y0[5] + hh * b[5], y0[6] + hh * b[6], y0[7] + hh * b[7],
-                    command, c1, c2, st, d, tr, sec, off, P)
-    e = derivatives(y0[0] + h * c[0], y0[1] + h * c[1], y0[2] + h * c[2], y0[3] + h * c[3],
-                    y0[4] + h * c[4], y0[5] + h * c[5], y0[6] + h * c[6], y0[7] + h * c[7],
-                    command, c1, c2, st, d, tr, sec, off, P)
+    lam, i_set, exact = _regulated_law(S, P, command)
+    wa, wb, wc, _ = pattern(sec, P)
+    exact = exact and _follows_law(a, y0[4], y0[5], y0[6], wa, wb, wc, lam, i_set)
+    f_half = np.exp(-lam * hh) if exact else 1.0
+    ja, jb, jc = wa * i_set, wb * i_set, wc * i_set
+    # the exact currents at the midpoint and the end (each phase on its own: they sum to zero
+    # to rounding, and a floating phase stays at exactly 0)
+    ha, hb, hc = (ja + (y0[4] - ja) * f_half, jb + (y0[5] - jb) * f_half,
+                  jc + (y0[6] - jc) * f_half)
+    f_full = f_half * f_half
+    ea, eb, ec = (ja + (y0[4] - ja) * f_full, jb + (y0[5] - jb) * f_full,
+                  jc + (y0[6] - jc) * f_full)
+    for _ in range(2):              # exact currents first where they apply, else plain RK4
+        b = derivatives(y0[0] + hh * a[0], y0[1] + hh * a[1], y0[2] + hh * a[2],
+                        y0[3] + hh * a[3], ha if exact else y0[4] + hh * a[4],
+                        hb if exact else y0[5] + hh * a[5], hc if exact else y0[6] + hh * a[6],
+                        y0[7] + hh * a[7], command, c1, c2, st, d, tr, sec, off, P)
+        c = derivatives(y0[0] + hh * b[0], y0[1] + hh * b[1], y0[2] + hh * b[2],
+                        y0[3] + hh * b[3], ha if exact else y0[4] + hh * b[4],
+                        hb if exact else y0[5] + hh * b[5], hc if exact else y0[6] + hh * b[6],
+                        y0[7] + hh * b[7], command, c1, c2, st, d, tr, sec, off, P)
+        e = derivatives(y0[0] + h * c[0], y0[1] + h * c[1], y0[2] + h * c[2],
+                        y0[3] + h * c[3], ea if exact else y0[4] + h * c[4],
+                        eb if exact else y0[5] + h * c[5], ec if exact else y0[6] + h * c[6],
+                        y0[7] + h * c[7], command, c1, c2, st, d, tr, sec, off, P)
+        if not exact or (_follows_law(b, ha, hb, hc, wa, wb, wc, lam, i_set)
+                         and _follows_law(c, ha, hb, hc, wa, wb, wc, lam, i_set)
+                         and _follows_law(e, ea, eb, ec, wa, wb, wc, lam, i_set)):
+            break
+        exact = False
     w = h / 6.0
+    if exact:
+        # int sum_j i_j^2 dt over the exact currents, and the bus energy from p = sum_j u_j i_j
+        # = d/dt (L/2 sum_j i_j^2) + R sum_j i_j^2 + F_mot v (drive.py)
+        g1, g2 = -np.expm1(-lam * h) / lam, -np.expm1(-2.0 * lam * h) / (2.0 * lam)
+        qa, qb, qc = y0[4] - ja, y0[5] - jb, y0[6] - jc
+        d_i2 = ((ja * ja + jb * jb + jc * jc) * h + 2.0 * (ja * qa + jb * qb + jc * qc) * g1
+                + (qa * qa + qb * qb + qc * qc) * g2)
+        d_mag = 0.5 * P[layout.P_L] * ((ea * ea + eb * eb + ec * ec)
+                                       - (y0[4] * y0[4] + y0[5] * y0[5] + y0[6] * y0[6]))
+        d_wmot = w * (a[11] + 2 * b[11] + 2 * c[11] + e[11])
+        i1a, i1b, i1c = ea, eb, ec
+        e_bus, i2 = y0[8] + d_mag + P[layout.P_R] * d_i2 + d_wmot, y0[9] + d_i2
+    else:
+        i1a = y0[4] + w * (a[4] + 2 * b[4] + 2 * c[4] + e[4])
+        i1b = y0[5] + w * (a[5] + 2 * b[5] + 2 * c[5] + e[5])
+        i1c = y0[6] + w * (a[6] + 2 * b[6] + 2 * c[6] + e[6])
+        e_bus = y0[8] + w * (a[8] + 2 * b[8] + 2 * c[8] + e[8])
+        i2 = y0[9] + w * (a[9] + 2 * b[9] + 2 * c[9] + e[9])
     return (y0[0] + w * (a[0] + 2 * b[0] + 2 * c[0] + e[0]),
             y0[1] + w * (a[1] + 2 * b[1] + 2 * c[1] + e[1]),
             y0[2] + w * (a[2] + 2 * b[2] + 2 * c[2] + e[2]),
             y0[3] + w * (a[3] + 2 * b[3] + 2 * c[3] + e[3]),
-            y0[4] + w * (a[4] + 2 * b[4] + 2 * c[4] + e[4]),
-            y0[5] + w * (a[5] + 2 * b[5] + 2 * c[5] + e[5]),
-            y0[6] + w * (a[6] + 2 * b[6] + 2 * c[6] + e[6]),
+            i1a, i1b, i1c,
             y0[7] + w * (a[7] + 2 * b[7] + 2 * c[7] + e[7]),
-            y0[8] + w * (a[8] + 2 * b[8] + 2 * c[8] + e[8]),
-            y0[9] + w * (a[9] + 2 * b[9] + 2 * c[9] + e[9]),
+            e_bus, i2,
             y0[10] + w * (a[10] + 2 * b[10] + 2 * c[10] + e[10]),
             y0[11] + w * (a[11] + 2 * b[11] + 2 * c[11] + e[11]))
 
@@ -446,13 +520,49 @@ def _rk4_part(S, P, command: float, h: float, allow_unstick: bool) -> bool:
     return allow_unstick
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def balance_miss(S, P) -> float:
+    """Energy balance of the drive since reset, J: bus energy - (motor work + copper loss +
+    magnetic energy). Zero for the exact solution."""
+    magnetic = 0.5 * P[layout.P_L] * (S[layout.S_IA] ** 2 + S[layout.S_IB] ** 2
+                                      + S[layout.S_IC] ** 2)
+    return S[layout.S_EBUS] - (S[layout.S_WMOT] + P[layout.P_R] * S[layout.S_I2] + magnetic)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def balance_holds(S, P) -> bool:
+    """The balance's miss within ENERGY_TOL of the bus energy so far (floored at 1 mJ)."""
+    return abs(balance_miss(S, P)) <= layout.ENERGY_TOL * max(abs(S[layout.S_EBUS]),
+                                                              layout.ENERGY_FLOOR_J)
+
+
 @njit(cache=True, error_model="numpy")
-def substep(S, P, command: float, h: float) -> None:
-    """Advance S by h seconds: P_NSPLIT RK4 steps, each with event location."""
+def substep(S, P, command: float, h: float, S0) -> None:
+    """Advance S by h seconds: P_NSPLIT RK4 steps, each with event location.
+
+    With the electrics on, a substep that ends with the energy balance outside ENERGY_TOL is
+    redone from its start (kept in the scratch row S0) with 2, 4, ... ENERGY_REFINE_MAX times
+    the RK4 steps until it holds; the discarded steps stay in the S_RK4 count. Where the bus
+    energy falls back (magnetic energy returned to the bus) below what the miss so far allows,
+    no substep can restore the balance: each is then refined to ENERGY_REFINE_MAX (31 times the
+    work), which keeps its own miss small; the cost is paid only on such plants.
+    """
     n = int(P[layout.P_NSPLIT])
-    allow_unstick = True
-    for _ in range(n):
-        allow_unstick = _rk4_part(S, P, command, h / n, allow_unstick)
+    checked = int(P[layout.P_MODE]) != layout.DRIVE_FORCE
+    if checked:
+        S0[:] = S
+    k = 1
+    while True:
+        m = n * k
+        allow_unstick = True
+        for _ in range(m):
+            allow_unstick = _rk4_part(S, P, command, h / m, allow_unstick)
+        if not checked or k >= layout.ENERGY_REFINE_MAX or balance_holds(S, P):
+            return
+        rk4 = S[layout.S_RK4]
+        S[:] = S0
+        S[layout.S_RK4] = rk4
+        k *= 2
 
 
 @njit(cache=True, error_model="numpy")
@@ -460,10 +570,11 @@ def advance(S, P, command: float, n_substeps: int) -> None:
     """Advance one plant by n_substeps substeps at a constant command; peaks cover this call."""
     begin_period(S, P)
     h = P[layout.P_H]
+    S0 = np.empty_like(S)               # substep's scratch row, once per period
     for _ in range(n_substeps):
         if S[layout.S_HEAD] > 0.5:      # a head strike ends the simulation: the state stays there
             break
-        substep(S, P, command, h)
+        substep(S, P, command, h, S0)
     end_period(S, P)
 
 

@@ -48,6 +48,15 @@ N_PARAMS = 42
 # its amplification error at 0.5 is 4e-4 of the step's change (exact steady states either way).
 STIFF_HL = 0.5
 
+# The drive's energy balance (bus energy = motor work + copper loss + magnetic energy) is kept
+# within ENERGY_TOL of the bus energy drawn so far (at least ENERGY_FLOOR_J, the spec's own
+# floor) at the end of every substep: half issue 10's 1e-3 spec, the other half a margin for
+# substeps refined to the limit. A substep that misses it is redone with 2, 4, ...
+# ENERGY_REFINE_MAX times the RK4 steps (RK4's miss falls 16x per halving of its step).
+ENERGY_TOL = 5e-4
+ENERGY_FLOOR_J = 1e-3
+ENERGY_REFINE_MAX = 16
+
 # Drive modes: what the command means.
 DRIVE_CURRENT = 0    # command = phase-current set point, A (regulated, |i| <= current_limit)
 DRIVE_VOLTAGE = 1    # command = bridge duty in [-1, 1]; overcurrent trip at current_limit
