@@ -1,6 +1,11 @@
 """Would redoing a substep that misses the energy balance meet issue 10's 1e-3 spec, and at what cost?
 
-    python docs/experiments/energy_balance_control.py --draws 400 --json docs/results/energy_balance_control.json
+    git worktree add /tmp/before-exact 83d3272
+    PYTHONPATH=/tmp/before-exact python /tmp/before-exact/docs/experiments/energy_balance_control.py --draws 400 --json docs/results/energy_balance_control.json
+
+Written against the integrator before session 18's exact regulated currents (83d3272, as
+above): since then the integrator itself redoes a substep that misses the balance, so run on
+the present code this script checks a checked integrator and measures nothing new.
 
 The fixed split rule (P_NSPLIT RK4 steps per substep, h (1/tau_i + R/L) <= STIFF_HL) misses the
 balance bus energy = motor work + copper loss + magnetic energy on some valid parameter sets
@@ -29,9 +34,10 @@ What it showed (session 18): both former misses pass (4.9e-4 and 4.9e-4 of their
 random-with-motion; but under "random" set points the shipped plant's fixed-step miss is itself
 1.5e-3 (square wave 2.5e-3) of its bus energy, so the check redoes most of its substeps and
 costs about 13x the RK4 steps. The single-env benchmark (pre-sampled random actions) and PPO's
-exploration run exactly there. So the check is not the fix: the miss of each transient has to
-shrink (an exact update of the linear electrical subsystem over the regulated and the clipped
-intervals), not be paid for by refinement. Reads nothing, writes only --json.
+exploration run exactly there. So the check alone was not the fix: the miss of each transient
+had to shrink first. Session 18 then took the regulated intervals' currents from their exact
+solution (integrator._rk4) and kept this check on top, for the clipped corners (README, "Known
+limits"). Reads nothing, writes only --json.
 """
 
 from __future__ import annotations

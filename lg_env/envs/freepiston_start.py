@@ -141,6 +141,14 @@ class FreePistonStartEnv(gym.Env):
       where both switched legs clip (it jumped by up to the bus voltage inside an integration
       step). Results move in the episodes that reach it (README, "What the drive-law fix
       moved"); same id, as for the per-phase drive.
+    * v0, later (session 17): with ``drive="voltage"`` the overcurrent trip is located before a
+      turning point in the same integration step (a phase current could pass I_max by 0.02 A).
+      No shipped result used that drive.
+    * v0, later (session 18): where no leg clips, the phase currents follow the regulated law's
+      exact solution instead of RK4's (and a substep that misses the drive's energy balance is
+      redone with more steps), so the balance holds within 1e-3 on every valid parameter set.
+      Every trajectory moves by a little (README, "What the exact regulated currents moved");
+      same id.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
