@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     from lg_env.run_record import run_record
-    rows = curve(config, args.feed_forward == "on")
+    rows = curve(config, args.feed_forward == "on", SPEEDS_M_S)
     record = {**run_record(config=config.to_dict(), seed=None,
                            command=" ".join(["python -m lg_env.force_speed", *(argv or sys.argv[1:])])),
               "rows": rows}
@@ -204,7 +204,8 @@ def main(argv: list[str] | None = None) -> int:
     low = {row["commutation"]: row["mean_force_n"] for row in rows[::-1]}   # the slowest row
     for row in rows:
         print(f"{row['commutation']:>11} {row['speed_m_s']:5.2f} m/s  {row['mean_force_n']:6.1f} N"
-              f" ({100 * (row['mean_force_n'] / low - 1):+5.1f} %)  ripple {row['ripple_n']:5.1f} N"
+              f" ({100 * (row['mean_force_n'] / low[row['commutation']] - 1):+5.1f} %)"
+              f"  ripple {row['ripple_n']:5.1f} N"
               f"  peak {row['peak_phase_current_a']:5.1f} A   averaged {row['averaged_mean_force_n']:6.1f} N")
     print(f"wrote {args.json} and {png}")
     return 0

@@ -211,6 +211,25 @@ def test_force_speed_agrees_with_an_independent_three_phase_model(cfg, speed):
     assert abs(f - INDEPENDENT_MODEL[speed]) < 0.15 * 786.0
 
 
+def test_force_speed_command_writes_its_record(tmp_path, monkeypatch, capsys):
+    """`python -m lg_env.force_speed --json FILE`: the issue's fields in every row, a plot, and
+    the printed table (each row against its own commutation's slowest row)."""
+    import json
+
+    import lg_env.force_speed as fs
+    monkeypatch.setattr(fs, "SPEEDS_M_S", (0.5, 3.0))
+    out = tmp_path / "fs.json"
+    assert fs.main(["--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert len(rows) == 4 and out.with_suffix(".png").exists()
+    for key in ("speed_m_s", "mean_force_n", "ripple_n", "peak_phase_current_a", "bus_voltage_v",
+                "phase_inductance_mh", "phase_resistance_ohm", "current_loop_time_constant_ms",
+                "force_constant_n_per_a", "pole_pitch_mm", "current_limit_a", "commutation",
+                "feed_forward"):
+        assert all(key in row for row in rows), key
+    assert "m/s" in capsys.readouterr().out
+
+
 def test_outgoing_phase_freewheels_to_zero_then_floats(cfg):
     """At 3 m/s every sector starts with the outgoing leg clamped by its diode (S_OFF != 0) and
     its current falling to exactly zero, after which it floats (S_OFF = 0, i_f = 0)."""
