@@ -228,3 +228,28 @@ def test_time_always_advances_under_random_actions(env_id):
         assert not base.S[:, layout.S_UNRESOLVED].any()
         done, t_prev = term | trunc, t
     env.close()
+
+
+def test_the_core_works_on_the_callers_memory(cfg):
+    """advance borrows S and P (lg_env.plant.borrowed: no reference counting): the caller's
+    own arrays are what it advances, C-contiguous rows of a 2-D array included."""
+    P = pack(cfg, "current")
+    rows = np.zeros((3, layout.N_STATE))
+    for e in range(3):
+        reset_state(rows[e], P, 0.0)
+    advance(rows[1], P, 20.0, 5)
+    alone = np.zeros(layout.N_STATE)
+    reset_state(alone, P, 0.0)
+    advance(alone, P, 20.0, 5)
+    assert rows[1, layout.S_T] == pytest.approx(1e-3)
+    np.testing.assert_array_equal(rows[1], alone)
+    np.testing.assert_array_equal(rows[0], rows[2])          # the neighbours untouched
+    assert rows[0, layout.S_T] == 0.0
+
+
+def test_a_strided_state_row_is_refused_with_a_clear_error(cfg):
+    """A non-contiguous view (a column slice) cannot be borrowed: a clear error, not garbage."""
+    P = pack(cfg, "current")
+    S = np.zeros((layout.N_STATE, 2))[:, 0]
+    with pytest.raises(ValueError, match="C-contiguous"):
+        advance(S, P, 20.0, 5)

@@ -29,6 +29,7 @@ from numba import njit
 
 from lg_env.envs import fields
 from lg_env.plant import layout
+from lg_env.plant.borrowed import borrowed
 from lg_env.plant.integrator import begin_period, end_period, substep
 from lg_env.plant.observables import mechanical_energy
 
@@ -184,6 +185,7 @@ def task_step(S, P, T, action: float, n_substeps: int, obs):
 
     Returns (outcome, task reward, shaping reward). Writes the new observation into obs.
     """
+    S, P, T = borrowed(S), borrowed(P), borrowed(T)   # no reference counting in the hot loop
     phi0 = potential(S, P, T) if T[T_SHAPING] != 0.0 else 0.0
     t0 = S[layout.S_T]
     turning = advance_watching_turning_points(S, P, action * T[T_CMD_SCALE], n_substeps, T)

@@ -32,6 +32,7 @@ from lg_env.envs import task
 from lg_env.envs.freepiston_start import FreePistonStartEnv
 from lg_env.envs.sensing import Sensors
 from lg_env.plant import layout
+from lg_env.plant.borrowed import borrowed
 
 # outcome code -> info["failure"] (None when the step did not fail)
 _FAILURES = np.array([task.FAILURE_NAMES.get(code) for code in range(task.TRUNCATED + 1)],
@@ -59,6 +60,7 @@ def _step_batch(S, P, T, actions, active, discrete, n_substeps, obs, outcome, re
     info matrix M. Rows are independent: compiled with parallel=True, the stepping loop runs on
     numba's threads (prange is range otherwise), with the same numbers.
     """
+    S, P, T, M = borrowed(S), borrowed(P), borrowed(T), borrowed(M)   # rows without refcounts
     n = S.shape[0]
     a = np.empty(n)
     for e in range(n):

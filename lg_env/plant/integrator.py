@@ -26,7 +26,8 @@ substep (``balance_holds``); a substep that misses it is redone with 2, 4, ... t
 (``substep``; on the shipped plant only where legs clip through fast set-point changes).
 
 ``advance`` runs one environment, ``advance_batch`` many (one row of S and P each) in one call,
-with the same code, so both give identical numbers.
+with the same code, so both give identical numbers. ``advance`` hands S and P down as borrowed
+views (``borrowed.py``: same memory, no reference counting, which cost a fifth of the time).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import numpy as np
 from numba import njit, prange
 
 from lg_env.plant import layout
+from lg_env.plant.borrowed import borrowed
 from lg_env.plant.commutation import (pattern, pattern_norm, phase_constants, sector_boundary,
                                       sector_index)
 from lg_env.plant.dynamics import derivatives, external_force
@@ -568,6 +570,7 @@ def substep(S, P, command: float, h: float, S0) -> None:
 @njit(cache=True, error_model="numpy")
 def advance(S, P, command: float, n_substeps: int) -> None:
     """Advance one plant by n_substeps substeps at a constant command; peaks cover this call."""
+    S, P = borrowed(S), borrowed(P)     # the hot loop below without reference counting
     begin_period(S, P)
     h = P[layout.P_H]
     S0 = np.empty_like(S)               # substep's scratch row, once per period

@@ -1,0 +1,35 @@
+"""Borrowed views of the state and parameter arrays, for the compiled core's hot loop.
+
+Numba reference-counts every array it passes to a compiled function: an atomic increment on
+entry and a decrement on exit (``NRT_incref`` / ``NRT_decref``). The integrator passes S and P
+through ~30 calls per RK4 step, and those atomic operations took a fifth of its time (perf on
+the 2-core EPYC; README "Speed"). A view built with ``numba.carray`` over the same memory has
+no owner to count (its meminfo is NULL), so each count becomes a null test. Same memory, same
+arithmetic: the numbers do not change. The caller's array must outlive the view: borrow only
+arguments (the caller holds them for the whole call), never a temporary.
+"""
+
+from __future__ import annotations
+
+from numba import carray, njit, types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def _float64_pointer(typingctx, address):
+    """The float64 pointer at an integer address (what ``a.ctypes.data`` gives)."""
+    pointer = types.CPointer(types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(pointer))
+
+    return pointer(address), codegen
+
+
+@njit(cache=True, inline="always")
+def borrowed(a):
+    """The same C-contiguous float64 array as ``a`` (1-D or 2-D), not reference-counted."""
+    if not a.flags.c_contiguous:
+        raise ValueError("the compiled core needs C-contiguous float64 arrays "
+                         "(pass np.ascontiguousarray(a, dtype=np.float64))")
+    return carray(_float64_pointer(a.ctypes.data), a.shape)
