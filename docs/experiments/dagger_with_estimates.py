@@ -1,6 +1,8 @@
 """DAgger with the expert's online plant estimates as inputs: does identification generalise?
 
     python docs/experiments/dagger_with_estimates.py --seed 0 --json docs/results/learned/dagger_estimates_seed0.json
+    python docs/experiments/dagger_with_estimates.py --features turning_points \
+        --config configs/train/dagger_robust.yaml --seed 0 --json docs/results/learned/dagger_turning_points_seed0.json
 
 The DAgger students (agents/imitation.py) imitate energy shaping from the observation alone
 and over-compress on held-out plants whose gas spring is softer than any in training
@@ -13,8 +15,17 @@ training the expert is that same object (it is called at every step anyway). Eve
 is `configs/train/dagger_robust_gas.yaml` (the same training plants as the gas students, the
 same rounds, labels and validation on randomised seeds 10000-10049, the best round kept).
 
+``--features turning_points`` (session 19) gives the student, instead of the fits, where the
+observer's fitted stroke model puts the present stroke's turning point: coasting, at full
+current along the motion and at full current against it, each in mm past the observer's aim,
+and the aim's offset. The relation between those and the right current is the same on every
+plant (the physics is in the model), so a student that uses them need not extrapolate in the
+plant's parameters. ``--config`` picks the training config (default the gas students').
+
 Then the kept student runs evaluate.py's episodes of the randomised and the generalisation
 scenarios (--seed 0, the same plants as the table's); a report, nothing is selected on them.
+``--scores RUN.json ...`` prints finished runs' success and score IQM (T_opt / T_agent, the
+shipped oracle solutions) beside energy shaping's and learned_robust's on the same episodes.
 An experiment: the student is not a policy file evaluate.py can load (its extra inputs need
 the observer), so nothing is shipped.
 """
@@ -44,10 +55,9 @@ from lg_env.run_record import run_record
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "train" / "dagger_robust_gas.yaml"
-N_FEATURES = 5
 
 
-def estimates(es) -> np.ndarray:
+def estimates(es, obs=None) -> np.ndarray:
     """The observer's present fits, scaled to about +-1 over the held-out ranges."""
     m = es.model
     (m0, f0), (c0, k0) = es.nominal, es.nominal_gas
@@ -56,13 +66,30 @@ def estimates(es) -> np.ndarray:
                      (es._aim - es.aim_m) / 1e-3], np.float32)
 
 
+def turning_points(es, obs) -> np.ndarray:
+    """Where the observer's fitted model turns the present stroke (coasting, full current along
+    the motion, full current against it), in units of 10 mm past its aim; and the aim's offset
+    (mm). Read after the observer's act() on obs (its fits and direction are then current)."""
+    r, m = es.decode(obs), es.model
+    x, v = r.x_m, r.v_m_s
+    m1, m2 = m.trapped_mass(x, +1, r.p1_pa), m.trapped_mass(x, -1, r.p2_pa)
+    d = es._direction if es._direction != 0 else (1 if x <= 0.0 else -1)
+    tps = [d * m.turning_point(x, v, m1, m2, d, i) for i in (0.0, es.i_max, -es.i_max)]
+    return np.array([(tp - es._aim) / 1e-2 for tp in tps] + [(es._aim - es.aim_m) / 1e-3],
+                    np.float32)
+
+
+FEATURES = {"fits": (estimates, 5), "turning_points": (turning_points, 4)}
+
+
 class EstimateStudent:
     """The student as a starter: its frame stack and the observer's estimates."""
 
     name = "dagger_estimates"
 
-    def __init__(self, policy, size: int, k: int, observer) -> None:
+    def __init__(self, policy, size: int, k: int, observer, features=estimates) -> None:
         self.policy, self.stack, self.observer = policy, FrameStack(size, k), observer
+        self.features = features
 
     def reset(self) -> None:
         self.stack.reset()
@@ -71,7 +98,7 @@ class EstimateStudent:
     def act(self, obs, info=None):
         self.observer.act(obs, info)                 # updates its fits; the action is unused
         x = np.concatenate([self.stack.push(np.asarray(obs, np.float32)),
-                            estimates(self.observer)])
+                            self.features(self.observer, obs)])
         with torch.no_grad():
             a = student_mean(self.policy, torch.as_tensor(x[None, :]))
         return np.array([float(np.clip(a.numpy().ravel()[0], -1.0, 1.0))], np.float32)
@@ -86,7 +113,7 @@ def run_round(env, expert, student: EstimateStudent, seeds, beta, rng):
         while True:
             label = float(np.asarray(expert.act(obs, info)).ravel()[0])
             x = np.concatenate([student.stack.push(np.asarray(obs, np.float32)),
-                                estimates(expert)])
+                                student.features(expert, obs)])
             xs.append(x)
             ys.append(label)
             if rng.random() < beta:
@@ -117,16 +144,54 @@ def episodes(env, student, seeds) -> dict:
                             for s, e in zip(seeds, ends)]}
 
 
+ORACLE = ROOT / "lg_env" / "optimal" / "data" / "evaluate_default.json"
+REFERENCE = ROOT / "docs" / "results" / "evaluate_learned.json"
+
+
+def score_table(paths: list[Path]) -> None:
+    """Success and score IQM [95 % CI] of finished runs on their test episodes, beside energy
+    shaping's and learned_robust's on the same episodes (evaluate_learned.json, --seed 0)."""
+    from lg_env.optimal.scores import episode_score, iqm_ci95
+    oracle = json.loads(ORACLE.read_text())["scenarios"]
+    reference = {(r["agent"], r["scenario"]): r
+                 for r in json.loads(REFERENCE.read_text())["results"]}
+    print("| starter | scenario | success | score IQM [95 % CI] |\n|---|---|---|---|")
+    for sc in ("randomized", "generalization"):
+        rows = [(agent, [(e["seed"], e["outcome"] == "success", e["time_s"])
+                         for e in reference[(agent, sc)]["per_episode"]])
+                for agent in ("energy_shaping", "learned_robust")]
+        for p in paths:
+            run = json.loads(p.read_text())["tests"][sc]["per_episode"]
+            rows.append((p.stem, [(e["seed"], e["success"], e["time_s"]) for e in run]))
+        for name, episodes_ in rows:
+            scores = [episode_score(oracle[sc][str(seed)]["t_opt_s"], ok, t)
+                      for seed, ok, t in episodes_]
+            scores = [x for x in scores if x is not None]
+            point, (lo, hi) = iqm_ci95(scores)
+            wins = sum(ok for _, ok, _ in episodes_)
+            print(f"| {name} | {sc} | {wins}/{len(episodes_)} | {point:.3f} [{lo:.3f}, {hi:.3f}] |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scores", type=Path, nargs="+", metavar="JSON",
+                    help="only print the scores of finished runs (their --json files)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--rounds", type=int, help="DAgger rounds (default: the config's)")
     ap.add_argument("--test-episodes", type=int, default=100)
+    ap.add_argument("--features", choices=sorted(FEATURES), default="fits")
+    ap.add_argument("--config", type=Path, default=CONFIG, help="training config (DAgger)")
     args = ap.parse_args()
+    if args.scores:
+        score_table(args.scores)
+        return
+    if not args.config.is_file():
+        raise SystemExit(f"--config {args.config}: no such file")
+    features, n_features = FEATURES[args.features]
     t_start = time.perf_counter()
     torch.set_num_threads(1)
-    cfg = yaml.safe_load(CONFIG.read_text())
+    cfg = yaml.safe_load(args.config.read_text())
     seed, k = args.seed, cfg["frame_stack"]
     torch.manual_seed(seed)
     d = cfg["dagger"]
@@ -142,10 +207,10 @@ def main() -> None:
     new_es = lambda: make_starter("energy_shaping", u.base_config, drive)  # noqa: E731
     expert = new_es()
     size = train_env.observation_space.shape[0]
-    space = gym.spaces.Box(-np.inf, np.inf, (size * k + N_FEATURES,), np.float32)
+    space = gym.spaces.Box(-np.inf, np.inf, (size * k + n_features,), np.float32)
     policy = ActorCriticPolicy(space, train_env.action_space, lambda _: settings.learning_rate,
                                net_arch=cfg["ppo"]["policy_kwargs"]["net_arch"])
-    student = EstimateStudent(policy, size, k, new_es())
+    student = EstimateStudent(policy, size, k, new_es(), features)
     validation_env = gym.make(cfg["eval"]["env_id"], **cfg["eval"]["env_kwargs"])
     val_seeds = list(range(settings.validation_seed_start,
                            settings.validation_seed_start + settings.validation_episodes))
@@ -181,7 +246,8 @@ def main() -> None:
         tests[sc] = episodes(env, student, episode_seeds(0, sc, args.test_episodes))
         print(f"{sc}: {tests[sc]['successes']}/{args.test_episodes} started, median "
               f"{tests[sc]['median_start_s']}, failures {tests[sc]['failures']}", flush=True)
-    out = {"what": __doc__.splitlines()[0], "config": str(CONFIG.relative_to(ROOT)),
+    out = {"what": __doc__.splitlines()[0], "features": args.features,
+           "config": str(args.config.resolve().relative_to(ROOT)),
            "kept_round": best[2], "history": history,
            "train_wall_s": round(train_wall, 1), "tests": tests,
            **run_record(seed=seed, command=" ".join(["python", *sys.argv]))}
