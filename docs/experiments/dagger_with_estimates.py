@@ -181,6 +181,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, help="DAgger rounds (default: the config's)")
     ap.add_argument("--test-episodes", type=int, default=100)
     ap.add_argument("--features", choices=sorted(FEATURES), default="fits")
+    ap.add_argument("--fresh-seeds", type=int, nargs="*", default=[],
+                    help="also test on evaluate.py --seed N's episodes (student and energy shaping)")
     ap.add_argument("--config", type=Path, default=CONFIG, help="training config (DAgger)")
     args = ap.parse_args()
     if args.scores:
@@ -240,16 +242,26 @@ def main() -> None:
     train_wall = time.perf_counter() - t_start
     sys.path.insert(0, str(ROOT))
     from evaluate import episode_seeds
-    tests = {}
+    tests, fresh = {}, {}
     for sc in ("randomized", "generalization"):
         env = gym.make(scenarios.get(sc).env_id)
         tests[sc] = episodes(env, student, episode_seeds(0, sc, args.test_episodes))
         print(f"{sc}: {tests[sc]['successes']}/{args.test_episodes} started, median "
               f"{tests[sc]['median_start_s']}, failures {tests[sc]['failures']}", flush=True)
+        for base in args.fresh_seeds:
+            # evaluate.py --seed base's episodes, which no table has used: the student and,
+            # on the same plants, energy shaping (the teacher as shipped)
+            seeds = episode_seeds(base, sc, args.test_episodes)
+            fresh[f"{sc}/seed{base}"] = {"student": episodes(env, student, seeds),
+                                         "energy_shaping": episodes(env, new_es(), seeds)}
+            row = fresh[f"{sc}/seed{base}"]
+            print(f"{sc}, evaluate.py --seed {base}'s episodes: student "
+                  f"{row['student']['successes']}/{len(seeds)}, energy shaping "
+                  f"{row['energy_shaping']['successes']}/{len(seeds)}", flush=True)
     out = {"what": __doc__.splitlines()[0], "features": args.features,
            "config": str(args.config.resolve().relative_to(ROOT)),
            "kept_round": best[2], "history": history,
-           "train_wall_s": round(train_wall, 1), "tests": tests,
+           "train_wall_s": round(train_wall, 1), "tests": tests, "fresh_tests": fresh,
            **run_record(seed=seed, command=" ".join(["python", *sys.argv]))}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
