@@ -24,7 +24,8 @@ plant's parameters. ``--config`` picks the training config (default the gas stud
 
 Then the kept student runs evaluate.py's episodes of the randomised and the generalisation
 scenarios (--seed 0, the same plants as the table's); a report, nothing is selected on them.
-``--scores RUN.json ...`` prints finished runs' success and score IQM (T_opt / T_agent, the
+``--test-observer NAME`` puts another energy-shaping variant behind the trained student in the
+tests (an ablation of what its inputs know). ``--scores RUN.json ...`` prints finished runs' success and score IQM (T_opt / T_agent, the
 shipped oracle solutions) beside energy shaping's and learned_robust's on the same episodes.
 An experiment: the student is not a policy file evaluate.py can load (its extra inputs need
 the observer), so nothing is shipped.
@@ -181,6 +182,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, help="DAgger rounds (default: the config's)")
     ap.add_argument("--test-episodes", type=int, default=100)
     ap.add_argument("--features", choices=sorted(FEATURES), default="fits")
+    ap.add_argument("--test-observer", default="energy_shaping",
+                    help="the observer behind the student in the tests (an ablation: e.g. "
+                         "energy_shaping_no_gas_identification); training always uses the expert")
     ap.add_argument("--fresh-seeds", type=int, nargs="*", default=[],
                     help="also test on evaluate.py --seed N's episodes (student and energy shaping)")
     ap.add_argument("--config", type=Path, default=CONFIG, help="training config (DAgger)")
@@ -242,6 +246,8 @@ def main() -> None:
     train_wall = time.perf_counter() - t_start
     sys.path.insert(0, str(ROOT))
     from evaluate import episode_seeds
+    if args.test_observer != "energy_shaping":
+        student.observer = make_starter(args.test_observer, u.base_config, drive)
     tests, fresh = {}, {}
     for sc in ("randomized", "generalization"):
         env = gym.make(scenarios.get(sc).env_id)
@@ -259,6 +265,7 @@ def main() -> None:
                   f"{row['student']['successes']}/{len(seeds)}, energy shaping "
                   f"{row['energy_shaping']['successes']}/{len(seeds)}", flush=True)
     out = {"what": __doc__.splitlines()[0], "features": args.features,
+           "test_observer": args.test_observer,
            "config": str(args.config.resolve().relative_to(ROOT)),
            "kept_round": best[2], "history": history,
            "train_wall_s": round(train_wall, 1), "tests": tests, "fresh_tests": fresh,
