@@ -156,14 +156,16 @@ def score_table(paths: list[Path]) -> None:
     oracle = json.loads(ORACLE.read_text())["scenarios"]
     reference = {(r["agent"], r["scenario"]): r
                  for r in json.loads(REFERENCE.read_text())["results"]}
+    runs = {p.stem: json.loads(p.read_text())["tests"] for p in paths}
     print("| starter | scenario | success | score IQM [95 % CI] |\n|---|---|---|---|")
-    for sc in ("randomized", "generalization"):
+    for sc in ("nominal", "randomized", "square_wave", "bus_60v", "generalization"):
+        if not any(sc in tests for tests in runs.values()):
+            continue
         rows = [(agent, [(e["seed"], e["outcome"] == "success", e["time_s"])
                          for e in reference[(agent, sc)]["per_episode"]])
-                for agent in ("energy_shaping", "learned_robust")]
-        for p in paths:
-            run = json.loads(p.read_text())["tests"][sc]["per_episode"]
-            rows.append((p.stem, [(e["seed"], e["success"], e["time_s"]) for e in run]))
+                for agent in ("energy_shaping", "learned_robust") if (agent, sc) in reference]
+        rows += [(name, [(e["seed"], e["success"], e["time_s"]) for e in tests[sc]["per_episode"]])
+                 for name, tests in runs.items() if sc in tests]
         for name, episodes_ in rows:
             scores = [episode_score(oracle[sc][str(seed)]["t_opt_s"], ok, t)
                       for seed, ok, t in episodes_]
@@ -185,6 +187,9 @@ def main() -> None:
     ap.add_argument("--test-observer", default="energy_shaping",
                     help="the observer behind the student in the tests (an ablation: e.g. "
                          "energy_shaping_no_gas_identification); training always uses the expert")
+    ap.add_argument("--scenarios", nargs="+", default=["randomized", "generalization"],
+                    choices=["nominal", "randomized", "square_wave", "bus_60v", "generalization"],
+                    help="evaluate.py scenarios (full observation) to test the kept student on")
     ap.add_argument("--fresh-seeds", type=int, nargs="*", default=[],
                     help="also test on evaluate.py --seed N's episodes (student and energy shaping)")
     ap.add_argument("--config", type=Path, default=CONFIG, help="training config (DAgger)")
@@ -246,11 +251,15 @@ def main() -> None:
     train_wall = time.perf_counter() - t_start
     sys.path.insert(0, str(ROOT))
     from evaluate import episode_seeds
-    if args.test_observer != "energy_shaping":
-        student.observer = make_starter(args.test_observer, u.base_config, drive)
     tests, fresh = {}, {}
-    for sc in ("randomized", "generalization"):
+    for sc in args.scenarios:
         env = gym.make(scenarios.get(sc).env_id)
+        # the observer (and the fresh tests' energy shaping) for this scenario's drive, with
+        # the nominal data, as evaluate.py builds energy shaping
+        ue = env.unwrapped
+        sc_drive = DriveSettings(ue.commutation, ue.control_period_s, observation="full",
+                                 delay_periods=0)
+        student.observer = make_starter(args.test_observer, ue.base_config, sc_drive)
         tests[sc] = episodes(env, student, episode_seeds(0, sc, args.test_episodes))
         print(f"{sc}: {tests[sc]['successes']}/{args.test_episodes} started, median "
               f"{tests[sc]['median_start_s']}, failures {tests[sc]['failures']}", flush=True)
@@ -259,7 +268,8 @@ def main() -> None:
             # on the same plants, energy shaping (the teacher as shipped)
             seeds = episode_seeds(base, sc, args.test_episodes)
             fresh[f"{sc}/seed{base}"] = {"student": episodes(env, student, seeds),
-                                         "energy_shaping": episodes(env, new_es(), seeds)}
+                                         "energy_shaping": episodes(env, make_starter(
+                                             "energy_shaping", ue.base_config, sc_drive), seeds)}
             row = fresh[f"{sc}/seed{base}"]
             print(f"{sc}, evaluate.py --seed {base}'s episodes: student "
                   f"{row['student']['successes']}/{len(seeds)}, energy shaping "
