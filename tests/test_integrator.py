@@ -253,3 +253,18 @@ def test_a_strided_state_row_is_refused_with_a_clear_error(cfg):
     S = np.zeros((layout.N_STATE, 2))[:, 0]
     with pytest.raises(ValueError, match="C-contiguous"):
         advance(S, P, 20.0, 5)
+
+
+def test_a_borrowed_view_keeps_the_arrays_dtype():
+    """borrowed() is the same memory read with the array's own dtype (a float32 array is not
+    reinterpreted as float64)."""
+    from numba import njit
+
+    from lg_env.plant.borrowed import borrowed
+
+    @njit
+    def total(a):
+        return borrowed(a).sum()
+
+    assert total(np.arange(4, dtype=np.float32)) == 6.0
+    assert total(np.arange(6.0).reshape(2, 3)) == 15.0

@@ -16,20 +16,21 @@ from numba.extending import intrinsic
 
 
 @intrinsic
-def _float64_pointer(typingctx, address):
-    """The float64 pointer at an integer address (what ``a.ctypes.data`` gives)."""
-    pointer = types.CPointer(types.float64)
+def _data_pointer(typingctx, arr):
+    """The pointer to an array's first element, typed by the array's own dtype."""
+    if not isinstance(arr, types.Array):
+        return None
 
     def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(pointer))
+        return context.make_array(signature.args[0])(context, builder, args[0]).data
 
-    return pointer(address), codegen
+    return types.CPointer(arr.dtype)(arr), codegen
 
 
 @njit(cache=True, inline="always")
 def borrowed(a):
-    """The same C-contiguous float64 array as ``a`` (1-D or 2-D), not reference-counted."""
+    """The same C-contiguous array as ``a`` (its dtype and shape), not reference-counted."""
     if not a.flags.c_contiguous:
-        raise ValueError("the compiled core needs C-contiguous float64 arrays "
-                         "(pass np.ascontiguousarray(a, dtype=np.float64))")
-    return carray(_float64_pointer(a.ctypes.data), a.shape)
+        raise ValueError("the compiled core needs C-contiguous arrays "
+                         "(pass np.ascontiguousarray(a))")
+    return carray(_data_pointer(a), a.shape)
