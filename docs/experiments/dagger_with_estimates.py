@@ -22,11 +22,13 @@ and the aim's offset. The relation between those and the right current is the sa
 plant (the physics is in the model), so a student that uses them need not extrapolate in the
 plant's parameters. ``--config`` picks the training config (default the gas students').
 
-Then the kept student runs evaluate.py's episodes of the randomised and the generalisation
-scenarios (--seed 0, the same plants as the table's); a report, nothing is selected on them.
-``--test-observer NAME`` puts another energy-shaping variant behind the trained student in the
-tests (an ablation of what its inputs know). ``--scores RUN.json ...`` prints finished runs' success and score IQM (T_opt / T_agent, the
-shipped oracle solutions) beside energy shaping's and learned_robust's on the same episodes.
+Then the kept student runs evaluate.py's episodes (--seed 0, the same plants as the tables')
+of the randomised and the generalisation scenarios (``--scenarios``: any full-observation
+ones); a report, nothing is selected on them. ``--fresh-seeds N`` adds evaluate.py --seed N's
+episodes, with energy shaping on the same plants. ``--test-observer NAME`` puts another
+energy-shaping variant behind the trained student in the tests (an ablation of what its inputs
+know). ``--scores RUN.json ...`` prints finished runs' success and score IQM (T_opt / T_agent,
+the shipped oracle solutions) beside energy shaping's and learned_robust's on the same episodes.
 An experiment: the student is not a policy file evaluate.py can load (its extra inputs need
 the observer), so nothing is shipped.
 """
@@ -56,6 +58,8 @@ from lg_env.run_record import run_record
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "train" / "dagger_robust_gas.yaml"
+# evaluate.py's scenarios with the full observation, in its order
+SCENARIOS = ("nominal", "randomized", "square_wave", "bus_60v", "generalization")
 
 
 def estimates(es, obs=None) -> np.ndarray:
@@ -158,7 +162,7 @@ def score_table(paths: list[Path]) -> None:
                  for r in json.loads(REFERENCE.read_text())["results"]}
     runs = {p.stem: json.loads(p.read_text())["tests"] for p in paths}
     print("| starter | scenario | success | score IQM [95 % CI] |\n|---|---|---|---|")
-    for sc in ("nominal", "randomized", "square_wave", "bus_60v", "generalization"):
+    for sc in SCENARIOS:
         if not any(sc in tests for tests in runs.values()):
             continue
         rows = [(agent, [(e["seed"], e["outcome"] == "success", e["time_s"])
@@ -188,7 +192,7 @@ def main() -> None:
                     help="the observer behind the student in the tests (an ablation: e.g. "
                          "energy_shaping_no_gas_identification); training always uses the expert")
     ap.add_argument("--scenarios", nargs="+", default=["randomized", "generalization"],
-                    choices=["nominal", "randomized", "square_wave", "bus_60v", "generalization"],
+                    choices=SCENARIOS,
                     help="evaluate.py scenarios (full observation) to test the kept student on")
     ap.add_argument("--fresh-seeds", type=int, nargs="*", default=[],
                     help="also test on evaluate.py --seed N's episodes (student and energy shaping)")
