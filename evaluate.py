@@ -414,8 +414,10 @@ def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_
         if model is not None or agent in LEARNED:
             import torch
             torch.set_num_threads(1)
-            starter = make_model_starter(model) if model is not None else make_starter(
-                agent, None, None)
+            # (the plant and drive bind a policy that takes energy shaping's predictions)
+            starter = (make_model_starter(model, u.base_config, drive_settings(u))
+                       if model is not None else
+                       make_starter(agent, u.base_config, drive_settings(u)))
         else:
             starter = make_starter(agent, u.base_config, drive_settings(u))
         _WORKER_CELLS[key] = (env, starter)
@@ -598,7 +600,9 @@ def main(argv: list[str] | None = None) -> int:
                         else SimpleNamespace(name=n) for n in agent_names if n in HAND_DESIGNED]
             for agent in learned:
                 if runs_on(agent, u.observation):
-                    starters.append(agent)
+                    # a policy on energy shaping's stroke predictions gets its observer here
+                    starters.append(agent.for_plant(u.base_config, drive)
+                                    if hasattr(agent, "for_plant") else agent)
                 else:
                     print(f"note: {agent.name} acts on the full observation; scenario {sc} "
                           f"observes {u.observation!r}: skipped", file=sys.stderr)

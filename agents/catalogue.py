@@ -113,7 +113,10 @@ DEFAULT_NAMES: tuple[str, ...] = tuple(n for n in ALL_NAMES if n not in ABLATION
 def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | None) -> Starter:
     """Build a named starter; ValueError lists the valid names for an unknown one.
 
-    Hand-designed starters need the plant config and drive settings; learned ones ignore them.
+    Hand-designed starters need the plant config and drive settings. Learned ones ignore them,
+    except a policy that takes energy shaping's stroke predictions (agents/stroke_features.py):
+    given them, it gets its observer for that plant; without them, it loads (so that a bad file
+    fails early) and is bound to a scenario later with ``starter.for_plant(config, drive)``.
     """
     if name in HAND_DESIGNED:
         if config is None or drive is None:
@@ -128,7 +131,7 @@ def make_starter(name: str, config: PlantConfig | None, drive: DriveSettings | N
             return PositionOnly(PPOStarter(path, name=name, observation_size=1))
         if observation == "rig":      # [encoder position, measured current, last command]
             return PPOStarter(path, name=name, observation_size=3)
-        return PPOStarter(path, name=name)
+        return _bound(PPOStarter(path, name=name), config, drive)
     raise ValueError(f"unknown agent {name!r}; valid: {', '.join(ALL_NAMES)}")
 
 
@@ -146,16 +149,25 @@ def _observed(starter: Starter, config: PlantConfig, drive: DriveSettings) -> St
     raise ValueError(f"unknown observation {drive.observation!r}; valid: full, encoder, rig")
 
 
-def make_model_starter(path: str | Path) -> Starter:
+def _bound(starter: PPOStarter, config: PlantConfig | None,
+           drive: DriveSettings | None) -> PPOStarter:
+    """A policy with stroke-prediction inputs, given its observer when the plant is known."""
+    return starter if config is None or drive is None else starter.for_plant(config, drive)
+
+
+def make_model_starter(path: str | Path, config: PlantConfig | None = None,
+                       drive: DriveSettings | None = None) -> Starter:
     """A PPO policy from a user's file (``--model``), named ``model:<stem>``; train.py's generic
-    stems (final_model, best_model, ...) get their run folder: ``model:<run>/<stem>``."""
+    stems (final_model, best_model, ...) get their run folder: ``model:<run>/<stem>``. The
+    config and drive bind a policy with stroke-prediction inputs, as in make_starter."""
     path = Path(path)
     generic = path.stem in ("final_model", "best_model") or path.stem.startswith("rl_model")
     label = f"{path.parent.name}/{path.stem}" if generic and path.parent.name else path.stem
     # The observation it was trained on, from its input size per stacked frame: 6 the full
     # observation, 3 the rig's, 1 the encoder's (the position of any observation).
     policy = read_policy(path)
-    size = policy.input_size // policy.frame_stack
+    size = (policy.input_size - policy.n_features) // policy.frame_stack
     if size == 1:
         return PositionOnly(PPOStarter(path, name=f"model:{label}", observation_size=1))
-    return PPOStarter(path, name=f"model:{label}", observation_size=size if size == 3 else 6)
+    return _bound(PPOStarter(path, name=f"model:{label}", observation_size=size if size == 3
+                             else 6), config, drive)

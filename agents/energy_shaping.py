@@ -124,6 +124,25 @@ class EnergyShapingStarter:
         if self.gas_estimator is not None:
             self.gas_estimator.reset()
 
+    # --- what the model predicts (read by agents/stroke_features.py) -----------------------------
+    @property
+    def aim_point_m(self) -> float:
+        """The present aim |x*| (m): the window's centre moved by the metered strokes' misses."""
+        return self._aim
+
+    def predicted_turning_points(self, obs: np.ndarray) -> tuple[float, float, float]:
+        """Where the fitted stroke model turns the present stroke, as the distance from the
+        centre along its direction (m): coasting, at full current along the motion, and at full
+        current against it. Call it after ``act(obs)``: the fits and the direction are then
+        this period's."""
+        r = self.decode(obs)
+        x, v, m = r.x_m, r.v_m_s, self.model
+        m1, m2 = m.trapped_mass(x, +1, r.p1_pa), m.trapped_mass(x, -1, r.p2_pa)
+        d = self._direction if self._direction != 0 else (1 if x <= 0.0 else -1)
+        coast, push, brake = (d * m.turning_point(x, v, m1, m2, d, i)
+                              for i in (0.0, self.i_max, -self.i_max))
+        return coast, push, brake
+
     # --- one control period --------------------------------------------------------------------
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         r = self.decode(obs)

@@ -17,6 +17,11 @@ Teacher-student (privileged) variant: ``teacher_observation(env)`` gives the exp
 of the same step than the student gets, e.g. the full ideal state while the student sees the
 rig's delayed, quantised sensors (:func:`full_state_observation`); only training uses it.
 
+Stroke-prediction inputs (``student_features``, agents/stroke_features.py): the student also
+gets, after its stack, what the expert's fitted stroke model predicts for the present stroke.
+In training the expert is that observer (it is called at every step anyway); in validation and
+in use the student carries its own (agents/ppo.py's ``for_plant``).
+
 DAgger's point over plain behaviour cloning: from round 1 on, the data come from the states the
 *student* visits, so it learns to recover from its own errors. The student sees the last
 ``frame_stack`` observations (oldest first, zeros before the first), as agents/ppo.py feeds it.
@@ -36,6 +41,9 @@ import torch
 from agents.base import Starter
 from agents.episode import play_episode
 from agents.frame_stack import FrameStack
+from agents.stroke_features import StrokeFeatures, feature_count
+
+FeatureFunction = Callable[[Any, np.ndarray], np.ndarray]   # (observer after act(obs), obs)
 
 
 @dataclass
@@ -58,9 +66,9 @@ def student_mean(policy, obs: torch.Tensor) -> torch.Tensor:
     return policy.action_net(policy.mlp_extractor.forward_actor(features))
 
 
-def _student_action(policy, stacked: np.ndarray) -> float:
+def _student_action(policy, x: np.ndarray) -> float:
     with torch.no_grad():
-        a = student_mean(policy, torch.as_tensor(stacked[None, :]))
+        a = student_mean(policy, torch.as_tensor(x[None, :]))
     return float(np.clip(a.numpy().ravel()[0], -1.0, 1.0))
 
 
@@ -78,9 +86,10 @@ def full_state_observation(env: gym.Env) -> np.ndarray:
 
 def run_round(env: gym.Env, expert: Starter, policy, seeds: list[int], beta: float,
               frame_stack: int, rng: np.random.Generator,
-              teacher_observation: Callable[[gym.Env], np.ndarray] | None = None
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Episodes of the beta-mixture; returns (stacked observations, expert actions)."""
+              teacher_observation: Callable[[gym.Env], np.ndarray] | None = None,
+              features: FeatureFunction | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Episodes of the beta-mixture; returns (student inputs, expert actions). The inputs
+    are the stacked observations, and then ``features(expert, obs)`` if given."""
     size = env.observation_space.shape[0]
     stack = FrameStack(size, frame_stack)
     xs, ys = [], []
@@ -92,6 +101,8 @@ def run_round(env: gym.Env, expert: Starter, policy, seeds: list[int], beta: flo
             stacked = stack.push(np.asarray(obs, np.float32)).copy()
             seen = obs if teacher_observation is None else teacher_observation(env)
             label = float(np.asarray(expert.act(seen, info)).ravel()[0])
+            if features is not None:
+                stacked = np.concatenate([stacked, features(expert, obs)])
             xs.append(stacked)
             ys.append(label)
             a = label if rng.random() < beta else _student_action(policy, stacked)
@@ -124,20 +135,27 @@ class StudentStarter:
 
     name = "dagger_student"
 
-    def __init__(self, policy, size: int, frame_stack: int) -> None:
+    def __init__(self, policy, size: int, frame_stack: int,
+                 feature_source: StrokeFeatures | None = None) -> None:
         self.policy, self.stack = policy, FrameStack(size, frame_stack)
+        self.feature_source = feature_source
 
     def reset(self) -> None:
         self.stack.reset()
+        if self.feature_source is not None:
+            self.feature_source.reset()
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
-        stacked = self.stack.push(np.asarray(obs, np.float32))
-        return np.array([_student_action(self.policy, stacked)], np.float32)
+        x = self.stack.push(np.asarray(obs, np.float32))
+        if self.feature_source is not None:
+            x = np.concatenate([x, self.feature_source(obs, info)])
+        return np.array([_student_action(self.policy, x)], np.float32)
 
 
-def validate(env: gym.Env, policy, seeds: list[int], frame_stack: int) -> dict[str, float]:
+def validate(env: gym.Env, policy, seeds: list[int], frame_stack: int,
+             feature_source: StrokeFeatures | None = None) -> dict[str, float]:
     """Success rate and median time to start of the deterministic student."""
-    student = StudentStarter(policy, env.observation_space.shape[0], frame_stack)
+    student = StudentStarter(policy, env.observation_space.shape[0], frame_stack, feature_source)
     ends = [play_episode(env, student, seed) for seed in seeds]
     times = [info["sim_time_s"] for info in ends if info["is_success"]]
     return {"success_rate": len(times) / len(seeds),
@@ -147,10 +165,13 @@ def validate(env: gym.Env, policy, seeds: list[int], frame_stack: int) -> dict[s
 def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
            settings: DaggerSettings, frame_stack: int, seed: int,
            log: Callable[[str], None] = print,
-           teacher_observation: Callable[[gym.Env], np.ndarray] | None = None
-           ) -> list[dict[str, Any]]:
+           teacher_observation: Callable[[gym.Env], np.ndarray] | None = None,
+           validation_features: StrokeFeatures | None = None) -> list[dict[str, Any]]:
     """Train ``model.policy`` (an SB3 PPO model) by DAgger; leaves the best round's weights in
-    it and returns the per-round history (that round's row marked ``kept``)."""
+    it and returns the per-round history (that round's row marked ``kept``). With
+    ``validation_features`` (the validation plant's observer) the student takes stroke-prediction
+    inputs, in training from the expert (an energy-shaping starter) itself."""
+    features = None if validation_features is None else validation_features.function
     rng = np.random.default_rng(seed)
     policy = model.policy
     policy.set_training_mode(True)
@@ -167,11 +188,11 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
         for group in optimizer.param_groups:
             group["lr"] = settings.learning_rate * settings.lr_decay ** r
         x, y = run_round(train_env, expert, policy, seeds, beta, frame_stack, rng,
-                         teacher_observation)
+                         teacher_observation, features)
         xs.append(x)
         ys.append(y)
         loss = fit(policy, np.concatenate(xs), np.concatenate(ys), settings, rng, optimizer)
-        val = validate(validation_env, policy, val_seeds, frame_stack)
+        val = validate(validation_env, policy, val_seeds, frame_stack, validation_features)
         row = {"round": r, "beta": beta, "samples": int(sum(len(a) for a in xs)),
                "loss": loss, **val, "wall_s": round(time.perf_counter() - t0, 1)}
         history.append(row)
@@ -195,7 +216,8 @@ EXPERT_VIEWS = ("same", "full_state")    # what the expert sees: the student's o
 
 def train_from_config(cfg: dict[str, Any], log: Callable[[str], None] = print):
     """Build the student, the expert and the environments of a train.py ``algo: dagger`` config,
-    run DAgger, and return (model, history). The model's ``frame_stack`` is set for saving."""
+    run DAgger, and return (model, history). The model's ``frame_stack`` (and
+    ``student_features``, if any) are set for saving: agents/policy_file.py reads them."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecFrameStack
 
@@ -204,19 +226,35 @@ def train_from_config(cfg: dict[str, Any], log: Callable[[str], None] = print):
 
     seed, k = cfg["seed"], cfg["frame_stack"]
     d = cfg.get("dagger", {})
-    settings = DaggerSettings(**{key: d[key] for key in d if key not in ("expert", "expert_view")},
+    own = ("expert", "expert_view", "student_features")     # not DaggerSettings' fields
+    settings = DaggerSettings(**{key: d[key] for key in d if key not in own},
                               validation_episodes=cfg["eval"]["n_episodes"],
                               validation_seed_start=cfg["eval"]["seed_start"])
     view = d.get("expert_view", "same")
     if view not in EXPERT_VIEWS:
         raise ValueError(f"dagger.expert_view must be one of {EXPERT_VIEWS}, got {view!r}")
+    student_features = d.get("student_features")
+    n_features = feature_count(student_features)
+    if student_features is not None and view != "same":
+        raise ValueError("dagger.student_features needs dagger.expert_view: same (the expert "
+                         "is the student's observer in training)")
     torch.manual_seed(seed)
     # The student: an SB3 PPO MlpPolicy on the training env's (stacked) observation space.
     venv = make_sb3_vec_env(cfg["env_id"], n_envs=1, seed=seed, **cfg["env_kwargs"])
     if k > 1:
         venv = VecFrameStack(venv, n_stack=k)
-    model = PPO("MlpPolicy", venv, seed=seed, device="cpu",
-                policy_kwargs=cfg["ppo"].get("policy_kwargs", {}))
+    if n_features == 0:
+        model = PPO("MlpPolicy", venv, seed=seed, device="cpu",
+                    policy_kwargs=cfg["ppo"].get("policy_kwargs", {}))
+    else:   # the stack and then the features: the policy is built on the wider space
+        model = PPO("MlpPolicy", venv, seed=seed, device="cpu",
+                    policy_kwargs=cfg["ppo"].get("policy_kwargs", {}), _init_setup_model=False)
+        box = venv.observation_space
+        model.observation_space = gym.spaces.Box(
+            np.concatenate([box.low, np.full(n_features, -np.inf, np.float32)]),
+            np.concatenate([box.high, np.full(n_features, np.inf, np.float32)]), dtype=np.float32)
+        model._setup_model()
+        model.student_features = student_features
     model.frame_stack = k
     train_env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     validation_env = gym.make(cfg["eval"]["env_id"], **cfg["eval"]["env_kwargs"])
@@ -228,6 +266,15 @@ def train_from_config(cfg: dict[str, Any], log: Callable[[str], None] = print):
                                          else sensing.get("measurement_delay_periods", 0)))
     # The expert is built from the nominal plant data, as evaluate.py builds it.
     expert = make_starter(d.get("expert", "energy_shaping"), u.base_config, drive)
+    observer = None
+    if student_features is not None:
+        if not hasattr(expert, "predicted_turning_points"):
+            raise ValueError(f"dagger.student_features {student_features!r} reads an energy-"
+                             "shaping expert's stroke model; dagger.expert is "
+                             f"{d.get('expert')!r}")
+        uv = validation_env.unwrapped
+        observer = StrokeFeatures.for_plant(student_features, uv.base_config, uv.commutation,
+                                            uv.control_period_s, uv.tdc_window_mm)
     history = dagger(model, train_env, validation_env, expert, settings, k, seed, log,
-                     full_state_observation if view == "full_state" else None)
+                     full_state_observation if view == "full_state" else None, observer)
     return model, history

@@ -31,6 +31,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from agents.stroke_features import feature_count
+
 NORMALIZER_FORMAT = "freepistonstart-vecnormalize/1"
 REMOVED = ":removed:"          # marks a data entry whose pickled object save_policy dropped
 # policy_kwargs that do not change the deterministic actor of an MlpPolicy.
@@ -111,11 +113,13 @@ class PolicyFile:
 
     path: Path
     layers: list[Layer]
-    input_size: int               # observation size x frame_stack
+    input_size: int               # observation size x frame_stack (+ extra features)
     discrete: bool                # logits of a Categorical (argmax), else a Gaussian's mean
     n_outputs: int
     frame_stack: int
     normalizer: ObsNormalizer | None
+    features: str | None = None   # extra inputs after the stack (agents/stroke_features.py)
+    n_features: int = 0
 
 
 def read_state_dict(path: Path) -> dict[str, np.ndarray]:
@@ -136,16 +140,23 @@ def read_policy(path: str | Path) -> PolicyFile:
     _check_mlp_policy(data, state, path)
     layers = _actor_layers(state, path)
     input_size, n_outputs = layers[0][0].shape[1], layers[-1][0].shape[0]
+    features = data.get("student_features")
+    try:
+        n_features = feature_count(features)
+    except ValueError as err:
+        raise PolicyLoadError(f"{path}: {err}") from None
     frame_stack = data.get("frame_stack", 1)
-    if not isinstance(frame_stack, int) or frame_stack < 1 or input_size % frame_stack:
+    stacked = input_size - n_features
+    if not isinstance(frame_stack, int) or frame_stack < 1 or stacked < 1 or stacked % frame_stack:
+        extra = f" less its {n_features} feature inputs" if n_features else ""
         raise PolicyLoadError(f"{path}: frame_stack {frame_stack!r} does not divide the actor's "
-                              f"input size {input_size}")
+                              f"input size {input_size}{extra}")
     shape = _recorded_shape(data.get("observation_space"))
     if shape is not None and shape != [input_size]:
         raise PolicyLoadError(f"{path}: observation space of shape {shape} but an actor for "
                               f"{input_size} inputs")
     return PolicyFile(path, layers, input_size, "log_std" not in state, n_outputs, frame_stack,
-                      _read_normalizer(path, data))
+                      _read_normalizer(path, data), features, n_features)
 
 
 def save_policy(model, path: Path) -> None:

@@ -13,11 +13,17 @@ with ``frame_stack: k`` (train.py writes k into the zip) gets the last k observa
 first and zeros before the first, as in training. A missing, corrupt, unsafe or mismatched file
 raises :class:`PolicyLoadError` saying which file and what to do.
 
+A policy trained with ``dagger.student_features`` (agents/stroke_features.py) also takes an
+energy-shaping observer's stroke predictions after its stack; such a starter needs the nominal
+plant data and the drive's settings as energy shaping does, given by :meth:`PPOStarter.for_plant`
+(agents/catalogue.py's ``make_starter`` calls it).
+
 Uses: the observation only (whatever the policy was trained on). Never the info dict.
 """
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +31,7 @@ import numpy as np
 
 from agents.frame_stack import FrameStack
 from agents.policy_file import PolicyLoadError, read_policy, vecnormalize_path
+from agents.stroke_features import StrokeFeatures
 
 __all__ = ["DEFAULT_POLICY", "PPOStarter", "PolicyLoadError", "vecnormalize_path"]
 
@@ -41,12 +48,14 @@ class PPOStarter:
         policy = read_policy(self.path)
         self.frame_stack = policy.frame_stack
         self.observation_size = observation_size
-        if policy.input_size != observation_size * self.frame_stack:
+        self.features, self.feature_source = policy.features, None
+        if policy.input_size != observation_size * self.frame_stack + policy.n_features:
             stacked = f" x {self.frame_stack} stacked frames" if self.frame_stack > 1 else ""
+            extra = f" + {policy.n_features} {policy.features} inputs" if policy.features else ""
             raise PolicyLoadError(
                 f"PPO policy {self.path} expects observations of shape ({policy.input_size},), "
-                f"the environment gives ({observation_size},){stacked}: was it trained on another "
-                "observation?")
+                f"the environment gives ({observation_size},){stacked}{extra}: was it trained "
+                "on another observation?")
         self.discrete = policy.discrete
         if self.discrete and policy.n_outputs != 3:
             raise PolicyLoadError(f"PPO policy {self.path} has {policy.n_outputs} discrete "
@@ -63,9 +72,25 @@ class PPOStarter:
         self._stack = FrameStack(observation_size, self.frame_stack)
         self.reset()
 
+    def for_plant(self, config, drive) -> "PPOStarter":
+        """This starter for a scenario's nominal plant data (a PlantConfig) and drive settings
+        (agents/catalogue.py's DriveSettings): itself if its policy takes the observation alone,
+        else a copy with its own observer, built as evaluate.py builds energy shaping."""
+        if self.features is None:
+            return self
+        bound = copy.copy(self)
+        bound._stack = FrameStack(self.observation_size, self.frame_stack)
+        bound.feature_source = StrokeFeatures.for_plant(
+            self.features, config, drive.commutation, drive.control_period_s, drive.window_mm)
+        bound.reset()
+        return bound
+
     def reset(self) -> None:
-        """A new episode: the frame stack (if any) starts from zeros; the MLP has no state."""
+        """A new episode: the frame stack (if any) starts from zeros; the MLP has no state;
+        an observer (if any) forgets its fits."""
         self._stack.reset()
+        if self.feature_source is not None:
+            self.feature_source.reset()
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
@@ -73,6 +98,13 @@ class PPOStarter:
             o = self.normalizer(o)
         if self.frame_stack > 1:
             o = self._stack.push(o)
+        if self.features is not None:
+            if self.feature_source is None:
+                raise RuntimeError(
+                    f"PPO policy {self.path} takes energy shaping's {self.features} as inputs: "
+                    "build its starter with agents.catalogue.make_starter(name, config, drive) "
+                    "or PPOStarter(...).for_plant(config, drive)")
+            o = np.concatenate([o.reshape(-1), self.feature_source(obs, info)])
         action = _forward(self.layers, o)
         if self.discrete:
             action = np.argmax(action)

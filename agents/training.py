@@ -21,6 +21,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize
 
+from agents.stroke_features import FEATURES
 from lg_env import scenarios
 from lg_env.config import read_yaml
 from lg_env.envs.sb3_vec import make_sb3_vec_env
@@ -37,6 +38,7 @@ PPO_KEYS: dict[str, type | tuple[type, ...]] = {
 DAGGER_KEYS: dict[str, type | tuple[type, ...]] = {
     "expert": str, "expert_view": str, "rounds": int, "episodes_per_round": int, "beta0": float,
     "epochs": int, "batch_size": int, "learning_rate": float, "lr_decay": float,
+    "student_features": str,     # extra student inputs from the expert (agents/stroke_features.py)
 }
 ALGOS = ("ppo", "dagger")
 SCHEMA: dict[str, Any] = {
@@ -132,6 +134,13 @@ def load_config(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
         view = raw["dagger"].get("expert_view", "same")
         if view not in ("same", "full_state"):
             raise ConfigError(f"'dagger.expert_view' must be same or full_state, got {view!r}")
+        features = raw["dagger"].get("student_features")
+        if features is not None and features not in FEATURES:
+            raise ConfigError(f"'dagger.student_features' must be one of "
+                              f"{', '.join(FEATURES)}, got {features!r}")
+        if features is not None and view != "same":
+            raise ConfigError("'dagger.student_features' needs 'dagger.expert_view: same' (the "
+                              "expert is the student's observer in training)")
     cfg = {"algo": "ppo", "env_kwargs": {}, "vec_env": "batched", "lr_schedule": "constant",
            "torch_threads": 1, "normalize": False, "frame_stack": 1, "progress_bar": True,
            "checkpoint_every_steps": 100_000, "ppo": {},

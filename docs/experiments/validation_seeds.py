@@ -38,7 +38,9 @@ def main() -> None:
     drive = DriveSettings(u.commutation, u.control_period_s,
                           observation="rig" if args.rig else "full",
                           delay_periods=1 if args.rig else 0)
-    agents = {"policy": PPOStarter(args.policy, observation_size=3 if args.rig else 6),
+    # (for_plant gives a policy on energy shaping's stroke predictions its observer)
+    agents = {"policy": PPOStarter(args.policy, observation_size=3 if args.rig else 6
+                                   ).for_plant(u.base_config, drive),
               "energy_shaping": make_starter("energy_shaping", u.base_config, drive)}
     seeds = range(20000, 20000 + args.episodes)
     runs = {}
