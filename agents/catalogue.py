@@ -2,7 +2,8 @@
 
 Hand-designed starters get the nominal plant configuration and the drive's settings (commutation,
 control period) of the scenario: what the engineer who commissions the drive knows. The learned
-starters get nothing but their policy files. The ``_encoder`` starters act on the position alone
+starters get nothing but their policy files, except one trained on energy shaping's stroke
+predictions (agents/stroke_features.py), which gets what energy shaping gets for its observer. The ``_encoder`` starters act on the position alone
 (the first observation value), as on a rig with nothing but the commutation encoder.
 """
 
@@ -99,7 +100,8 @@ LEARNED: dict[str, tuple[str, Path, str]] = {
     "ppo_encoder": ("PPO on the encoder alone (16 stacked positions), "
                     "agents/policies/ppo_encoder_stacked.zip", ENCODER_POLICY, "encoder"),
     "learned_robust": ("the best learned starter on the full observation: DAgger from energy "
-                       "shaping on wide randomisation (configs/train/dagger_robust.yaml)",
+                       "shaping on wide randomisation, with energy shaping's stroke predictions "
+                       "as inputs (configs/train/dagger_turning_points.yaml)",
                        DEFAULT_POLICY.with_name("learned_robust.zip"), "full"),
     "learned_rig": ("the best learned starter on the rig's sensors: DAgger from a privileged "
                     "teacher, learning rate annealed over the rounds "
