@@ -29,8 +29,9 @@ episodes, with energy shaping on the same plants. ``--test-observer NAME`` puts 
 energy-shaping variant behind the trained student in the tests (an ablation of what its inputs
 know). ``--scores RUN.json ...`` prints finished runs' success and score IQM (T_opt / T_agent,
 the shipped oracle solutions) beside energy shaping's and learned_robust's on the same episodes.
-An experiment: the student is not a policy file evaluate.py can load (its extra inputs need
-the observer), so nothing is shipped.
+An experiment: it saves no policy. Since session 20 the turning-point student is trainable by
+train.py (configs/train/dagger_turning_points.yaml) and loadable by evaluate.py: that is how
+``learned_robust`` is made now; this script keeps the session 12 and 19 runs reproducible.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from agents.catalogue import DriveSettings, make_starter
 from agents.episode import play_episode
 from agents.frame_stack import FrameStack
 from agents.imitation import DaggerSettings, fit, student_mean
+from agents.stroke_features import turning_point_features
 from lg_env import scenarios
 from lg_env.run_record import run_record
 
@@ -71,20 +73,9 @@ def estimates(es, obs=None) -> np.ndarray:
                      (es._aim - es.aim_m) / 1e-3], np.float32)
 
 
-def turning_points(es, obs) -> np.ndarray:
-    """Where the observer's fitted model turns the present stroke (coasting, full current along
-    the motion, full current against it), in units of 10 mm past its aim; and the aim's offset
-    (mm). Read after the observer's act() on obs (its fits and direction are then current)."""
-    r, m = es.decode(obs), es.model
-    x, v = r.x_m, r.v_m_s
-    m1, m2 = m.trapped_mass(x, +1, r.p1_pa), m.trapped_mass(x, -1, r.p2_pa)
-    d = es._direction if es._direction != 0 else (1 if x <= 0.0 else -1)
-    tps = [d * m.turning_point(x, v, m1, m2, d, i) for i in (0.0, es.i_max, -es.i_max)]
-    return np.array([(tp - es._aim) / 1e-2 for tp in tps] + [(es._aim - es.aim_m) / 1e-3],
-                    np.float32)
-
-
-FEATURES = {"fits": (estimates, 5), "turning_points": (turning_points, 4)}
+# turning_points: agents/stroke_features.py (since session 20 trainable by train.py:
+# configs/train/dagger_turning_points.yaml, learned_robust)
+FEATURES = {"fits": (estimates, 5), "turning_points": (turning_point_features, 4)}
 
 
 class EstimateStudent:
