@@ -146,7 +146,9 @@ REFERENCE = ROOT / "docs" / "results" / "evaluate_learned.json"
 
 def score_table(paths: list[Path]) -> None:
     """Success and score IQM [95 % CI] of finished runs on their test episodes, beside energy
-    shaping's and learned_robust's on the same episodes (evaluate_learned.json, --seed 0)."""
+    shaping's and learned_robust's on the same episodes (evaluate_learned.json, --seed 0; since
+    session 20 learned_robust is the turning-point student, and the file it replaced is the
+    row model:dagger_robust_seed0)."""
     from lg_env.optimal.scores import episode_score, iqm_ci95
     oracle = json.loads(ORACLE.read_text())["scenarios"]
     reference = {(r["agent"], r["scenario"]): r
@@ -158,7 +160,8 @@ def score_table(paths: list[Path]) -> None:
             continue
         rows = [(agent, [(e["seed"], e["outcome"] == "success", e["time_s"])
                          for e in reference[(agent, sc)]["per_episode"]])
-                for agent in ("energy_shaping", "learned_robust") if (agent, sc) in reference]
+                for agent in ("energy_shaping", "learned_robust", "model:dagger_robust_seed0")
+                if (agent, sc) in reference]
         rows += [(name, [(e["seed"], e["success"], e["time_s"]) for e in tests[sc]["per_episode"]])
                  for name, tests in runs.items() if sc in tests]
         for name, episodes_ in rows:
