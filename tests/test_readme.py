@@ -23,7 +23,7 @@ README = (ROOT / "README.md").read_text()
 # result JSON -> whether the README holds its full table (else only the .md file does)
 QUOTED = {"evaluate.json": True, "ablation.json": False, "evaluate_learned.json": False,
           "evaluate_finetune.json": False, "evaluate_stack16.json": False,
-          "evaluate_oracle_bc.json": False}
+          "evaluate_oracle_bc.json": False, "evaluate_fresh_seed2.json": False}
 
 
 def table_rows(json_name: str) -> list[str]:
