@@ -3,8 +3,9 @@
 Hand-designed starters get the nominal plant configuration and the drive's settings (commutation,
 control period) of the scenario: what the engineer who commissions the drive knows. The learned
 starters get nothing but their policy files, except one trained on energy shaping's stroke
-predictions (agents/stroke_features.py), which gets what energy shaping gets for its observer. The ``_encoder`` starters act on the position alone
-(the first observation value), as on a rig with nothing but the commutation encoder.
+predictions (agents/stroke_features.py), which gets what energy shaping gets, for its observer.
+The ``_encoder`` starters act on the position alone (the first observation value), as on a rig
+with nothing but the commutation encoder.
 """
 
 from __future__ import annotations

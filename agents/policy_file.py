@@ -13,6 +13,8 @@ that, so loading someone else's files runs their code. Here:
   (:class:`ObsNormalizer`). A ``<stem>_vecnormalize.pkl`` is never opened.
 * :func:`save_policy` (used by train.py) writes both, with every pickled entry of ``data``
   replaced by a plain description, so that no policy file we write holds code.
+* ``data`` may name extra inputs after the stack (``student_features``, agents/stroke_features.py);
+  :class:`PolicyFile` carries the name and their count, and an unknown name is refused.
 
 Files written before: ``python -m agents.convert_policy FILE.zip`` (it unpickles: trusted files
 only).

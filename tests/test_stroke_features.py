@@ -146,3 +146,18 @@ def test_the_catalogue_binds_a_featured_policy_only_with_a_plant(tiny_run: Path,
     assert make_starter("tiny_tp", None, None).feature_source is None
     config = gym.make("FreePistonStart-v0").unwrapped.base_config
     assert make_starter("tiny_tp", config, DriveSettings()).feature_source is not None
+
+
+def test_evaluate_runs_a_featured_policy_file(tiny_run: Path, tmp_path: Path) -> None:
+    """evaluate.py --model binds the policy to each scenario's plant (the observer is built
+    there), as it does the shipped learned_robust."""
+    import json
+
+    import evaluate
+    out = tmp_path / "r.json"
+    assert evaluate.main(["--agents", "energy_shaping", "--model", str(tiny_run), "--scenarios",
+                          "nominal", "square_wave", "--episodes", "1", "--no-plots",
+                          "--workers", "1", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["results"]
+    assert {(r["agent"], r["scenario"]) for r in rows} >= {("model:run/final_model", "nominal"),
+                                                          ("model:run/final_model", "square_wave")}
