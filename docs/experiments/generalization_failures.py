@@ -2,7 +2,7 @@
 
     python docs/experiments/generalization_failures.py docs/results/evaluate_gas.json \
         --train-config configs/train/dagger_robust_gas.yaml \
-        --agents learned_robust model:dagger_robust_gas_seed0
+        --agents model:dagger_robust_seed0 model:dagger_robust_gas_seed0
 
 For each agent's generalisation episodes in an evaluate.py JSON, each episode's plant is drawn
 again (``env.reset(seed)`` of the scenario's env, the same draw evaluate.py ran), and for every

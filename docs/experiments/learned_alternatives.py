@@ -7,7 +7,8 @@ learned_robust weights), on the same wide randomisation as configs/train/ppo_wid
     python docs/experiments/learned_alternatives.py --algo finetune_dagger --seed 0 --steps 100000
 
 Fine-tuning: PPO's MlpPolicy with the student's layout (128 x 128, the last 4 observations)
-starts from agents/policies/learned_robust.zip (actor and the untrained critic), its action
+starts from docs/policies/dagger_robust_seed0.zip (learned_robust until session 20; actor and
+the untrained critic), its action
 noise narrowed to ``--log-std`` (e.g. -2: sigma = 0.14 of 34 A; the student's own log_std of 0
 would sample +-34 A noise and undo it in the first rollouts), then learns at ``--learning-rate``.
 It is validated like the others and, on the same seeds, before fine-tuning (the shipped student)
@@ -40,7 +41,9 @@ ROOT = Path(__file__).resolve().parents[2]
 WIDE = yaml.safe_load((ROOT / "configs/train/ppo_wide_randomized.yaml").read_text())["env_kwargs"]
 
 
-STUDENT = ROOT / "agents/policies/learned_robust.zip"
+# learned_robust until session 20 (the student these fine-tunings started from); the shipped
+# learned_robust now takes energy shaping's stroke predictions too, which this PPO cannot feed
+STUDENT = ROOT / "docs/policies/dagger_robust_seed0.zip"
 STUDENT_FRAMES = 4
 
 
