@@ -41,7 +41,7 @@ import torch
 from agents.base import Starter
 from agents.episode import play_episode
 from agents.frame_stack import FrameStack
-from agents.stroke_features import StrokeFeatures, feature_count
+from agents.stroke_features import FEATURES, StrokeFeatures, feature_count
 
 FeatureFunction = Callable[[Any, np.ndarray], np.ndarray]   # (observer after act(obs), obs)
 
@@ -166,12 +166,18 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
            settings: DaggerSettings, frame_stack: int, seed: int,
            log: Callable[[str], None] = print,
            teacher_observation: Callable[[gym.Env], np.ndarray] | None = None,
-           validation_features: StrokeFeatures | None = None) -> list[dict[str, Any]]:
+           student_features: str | None = None) -> list[dict[str, Any]]:
     """Train ``model.policy`` (an SB3 PPO model) by DAgger; leaves the best round's weights in
     it and returns the per-round history (that round's row marked ``kept``). With
-    ``validation_features`` (the validation plant's observer) the student takes stroke-prediction
-    inputs, in training from the expert (an energy-shaping starter) itself."""
-    features = None if validation_features is None else validation_features.function
+    ``student_features`` (agents/stroke_features.py) the student takes stroke-prediction inputs:
+    in training from the expert (an energy-shaping starter) itself, in validation from an
+    observer of its own, built for the validation plant."""
+    features, observer = None, None
+    if student_features is not None:
+        features = FEATURES[student_features][0]
+        uv = validation_env.unwrapped
+        observer = StrokeFeatures.for_plant(student_features, uv.base_config, uv.commutation,
+                                            uv.control_period_s, uv.tdc_window_mm)
     rng = np.random.default_rng(seed)
     policy = model.policy
     policy.set_training_mode(True)
@@ -192,7 +198,7 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
         xs.append(x)
         ys.append(y)
         loss = fit(policy, np.concatenate(xs), np.concatenate(ys), settings, rng, optimizer)
-        val = validate(validation_env, policy, val_seeds, frame_stack, validation_features)
+        val = validate(validation_env, policy, val_seeds, frame_stack, observer)
         row = {"round": r, "beta": beta, "samples": int(sum(len(a) for a in xs)),
                "loss": loss, **val, "wall_s": round(time.perf_counter() - t0, 1)}
         history.append(row)
@@ -243,18 +249,15 @@ def train_from_config(cfg: dict[str, Any], log: Callable[[str], None] = print):
     venv = make_sb3_vec_env(cfg["env_id"], n_envs=1, seed=seed, **cfg["env_kwargs"])
     if k > 1:
         venv = VecFrameStack(venv, n_stack=k)
-    if n_features == 0:
-        model = PPO("MlpPolicy", venv, seed=seed, device="cpu",
-                    policy_kwargs=cfg["ppo"].get("policy_kwargs", {}))
-    else:   # the stack and then the features: the policy is built on the wider space
-        model = PPO("MlpPolicy", venv, seed=seed, device="cpu",
-                    policy_kwargs=cfg["ppo"].get("policy_kwargs", {}), _init_setup_model=False)
+    model = PPO("MlpPolicy", venv, seed=seed, device="cpu",
+                policy_kwargs=cfg["ppo"].get("policy_kwargs", {}), _init_setup_model=False)
+    if n_features:      # the stack and then the features: the policy is built on the wider space
         box = venv.observation_space
         model.observation_space = gym.spaces.Box(
             np.concatenate([box.low, np.full(n_features, -np.inf, np.float32)]),
             np.concatenate([box.high, np.full(n_features, np.inf, np.float32)]), dtype=np.float32)
-        model._setup_model()
         model.student_features = student_features
+    model._setup_model()     # what PPO(...) does by default, on the space above
     model.frame_stack = k
     train_env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     validation_env = gym.make(cfg["eval"]["env_id"], **cfg["eval"]["env_kwargs"])
@@ -266,15 +269,9 @@ def train_from_config(cfg: dict[str, Any], log: Callable[[str], None] = print):
                                          else sensing.get("measurement_delay_periods", 0)))
     # The expert is built from the nominal plant data, as evaluate.py builds it.
     expert = make_starter(d.get("expert", "energy_shaping"), u.base_config, drive)
-    observer = None
-    if student_features is not None:
-        if not hasattr(expert, "predicted_turning_points"):
-            raise ValueError(f"dagger.student_features {student_features!r} reads an energy-"
-                             "shaping expert's stroke model; dagger.expert is "
-                             f"{d.get('expert')!r}")
-        uv = validation_env.unwrapped
-        observer = StrokeFeatures.for_plant(student_features, uv.base_config, uv.commutation,
-                                            uv.control_period_s, uv.tdc_window_mm)
+    if student_features is not None and not hasattr(expert, "predicted_turning_points"):
+        raise ValueError(f"dagger.student_features {student_features!r} reads an energy-"
+                         f"shaping expert's stroke model; dagger.expert is {d.get('expert')!r}")
     history = dagger(model, train_env, validation_env, expert, settings, k, seed, log,
-                     full_state_observation if view == "full_state" else None, observer)
+                     full_state_observation if view == "full_state" else None, student_features)
     return model, history
