@@ -23,7 +23,13 @@ T_energy_shaping / T_student, a failure counting 0).
 replaces learned_robust only if on those 200 plants it starts >= 198 and its mean T_ES / T is
 above 1.000 (faster than its teacher on average, which no student so far is: 0.991-0.993);
 seeds 1 and 2 (from their own DAgger seeds) are reported, never chosen among. Otherwise nothing
-is shipped and the result is reported. Writes docs/results/learned/finetune_tp_seed<N>.json
+is shipped and the result is reported.
+
+**Result at 300k steps** (112-113 s of learning each): 200/200 on every seed, mean T_ES / T
+0.993 -> 0.997 (seed 0), 0.991 -> 0.995 (seed 1): closer to the teacher, not past it, so not
+shipped. **Second rule, written after those validation numbers and before any longer run**
+(the test scenarios still unseen): the same criterion for seed 0 at ``--steps 1000000``; a
+budget chosen on validation plants, never on evaluate.py's. Writes docs/results/learned/finetune_tp_seed<N>.json
 (config, seed, versions, wall time, both validations) and, with ``--save-policy``,
 docs/policies/finetune_tp_seed<N>.zip.
 """
@@ -143,12 +149,15 @@ def main() -> None:
     ap.add_argument("--learning-rate", type=float, default=1e-4)
     ap.add_argument("--n-envs", type=int, default=8)
     ap.add_argument("--save-policy", action="store_true")
+    ap.add_argument("--name", help="result file stem (default: finetune_tp_seed<N>)")
     args = ap.parse_args()
-    name = f"finetune_tp_seed{args.seed}"
+    name = args.name or f"finetune_tp_seed{args.seed}"
     student = args.student.resolve()
     command = (f"python docs/experiments/finetune_turning_points.py --seed {args.seed} --student "
                f"{student.relative_to(ROOT)} --steps {args.steps} --log-std {args.log_std} "
-               f"--learning-rate {args.learning_rate} --n-envs {args.n_envs}")
+               f"--learning-rate {args.learning_rate} --n-envs {args.n_envs}"
+               + (f" --name {args.name}" if args.name else "")
+               + (" --save-policy" if args.save_policy else ""))
     config = {"student": str(student.relative_to(ROOT)), "steps": args.steps,
               "log_std": args.log_std, "learning_rate": args.learning_rate,
               "n_envs": args.n_envs, "env_id": CONFIG["env_id"], "env_kwargs": CONFIG["env_kwargs"],
