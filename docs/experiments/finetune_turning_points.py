@@ -29,7 +29,14 @@ is shipped and the result is reported.
 0.993 -> 0.997 (seed 0), 0.991 -> 0.995 (seed 1): closer to the teacher, not past it, so not
 shipped. **Second rule, written after those validation numbers and before any longer run**
 (the test scenarios still unseen): the same criterion for seed 0 at ``--steps 1000000``; a
-budget chosen on validation plants, never on evaluate.py's. Writes docs/results/learned/finetune_tp_seed<N>.json
+budget chosen on validation plants, never on evaluate.py's.
+
+**Results** (docs/results/learned/finetune_tp*.json; T - T_ES in control periods per plant):
+seed 2 at 300k 196/200 (4 over-compressions), 0.992 -> 0.971; seed 0 at 1M (412 s of learning)
+200/200, 0.993 -> 0.995, 1 ms faster than energy shaping on 55 plants, slower on 22 (8 of them
+by a whole stroke, 16-19 ms). No run passes the rule: nothing shipped. Reported afterwards on
+the test scenarios (docs/results/evaluate_finetune_tp.md): randomised 0.950 / 0.951 / 0.951
+(1M: 0.9516) against energy shaping's 0.9518, generalisation 99 / 98 / 86 % (1M: 97 %). Writes docs/results/learned/finetune_tp_seed<N>.json
 (config, seed, versions, wall time, both validations) and, with ``--save-policy``,
 docs/policies/finetune_tp_seed<N>.zip.
 """
@@ -126,18 +133,21 @@ def validate(policy_path: Path) -> dict:
     ok = [e.time_s for e in mine if e.outcome == "success"]
     ratio = [b.time_s / a.time_s if a.outcome == "success" else 0.0
              for a, b in zip(mine, theirs) if b.outcome == "success"]
-    faster = sum(1 for a, b in zip(mine, theirs) if a.outcome == b.outcome == "success"
-                 and a.time_s < b.time_s)
-    slower = sum(1 for a, b in zip(mine, theirs) if a.outcome == b.outcome == "success"
-                 and a.time_s > b.time_s)
+    # paired by plant, in control periods (an episode ends on a step; the sums of 1 ms steps
+    # differ in the last bits, so compare whole periods)
+    both = [round((a.time_s - b.time_s) * 1e3) for a, b in zip(mine, theirs)
+            if a.outcome == b.outcome == "success"]
+    steps, counts = np.unique(both, return_counts=True)
     fails: dict[str, int] = {}
     for e in mine:
         if e.outcome != "success":
             fails[e.outcome] = fails.get(e.outcome, 0) + 1
     return {"starts": len(ok), "episodes": len(mine), "failures": fails,
             "median_start_s": float(np.median(ok)) if ok else None,
-            "mean_t_es_over_t": float(np.mean(ratio)), "faster_than_es": faster,
-            "slower_than_es": slower}
+            "mean_t_es_over_t": float(np.mean(ratio)),
+            "faster_than_es": sum(1 for d in both if d < 0),
+            "slower_than_es": sum(1 for d in both if d > 0),
+            "t_minus_t_es_ms": {int(k): int(n) for k, n in zip(steps, counts)}}
 
 
 def main() -> None:
