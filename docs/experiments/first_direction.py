@@ -1,0 +1,149 @@
+"""Where energy shaping loses to the oracle: the first push's direction.
+
+    python docs/experiments/first_direction.py --json docs/results/first_direction.json
+
+Energy shaping starts from rest toward the *farther* head (agents/energy_shaping.py: the longer
+first push), while the oracle often pushes toward the nearer one first (README, "The optimal
+start"). This runs, on the same episodes, energy shaping as shipped and the same starter whose
+first push from an off-centre rest position (|x0| > 2 mm: the cogging rest positions at +-10 mm)
+goes toward the nearer head, and scores both against the oracle's shipped solutions
+(docs/results/evaluate.json's ``optimal`` rows of evaluate.py --seed 0). "Best of both" takes,
+per episode, the faster of the two in hindsight: a privileged reference (it knows which one
+pays), not a starter. "Data-sheet plan" is a starter an engineer could ship: at rest it runs
+both on the *nominal* plant (the data sheet, with the scenario's drive) from the observed rest
+position and takes the direction that starts that model sooner. Also on validation seeds 20000-20199 of the randomised plants (no oracle
+there): starts and the per-plant difference in control periods. A report: nothing is trained,
+tuned or selected, and no shipped starter changes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import lg_env  # noqa: E402,F401  (registers the environments)
+from agents.base import ObservationDecoder  # noqa: E402
+from agents.energy_shaping import EnergyShapingStarter  # noqa: E402
+from evaluate import Episode, drive_settings, run_episode, summarise  # noqa: E402
+from lg_env import scenarios  # noqa: E402
+from lg_env.run_record import run_record  # noqa: E402
+
+OFF_CENTRE_M = 2e-3
+
+
+class NearerFirst(EnergyShapingStarter):
+    """Energy shaping whose first push from an off-centre rest goes toward the nearer head."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, name="energy_shaping_nearer_first", **kwargs)
+        self._read = ObservationDecoder(self.config)
+
+    def act(self, obs, info=None):
+        r = self._read(obs)
+        if self._direction == 0 and r.v_m_s == 0.0 and abs(r.x_m) > OFF_CENTRE_M:
+            # act() takes "stopped: the stroke back" from a known direction, so set the
+            # direction opposite to the one wanted (toward the nearer head: the sign of x)
+            self._direction = -1 if r.x_m > 0.0 else 1
+        return super().act(obs, info)
+
+
+def starters(env: gym.Env) -> dict[str, EnergyShapingStarter]:
+    u, drive = env.unwrapped, drive_settings(env.unwrapped)
+    kw = {"commutation": drive.commutation, "control_period_s": drive.control_period_s,
+          "window_mm": drive.window_mm}
+    return {"energy_shaping": EnergyShapingStarter(u.base_config, **kw),
+            "nearer_first": NearerFirst(u.base_config, **kw)}
+
+
+def best_of(a: Episode, b: Episode) -> Episode:
+    if a.outcome != "success":
+        return b
+    if b.outcome != "success":
+        return a
+    return a if a.time_s <= b.time_s else b
+
+
+def data_sheet_choice(env: gym.Env, seed: int) -> int:
+    """Which starter (0: farther first, 1: nearer first) starts the nominal plant, with this
+    env's drive, sooner from this episode's rest position (ties: farther, as shipped)."""
+    env.reset(seed=seed)
+    x0_mm = float(env.unwrapped.S[0]) * 1e3
+    u = env.unwrapped
+    model = gym.make("FreePistonStart-v0", commutation=u.commutation,
+                     control_period_ms=u.control_period_s * 1e3)
+    times = []
+    for s in starters(model).values():
+        s.reset()
+        obs, info = model.reset(seed=0, options={"x0_mm": x0_mm})
+        while True:
+            obs, _, terminated, truncated, info = model.step(s.act(obs, info))
+            if terminated or truncated:
+                break
+        times.append(info["sim_time_s"] if info["is_success"] else np.inf)
+    return int(times[1] < times[0])
+
+
+def paired_ms(a: list[Episode], b: list[Episode]) -> dict[int, int]:
+    """T_b - T_a in control periods (1 ms), over the episodes both started."""
+    d = [round((y.time_s - x.time_s) * 1e3) for x, y in zip(a, b)
+         if x.outcome == y.outcome == "success"]
+    k, n = np.unique(d, return_counts=True)
+    return {int(i): int(j) for i, j in zip(k, n)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", nargs="+", default=["nominal", "randomized", "square_wave",
+                                                       "generalization"])
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    shipped = json.loads((ROOT / "docs/results/evaluate.json").read_text())
+    out = {"scenarios": {}, "validation": {}}
+    for sc in args.scenarios:
+        opt = next(r for r in shipped["results"] if r["agent"] == "optimal"
+                   and r["scenario"] == sc)
+        t_opt = {e["seed"]: (e["time_s"] if e["outcome"] == "success" else None)
+                 for e in opt["per_episode"]}
+        seeds = [e["seed"] for e in opt["per_episode"]]
+        env = gym.make(scenarios.get(sc).env_id)
+        runs = {name: [run_episode(env, s, seed) for seed in seeds]
+                for name, s in starters(env).items()}
+        pair = list(zip(runs["energy_shaping"], runs["nearer_first"]))
+        runs["best_of_both"] = [best_of(a, b) for a, b in pair]
+        runs["data_sheet_plan"] = [p[data_sheet_choice(env, seed)] for p, seed in zip(pair, seeds)]
+        rows = {}
+        for name, eps in runs.items():
+            row = summarise(name, sc, eps, t_opt)
+            rows[name] = {k: row[k] for k in ("successes", "episodes", "score_iqm",
+                                              "score_ci95", "time_to_start_s_median")}
+            print(f"{sc:15s} {name:15s} {row['successes']}/{row['episodes']}  score IQM "
+                  f"{row['score_iqm']:.4f} {np.round(row['score_ci95'], 3).tolist()}  median "
+                  f"{row['time_to_start_s_median']:.4f} s")
+        rows["nearer_minus_farther_ms"] = paired_ms(runs["energy_shaping"], runs["nearer_first"])
+        print(f"{'':15s} T_nearer - T_farther (ms: episodes) {rows['nearer_minus_farther_ms']}")
+        out["scenarios"][sc] = rows
+    env = gym.make("FreePistonStartRandomized-v0")
+    seeds = list(range(20000, 20200))
+    runs = {name: [run_episode(env, s, seed) for seed in seeds]
+            for name, s in starters(env).items()}
+    out["validation"] = {
+        "seeds": [seeds[0], seeds[-1]],
+        "starts": {n: sum(e.outcome == "success" for e in eps) for n, eps in runs.items()},
+        "nearer_minus_farther_ms": paired_ms(runs["energy_shaping"], runs["nearer_first"])}
+    print(f"validation seeds 20000-20199: {out['validation']}")
+    if args.json:
+        args.json.write_text(json.dumps({"what": __doc__.splitlines()[0], **out,
+                                         **run_record(seed=0, command=" ".join(
+                                             ["python", *sys.argv]))}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
