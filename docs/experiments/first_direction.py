@@ -12,7 +12,8 @@ per episode, the faster of the two in hindsight: a privileged reference (it know
 pays), not a starter. "Data-sheet plan" is a starter an engineer could ship: at rest it runs
 both on the *nominal* plant (the data sheet, with the scenario's drive) from the observed rest
 position and takes the direction that starts that model sooner. Also on validation seeds 20000-20199 of the randomised plants (no oracle
-there): starts and the per-plant difference in control periods. A report: nothing is trained,
+there), and of the square-wave env, as seeds a first-direction rule could be tuned on: starts
+and the per-plant difference in control periods. A report: nothing is trained,
 tuned or selected, and no shipped starter changes.
 """
 
@@ -130,15 +131,16 @@ def main() -> None:
         rows["nearer_minus_farther_ms"] = paired_ms(runs["energy_shaping"], runs["nearer_first"])
         print(f"{'':15s} T_nearer - T_farther (ms: episodes) {rows['nearer_minus_farther_ms']}")
         out["scenarios"][sc] = rows
-    env = gym.make("FreePistonStartRandomized-v0")
-    seeds = list(range(20000, 20200))
-    runs = {name: [run_episode(env, s, seed) for seed in seeds]
-            for name, s in starters(env).items()}
-    out["validation"] = {
-        "seeds": [seeds[0], seeds[-1]],
-        "starts": {n: sum(e.outcome == "success" for e in eps) for n, eps in runs.items()},
-        "nearer_minus_farther_ms": paired_ms(runs["energy_shaping"], runs["nearer_first"])}
-    print(f"validation seeds 20000-20199: {out['validation']}")
+    seeds = list(range(20000, 20200))     # outside every training, validation and test set
+    for env_id in ("FreePistonStartRandomized-v0", "FreePistonStartSquareWave-v0"):
+        env = gym.make(env_id)
+        runs = {name: [run_episode(env, s, seed) for seed in seeds]
+                for name, s in starters(env).items()}
+        out["validation"][env_id] = {
+            "seeds": [seeds[0], seeds[-1]],
+            "starts": {n: sum(e.outcome == "success" for e in eps) for n, eps in runs.items()},
+            "nearer_minus_farther_ms": paired_ms(runs["energy_shaping"], runs["nearer_first"])}
+        print(f"{env_id} seeds 20000-20199: {out['validation'][env_id]}")
     if args.json:
         args.json.write_text(json.dumps({"what": __doc__.splitlines()[0], **out,
                                          **run_record(seed=0, command=" ".join(
