@@ -92,6 +92,9 @@ ABLATIONS: dict[str, tuple[str, Factory]] = {
     "energy_shaping_ideal_drive": ("energy shaping planning with an ideal current source (no "
                                    "force map of the drive at speed)",
                                    _energy_shaping_without(drive_map=False)),
+    "energy_shaping_farther_first": ("energy shaping whose first push always goes toward the "
+                                     "farther head (the rule until session 21)",
+                                     _energy_shaping_without(first_push="farther")),
 }
 HAND_DESIGNED.update(ABLATIONS)
 ENCODER_POLICY = DEFAULT_POLICY.with_name("ppo_encoder_stacked.zip")

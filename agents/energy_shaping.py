@@ -32,6 +32,16 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    and commutation), so a push at 5 m/s is credited with the half of its force it really gives.
    ``drive_map=False`` plans with the ideal current source (README, "Ablations").
 
+7. The first push. From a rest position off the centre (the cogging rest positions at +-10 mm)
+   the start can begin toward the farther head (a longer first push) or the nearer one (into
+   the gas trapped at reset, a soft spring). Which starts sooner depends on the plant and the
+   drive: farther on the paper's plant with six-step commutation (10-13 ms), nearer with
+   square-wave commutation (5-7 ms; docs/experiments/first_direction.py). ``first_push=
+   "planned"`` (the default since session 21) decides once, at construction, by simulating
+   both on the data-sheet plant with this drive from start positions spread like the env's
+   (+-0.5 mm about the rest position), as an engineer would before the first run, and takes
+   the one sooner on average; ties go to the farther head. ``"farther"`` is the rule before it.
+
 Uses: the observation only (x, v, i, p1, p2, last turning point); the nominal ``PlantConfig``
 (mass and friction as first guesses, geometry, cogging, force constant, pole pitch, current
 limit, current-loop time constant); the drive's commutation and control period (settings the
@@ -62,6 +72,51 @@ def drive_force_map(config: PlantConfig, commutation: str):
     return _FORCE_MAPS[key]
 
 
+FIRST_PUSH = ("planned", "farther", "nearer")
+OFF_CENTRE_M = 2e-3          # a rest position farther from the centre has a nearer head
+_PLANS: dict[tuple, bool] = {}
+
+
+PLAN_OFFSETS_MM = (-0.5, -0.25, 0.0, 0.25, 0.5)   # the env's start offsets about a rest position
+
+
+def plan_first_push(config: PlantConfig, **options: Any) -> bool:
+    """True if energy shaping with these options starts the data-sheet plant (``config``, the
+    drive's commutation and control period) sooner on average pushing toward the nearer head
+    first, over start positions spread like the env's (the rest position one cogging period
+    off the centre, +-0.5 mm): a single position can sit where one more stroke is needed, which
+    its neighbours do not (computed once per plant data and options). The plant is simulated
+    by the environment itself: the model is the data sheet, nothing of the real plant."""
+    values = config.values
+    if values["cogging_period"] + 0.5 > values["tdc_amplitude"] / 2:
+        return False             # every start is at the centre (the env's starting state)
+    key = (tuple(sorted(values.items())), tuple(sorted(options.items())))
+    if key not in _PLANS:
+        import gymnasium as gym
+
+        import lg_env  # noqa: F401  (registers the environment)
+        env = gym.make("FreePistonStart-v0", plant=config.values,
+                       commutation=options["commutation"],
+                       control_period_ms=options["control_period_s"] * 1e3,
+                       tdc_window_mm=tuple(options["window_mm"]))
+        times = []
+        for first in ("farther", "nearer"):
+            starter = EnergyShapingStarter(config, first_push=first, **options)
+            total = 0.0
+            for offset in PLAN_OFFSETS_MM:
+                starter.reset()
+                obs, info = env.reset(seed=0, options={
+                    "x0_mm": values["cogging_period"] + offset})
+                while True:
+                    obs, _, terminated, truncated, info = env.step(starter.act(obs, info))
+                    if terminated or truncated:
+                        break
+                total += info["sim_time_s"] if info["is_success"] else math.inf
+            times.append(total)
+        _PLANS[key] = times[1] < times[0]
+    return _PLANS[key]
+
+
 class EnergyShapingStarter:
     """Receding-horizon energy metering onto the TDC window (see the module docstring)."""
 
@@ -71,7 +126,7 @@ class EnergyShapingStarter:
                  push_first: bool = True, brake_reserve: float = 0.7,
                  identify: bool = True, lag_compensation: bool = True,
                  lead_s: float | None = None, drive_map: bool = True,
-                 identify_gas: bool = True,
+                 identify_gas: bool = True, first_push: str = "planned",
                  name: str = "energy_shaping") -> None:
         for field, value in (("aim_fraction", aim_fraction), ("landing_gain", landing_gain),
                              ("brake_reserve", brake_reserve)):
@@ -81,6 +136,9 @@ class EnergyShapingStarter:
             raise ValueError(f"control_period_s must be in (0, 0.02] s, got {control_period_s}")
         if lead_s is not None and not 0.0 <= lead_s <= 0.02:
             raise ValueError(f"lead_s must be in [0, 0.02] s, got {lead_s}")
+        if first_push not in FIRST_PUSH:
+            raise ValueError(f"first_push must be one of {', '.join(FIRST_PUSH)}, "
+                             f"got {first_push!r}")
         lo, hi = (w * 1e-3 for w in window_mm)
         if not 0.0 < lo < hi:
             raise ValueError(f"window_mm must be (low, high) with 0 < low < high, got {window_mm}")
@@ -109,6 +167,16 @@ class EnergyShapingStarter:
             self.model.clearance, self.model.k, self.model.x_tdc, self.model.p_a,
             (max(c_lo, 0.5 * self.model.clearance), min(c_hi, 2.0 * self.model.clearance)),
             tuple(ranges["polytropic_index"])) if identify_gas else None)
+        self.nearer_first = first_push == "nearer"
+        if first_push == "planned":
+            self.nearer_first = plan_first_push(self.config, commutation=commutation,
+                                                control_period_s=control_period_s,
+                                                window_mm=window_mm, aim_fraction=aim_fraction,
+                                                landing_gain=landing_gain, push_first=push_first,
+                                                brake_reserve=brake_reserve, identify=identify,
+                                                lag_compensation=lag_compensation,
+                                                lead_s=lead_s, drive_map=drive_map,
+                                                identify_gas=identify_gas)
         self.reset()
 
     def reset(self) -> None:
@@ -164,6 +232,8 @@ class EnergyShapingStarter:
             d = 1 if v > 0.0 else -1
         elif self._direction == 0:
             d = -1 if x > 0.0 else 1      # at rest: toward the farther head (longer first push)
+            if self.nearer_first and abs(x) > OFF_CENTRE_M:
+                d = -d                    # ... or the nearer one, where the plan says so (7.)
         else:
             d = -self._direction          # stopped: the stroke back
         self._direction = d

@@ -67,9 +67,12 @@ class StrokeFeatures:
         """The observer as evaluate.py builds energy shaping: the nominal data, the drive's
         commutation and control period, the TDC window."""
         from agents.energy_shaping import EnergyShapingStarter
+        # first_push="farther": the observer the shipped students were trained beside (their
+        # training plants are six-step, where the plan says farther too); its direction at rest
+        # is part of the first step's features
         return cls(name, EnergyShapingStarter(config, commutation=commutation,
                                               control_period_s=control_period_s,
-                                              window_mm=window_mm))
+                                              window_mm=window_mm, first_push="farther"))
 
     def reset(self) -> None:
         self.observer.reset()

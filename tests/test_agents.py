@@ -131,6 +131,46 @@ def test_bad_starter_settings_raise_naming_the_field(nominal):
         EnergyShapingStarter(nominal, aim_fraction=1.5)
     with pytest.raises(ValueError, match="commutation"):
         EnergyShapingStarter(nominal, commutation="trapezoidal")
+    with pytest.raises(ValueError, match="first_push must be one of planned, farther, nearer"):
+        EnergyShapingStarter(nominal, first_push="left")
+
+
+def first_step_direction(env: gym.Env, agent, x0_mm: float) -> float:
+    agent.reset()
+    obs, info = env.reset(seed=0, options={"x0_mm": x0_mm})
+    return float(np.sign(agent.act(obs, info)[0]))
+
+
+@pytest.mark.parametrize("commutation, nearer", [("six_step", False), ("square_wave", True)])
+def test_energy_shapings_planned_first_push_is_the_sooner_start_on_the_data_sheet(
+        nominal, commutation, nearer):
+    """The plan simulates both first pushes on the data-sheet plant; the chosen one starts that
+    plant no later than the other (six-step: toward the farther head, square wave: the nearer)."""
+    env = gym.make("FreePistonStart-v0", commutation=commutation)
+    planned = EnergyShapingStarter(nominal, commutation=commutation)
+    assert planned.nearer_first is nearer
+    starters = {f: EnergyShapingStarter(nominal, commutation=commutation, first_push=f)
+                for f in ("farther", "nearer")}
+    for x0 in (10.0, -10.0):
+        want = np.sign(x0) if nearer else -np.sign(x0)
+        assert first_step_direction(env, planned, x0) == want
+        assert first_step_direction(env, starters["farther"], x0) == -np.sign(x0)
+        assert first_step_direction(env, starters["nearer"], x0) == np.sign(x0)
+    env.reset(seed=0, options={"x0_mm": 10.0})
+    times = {}
+    for f, agent in starters.items():
+        agent.reset()
+        obs, info = env.reset(seed=0, options={"x0_mm": 10.0})
+        while True:
+            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+            if terminated or truncated:
+                break
+        assert info["is_success"]
+        times[f] = info["sim_time_s"]
+    chosen, other = ("nearer", "farther") if nearer else ("farther", "nearer")
+    assert times[chosen] < times[other]
+    # from the centre there is no nearer head: every rule pushes the same way
+    assert len({first_step_direction(env, a, 0.2) for a in (planned, *starters.values())}) == 1
 
 
 # --- behaviour -----------------------------------------------------------------------------------

@@ -410,3 +410,18 @@ def test_replay_kernel_matches_env_step_outcomes():
     assert steps == k + 1 and outcome == task.OVER_COMPRESSION
     assert info["failure"] == "over_compression"
     assert stats_out[R.ST_PEAK_P_BAR] >= info["peak_pressure_bar"]
+
+
+@pytest.mark.parametrize("env_id, seeded", [("FreePistonStartSquareWave-v0", True),
+                                            ("FreePistonStart-v0", False)])
+def test_the_oracle_also_searches_from_energy_shapings_farther_first_start(env_id, seeded):
+    """Where energy shaping's planned first push is the nearer head (square wave), the
+    farther-first sequence, its rule before, seeds a search too (no start found from it is
+    lost); where the plan is the farther head (six-step) the search is as it was."""
+    messages: list[str] = []
+    r = solve_episode(env_id, 0, budget=600, progress=messages.append)
+    assert r["replay_success"]
+    searched = any("from energy_shaping_farther_first" in m for m in messages)
+    assert searched is seeded
+    if seeded:
+        assert r["t_opt_s"] <= r["energy_shaping_t_s"] + 1e-12

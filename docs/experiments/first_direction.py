@@ -2,19 +2,19 @@
 
     python docs/experiments/first_direction.py --json docs/results/first_direction.json
 
-Energy shaping starts from rest toward the *farther* head (agents/energy_shaping.py: the longer
-first push), while the oracle often pushes toward the nearer one first (README, "The optimal
-start"). This runs, on the same episodes, energy shaping as shipped and the same starter whose
-first push from an off-centre rest position (|x0| > 2 mm: the cogging rest positions at +-10 mm)
-goes toward the nearer head, and scores both against the oracle's shipped solutions
-(docs/results/evaluate.json's ``optimal`` rows of evaluate.py --seed 0). "Best of both" takes,
-per episode, the faster of the two in hindsight: a privileged reference (it knows which one
-pays), not a starter. "Data-sheet plan" is a starter an engineer could ship: at rest it runs
-both on the *nominal* plant (the data sheet, with the scenario's drive) from the observed rest
-position and takes the direction that starts that model sooner. Also on validation seeds 20000-20199 of the randomised plants (no oracle
-there), and of the square-wave env, as seeds a first-direction rule could be tuned on: starts
-and the per-plant difference in control periods. A report: nothing is trained,
-tuned or selected, and no shipped starter changes.
+Until session 21 energy shaping started from rest toward the *farther* head (the longer first
+push), while the oracle often pushes toward the nearer one first (README, "The optimal start").
+This runs, on the same episodes, energy shaping with each rule (``first_push="farther"``, the
+rule until session 21; ``"nearer"`` from an off-centre rest position, |x0| > 2 mm: the cogging
+rest positions at +-10 mm; ``"planned"``, shipped since session 21: it simulates both on the
+*data-sheet* plant with the scenario's drive, from start positions spread like the env's, and
+takes the one that starts that model sooner on average)
+and scores them against the oracle's shipped solutions (docs/results/evaluate.json's
+``optimal`` rows of evaluate.py --seed 0). "Best of both" takes, per episode, the faster of
+farther and nearer in hindsight: a privileged reference (it knows which one pays), not a
+starter. Also on validation seeds 20000-20199 of the randomised plants (no oracle there), and
+of the square-wave env, the seeds the planned rule was checked on before it was shipped:
+starts and the per-plant difference in control periods. A report: nothing is trained or tuned.
 """
 
 from __future__ import annotations
@@ -31,37 +31,20 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
-from agents.base import ObservationDecoder  # noqa: E402
 from agents.energy_shaping import EnergyShapingStarter  # noqa: E402
 from evaluate import Episode, drive_settings, run_episode, summarise  # noqa: E402
 from lg_env import scenarios  # noqa: E402
 from lg_env.run_record import run_record  # noqa: E402
 
-OFF_CENTRE_M = 2e-3
-
-
-class NearerFirst(EnergyShapingStarter):
-    """Energy shaping whose first push from an off-centre rest goes toward the nearer head."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, name="energy_shaping_nearer_first", **kwargs)
-        self._read = ObservationDecoder(self.config)
-
-    def act(self, obs, info=None):
-        r = self._read(obs)
-        if self._direction == 0 and r.v_m_s == 0.0 and abs(r.x_m) > OFF_CENTRE_M:
-            # act() takes "stopped: the stroke back" from a known direction, so set the
-            # direction opposite to the one wanted (toward the nearer head: the sign of x)
-            self._direction = -1 if r.x_m > 0.0 else 1
-        return super().act(obs, info)
+RULES = ("farther", "nearer", "planned")
 
 
 def starters(env: gym.Env) -> dict[str, EnergyShapingStarter]:
     u, drive = env.unwrapped, drive_settings(env.unwrapped)
-    kw = {"commutation": drive.commutation, "control_period_s": drive.control_period_s,
-          "window_mm": drive.window_mm}
-    return {"energy_shaping": EnergyShapingStarter(u.base_config, **kw),
-            "nearer_first": NearerFirst(u.base_config, **kw)}
+    return {f"{rule}_first": EnergyShapingStarter(
+        u.base_config, commutation=drive.commutation, control_period_s=drive.control_period_s,
+        window_mm=drive.window_mm, first_push=rule, name=f"energy_shaping_{rule}")
+        for rule in RULES}
 
 
 def best_of(a: Episode, b: Episode) -> Episode:
@@ -70,26 +53,6 @@ def best_of(a: Episode, b: Episode) -> Episode:
     if b.outcome != "success":
         return a
     return a if a.time_s <= b.time_s else b
-
-
-def data_sheet_choice(env: gym.Env, seed: int) -> int:
-    """Which starter (0: farther first, 1: nearer first) starts the nominal plant, with this
-    env's drive, sooner from this episode's rest position (ties: farther, as shipped)."""
-    env.reset(seed=seed)
-    x0_mm = float(env.unwrapped.S[0]) * 1e3
-    u = env.unwrapped
-    model = gym.make("FreePistonStart-v0", commutation=u.commutation,
-                     control_period_ms=u.control_period_s * 1e3)
-    times = []
-    for s in starters(model).values():
-        s.reset()
-        obs, info = model.reset(seed=0, options={"x0_mm": x0_mm})
-        while True:
-            obs, _, terminated, truncated, info = model.step(s.act(obs, info))
-            if terminated or truncated:
-                break
-        times.append(info["sim_time_s"] if info["is_success"] else np.inf)
-    return int(times[1] < times[0])
 
 
 def paired_ms(a: list[Episode], b: list[Episode]) -> dict[int, int]:
@@ -117,9 +80,8 @@ def main() -> None:
         env = gym.make(scenarios.get(sc).env_id)
         runs = {name: [run_episode(env, s, seed) for seed in seeds]
                 for name, s in starters(env).items()}
-        pair = list(zip(runs["energy_shaping"], runs["nearer_first"]))
-        runs["best_of_both"] = [best_of(a, b) for a, b in pair]
-        runs["data_sheet_plan"] = [p[data_sheet_choice(env, seed)] for p, seed in zip(pair, seeds)]
+        runs["best_of_both"] = [best_of(a, b) for a, b in zip(runs["farther_first"],
+                                                               runs["nearer_first"])]
         rows = {}
         for name, eps in runs.items():
             row = summarise(name, sc, eps, t_opt)
@@ -128,7 +90,7 @@ def main() -> None:
             print(f"{sc:15s} {name:15s} {row['successes']}/{row['episodes']}  score IQM "
                   f"{row['score_iqm']:.4f} {np.round(row['score_ci95'], 3).tolist()}  median "
                   f"{row['time_to_start_s_median']:.4f} s")
-        rows["nearer_minus_farther_ms"] = paired_ms(runs["energy_shaping"], runs["nearer_first"])
+        rows["nearer_minus_farther_ms"] = paired_ms(runs["farther_first"], runs["nearer_first"])
         print(f"{'':15s} T_nearer - T_farther (ms: episodes) {rows['nearer_minus_farther_ms']}")
         out["scenarios"][sc] = rows
     seeds = list(range(20000, 20200))     # outside every training, validation and test set
@@ -139,7 +101,7 @@ def main() -> None:
         out["validation"][env_id] = {
             "seeds": [seeds[0], seeds[-1]],
             "starts": {n: sum(e.outcome == "success" for e in eps) for n, eps in runs.items()},
-            "nearer_minus_farther_ms": paired_ms(runs["energy_shaping"], runs["nearer_first"])}
+            "nearer_minus_farther_ms": paired_ms(runs["farther_first"], runs["nearer_first"])}
         print(f"{env_id} seeds 20000-20199: {out['validation'][env_id]}")
     if args.json:
         args.json.write_text(json.dumps({"what": __doc__.splitlines()[0], **out,

@@ -214,10 +214,13 @@ class Oracle:
 
     # --- the whole search -------------------------------------------------------------------
     def solve(self, energy_shaping: tuple[np.ndarray, bool] | None = None,
-              guesses: Sequence[tuple[str, np.ndarray]] = ()) -> dict[str, Any]:
+              guesses: Sequence[tuple[str, np.ndarray]] = (),
+              alternatives: Sequence[tuple[str, np.ndarray]] = ()) -> dict[str, Any]:
         """The fastest start found. ``guesses``: (label, actions) candidates taken as they are
         (replayed, never refined), e.g. a neighbouring design point's solution: the answer is
-        never slower than one of them that starts this episode."""
+        never slower than one of them that starts this episode. ``alternatives``: (label, actions)
+        of other energy-shaping sequences (another first-push rule), each a candidate and a
+        start for CMA-ES as the energy-shaping sequence is."""
         t0 = time.perf_counter()
         ep, runner = self.ep, self.runner
         dt = ep.control_period_s
@@ -258,14 +261,22 @@ class Oracle:
                     else:
                         off.append(off[-1] if off else 20.0)
                 jobs.append((n, d, lead, np.array(off), "greedy"))
-        if es_trial is not None and len(es_trial.tp_mm) >= 2:
-            es_actions = energy_shaping[0]
+        seeded = [] if es_trial is None else [("energy_shaping", energy_shaping[0], es_trial)]
+        for label, actions in alternatives:
+            actions = np.asarray(actions, dtype=np.float32)
+            trial = self._replay_trial(actions)
+            self.candidates.append(Candidate(label, actions, runner.cost(trial),
+                                             len(trial.tp_mm)))
+            seeded.append((label, actions, trial))
+        for label, es_actions, trial in reversed(seeded):   # the first one first, as before
+            if len(trial.tp_mm) < 2:
+                continue
             d = -1.0 if es_actions[0] < 0 else 1.0
-            n = len(es_trial.tp_mm)
-            offsets = switching_offsets(es_actions, es_trial.tp_time_s, d, dt, n) * 1e3
+            n = len(trial.tp_mm)
+            offsets = switching_offsets(es_actions, trial.tp_time_s, d, dt, n) * 1e3
             m = min(n, OFFSET_STROKES)
             lead = greedy.get(d, (None, 1.5e-3))[1]
-            jobs.insert(0, (n, d, lead, offsets[n - m:], "energy_shaping"))
+            jobs.insert(0, (n, d, lead, offsets[n - m:], label))
         if reach < lo:
             jobs = []          # not even the greedy pump reaches the window: infeasible
 

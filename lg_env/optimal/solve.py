@@ -26,14 +26,16 @@ from lg_env.optimal.provenance import fingerprint, versions
 DEFAULT_BUDGET = 12_000      # plan evaluations per episode (about 3 s on one core)
 
 
-def energy_shaping_actions(ep: Episode) -> tuple[np.ndarray, bool, float]:
+def energy_shaping_actions(ep: Episode, first_push: str = "planned"
+                           ) -> tuple[np.ndarray, bool, float]:
     """The energy-shaping starter's episode: (actions float32, success, end time s)."""
     # Built as agents/catalogue.py builds "energy_shaping" (not through it: the catalogue also
     # lists the learned starters, which have nothing to do with the oracle's provenance).
     from agents.energy_shaping import EnergyShapingStarter
     u = ep.env.unwrapped
     starter = EnergyShapingStarter(u.base_config, commutation=u.commutation,
-                                   control_period_s=u.control_period_s, window_mm=ep.window_mm)
+                                   control_period_s=u.control_period_s, window_mm=ep.window_mm,
+                                   first_push=first_push)
     obs, info = ep.env.reset(seed=ep.seed)
     starter.reset()
     actions = []
@@ -80,7 +82,13 @@ def solve_episode(env_id: str, seed: int, env_kwargs: Mapping[str, Any] | None =
         f"searching (budget {budget} evaluations) ...")
     oracle = Oracle(ep, margin_mm=margin_mm, budget_evaluations=budget, seed=search_seed,
                     progress=say)
-    found = oracle.solve((es_actions, es_ok), guesses)
+    # Where energy shaping's planned first push is not the farther head (the only rule before
+    # session 21), the farther-first sequence seeds a search too: the oracle keeps every start
+    # it found from it before.
+    farther, _, _ = energy_shaping_actions(ep, first_push="farther")
+    alternatives = ([("energy_shaping_farther_first", farther)]
+                    if not np.array_equal(farther, es_actions) else [])
+    found = oracle.solve((es_actions, es_ok), guesses, alternatives)
     bound = ep.lower_bound(leak_allowance)
     result: dict[str, Any] = {
         "env_id": env_id, "env_kwargs": dict(env_kwargs or {}), "seed": ep.seed,
