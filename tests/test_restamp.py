@@ -3,6 +3,8 @@
 import copy
 import json
 
+import pytest
+
 from lg_env.optimal import restamp
 from lg_env.optimal.solutions import DATA_FILE, load_file
 
@@ -84,3 +86,19 @@ def test_rebound_stores_the_recomputed_bound_and_gap(tmp_path):
         assert restamp.same(entry["t_lower_bound_s"], shipped[seed]["t_lower_bound_s"])
         assert entry["gap"] == entry["t_opt_s"] / entry["t_lower_bound_s"]
     assert data["restamped"]["lower_bounds_recomputed"] == {"nominal": 1}
+
+
+def test_regenerate_solves_only_the_named_scenarios(tmp_path, capsys):
+    """--scenarios limits the solving: with the shipped entries current, nothing is solved and
+    the other scenarios are never looked at; an unknown name is one line naming the valid ones."""
+    from lg_env.optimal.regenerate import main as regenerate
+    from lg_env.optimal.solutions import DATA_FILE
+    out = tmp_path / "solutions.json"
+    out.write_bytes(DATA_FILE.read_bytes())
+    assert regenerate(["--only", "solutions", "--scenarios", "bus_60v", "--out", str(out)]) == 0
+    assert "solutions: 0 episodes to solve" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        regenerate(["--only", "solutions", "--scenarios", "square_wav", "--out", str(out)])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert "unknown square_wav; valid: nominal, randomized, square_wave" in err

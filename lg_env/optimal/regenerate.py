@@ -8,6 +8,17 @@ Solutions: for each of evaluate.py's scenarios and default reset seeds (``--seed
 episodes), the oracle's result with its fingerprint, into lg_env/optimal/data/
 evaluate_default.json; entries whose fingerprint and replay still hold are kept (``--force``
 recomputes them all). About 3-5 s per episode on one core; ``--jobs 2`` uses two processes.
+
+A code change that moves the oracle in some scenarios only (session 21: energy shaping's first
+push changed with square-wave commutation alone) need not re-solve the rest:
+
+    python -m lg_env.optimal.regenerate --only solutions --scenarios square_wave --force --jobs 2
+    python -m lg_env.optimal.restamp      # checks every entry, stamps the new code on all
+
+``--scenarios`` limits the solving to those scenarios; the other entries are kept as they are,
+and restamp then refuses the file unless each of them still replays as stored. Say why the
+other scenarios' searches cannot have changed: restamp checks replays, not re-solves (its
+``--resolve N`` spot-checks N per scenario).
 """
 
 from __future__ import annotations
@@ -31,13 +42,20 @@ def _solve(job):
     return scenario, seed, entry_of(solve_episode(env_id, seed, kwargs or None))
 
 
-def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path) -> None:
+def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path,
+                         scenarios: list[str] | None = None) -> None:
     # evaluate.py's scenarios and episode seeds are lg_env.scenarios' (one definition)
     from lg_env.scenarios import SCENARIOS, episode_seeds
+    unknown = sorted(set(scenarios or ()) - set(SCENARIOS))
+    if unknown:
+        raise ValueError(f"--scenarios: unknown {', '.join(unknown)}; valid: "
+                         f"{', '.join(SCENARIOS)}")
     data = load_file(out)
     data.setdefault("scenarios", {})
     todo = []
     for scenario, spec in SCENARIOS.items():
+        if scenarios and scenario not in scenarios:
+            continue
         env_id, kwargs = spec.env_id, spec.oracle_env_kwargs
         for seed in episode_seeds(0, scenario, episodes):
             entry = data["scenarios"].get(scenario, {}).get(str(seed))
@@ -48,7 +66,8 @@ def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path) -> No
 
     def save() -> None:
         data.update({"what": "oracle solutions of evaluate.py's default episodes (--seed 0)",
-                     "command": "python -m lg_env.optimal.regenerate --only solutions",
+                     "command": "python -m lg_env.optimal.regenerate --only solutions"
+                                + (f" --scenarios {' '.join(scenarios)}" if scenarios else ""),
                      "episodes": episodes, "code": code_hash(), "versions": versions()})
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(data, separators=(",", ":")))
@@ -74,9 +93,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--force", action="store_true")
     p.add_argument("--out", type=Path, default=DATA_FILE)
+    p.add_argument("--scenarios", nargs="+", metavar="NAME",
+                   help="solve only these scenarios' episodes (default: all)")
     args = p.parse_args(argv)
     if args.only in (None, "solutions"):
-        regenerate_solutions(args.episodes, args.jobs, args.force, args.out)
+        try:
+            regenerate_solutions(args.episodes, args.jobs, args.force, args.out, args.scenarios)
+        except ValueError as err:
+            p.error(str(err))
     if args.only in (None, "curves"):
         from lg_env import design_curves
         design_curves.main([])
