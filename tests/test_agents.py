@@ -156,7 +156,6 @@ def test_energy_shapings_planned_first_push_is_the_sooner_start_on_the_data_shee
         assert first_step_direction(env, planned, x0) == want
         assert first_step_direction(env, starters["farther"], x0) == -np.sign(x0)
         assert first_step_direction(env, starters["nearer"], x0) == np.sign(x0)
-    env.reset(seed=0, options={"x0_mm": 10.0})
     times = {}
     for f, agent in starters.items():
         agent.reset()
