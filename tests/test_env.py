@@ -223,6 +223,41 @@ def test_an_over_compression_followed_by_a_turning_point_in_the_window_in_one_pe
     assert terminated and info["failure"] == "over_compression"
 
 
+def _swing_back_then_push(env, swing_periods: int) -> tuple[list[float], dict]:
+    """From rest at +10 mm: full current toward the farther head for swing_periods, full current
+    back until the translator turns, then full current along the motion until the episode
+    ends. Returns the turning points (mm) and the last info."""
+    env.reset(seed=0, options={"x0_mm": 10.0})
+    d, tps = -1.0, []
+    for k in range(300):
+        if k == swing_periods:
+            d = 1.0                                  # brake, then push toward the nearer head
+        _, _, terminated, truncated, info = env.step(np.array([d], np.float32))
+        if info["turning_points"] > len(tps):
+            tps.append(info["last_turning_point_mm"])
+        if len(tps) and info["velocity_m_s"] != 0.0:
+            d = math.copysign(1.0, info["velocity_m_s"])
+        if terminated or truncated:
+            break
+    return tps, info
+
+
+def test_the_gas_left_at_rest_is_not_a_charge():
+    """A swing back from +10 mm that never uncovers cylinder 1's port, then a push into it,
+    compresses the gas left there at rest (trapped at +10 mm, not at port closing: a partial
+    charge, so a low pressure at the window): that turning point does not count toward a
+    start, though it and the next one, in cylinder 2 on a charge trapped at its port, are
+    both in the window (before session 22 the episode ended there, 20 % sooner than the
+    oracle's best start)."""
+    env = gym.make("FreePistonStart-v0")
+    tps, info = _swing_back_then_push(env, swing_periods=8)
+    lo, hi = env.unwrapped.tdc_window_mm
+    assert tps[0] > 0.0 and lo <= tps[1] <= hi and -hi <= tps[2] <= -lo   # the swing, then both
+    assert min(tps[:2]) > -11.0            # cylinder 1's port (24 mm above BDC) never uncovered
+    # the episode went on past that pair (then over-compressed: this pusher does not meter)
+    assert len(tps) > 3 and info["failure"] == "over_compression"
+
+
 def test_head_strike_when_the_head_is_close():
     env = gym.make("FreePistonStart-v0", plant={"head_gap": 1.5})   # head at 36.0 mm
     info = bang_bang(env)[-1]

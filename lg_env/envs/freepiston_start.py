@@ -111,7 +111,8 @@ class FreePistonStartEnv(gym.Env):
 
     ## Episode End
     Terminated on success (two consecutive turning points inside the TDC window 34.0-35.5 mm,
-    one on each side), on over-compression (a turning point past 35.5 mm), on a head strike
+    one on each side, each compressing a charge its cylinder trapped when the piston covered
+    the exhaust port; the gas left in a cylinder at rest is not a charge), on over-compression (a turning point past 35.5 mm), on a head strike
     (|x| = 38.5 mm) or on an overcurrent trip (voltage drive). Truncated at 2 s simulated.
     ``info["failure"]`` names the failure, ``info["is_success"]`` the success.
 
@@ -129,8 +130,8 @@ class FreePistonStartEnv(gym.Env):
 
     ## Version History
     * v0: initial release (FreePistonStart 0.1.0). Same id after the per-phase drive replaced
-      the DC-equivalent circuit (issue #10): results before and after differ (README, "What
-      the per-phase drive moved").
+      the DC-equivalent circuit (issue #10): results before and after differ (docs/results_history.md,
+      "The per-phase drive").
     * v0, FreePistonStart 0.2.0: realistic sensing options (``encoder_resolution_um``,
       ``measurement_delay_periods``, ``current_noise_a``, ``current_offset_a``) and the
       ``observation="rig"`` preset (issue #13). Defaults are ideal: every earlier result holds.
@@ -139,16 +140,22 @@ class FreePistonStartEnv(gym.Env):
       lg_env/envs/fields.py. Additive: every earlier result holds.
     * v0, later (session 14): the six-step drive's clamped-leg saturation law is continuous
       where both switched legs clip (it jumped by up to the bus voltage inside an integration
-      step). Results move in the episodes that reach it (README, "What the drive-law fix
-      moved"); same id, as for the per-phase drive.
+      step). Results move in the episodes that reach it (docs/results_history.md,
+      "Session 14"); same id, as for the per-phase drive.
     * v0, later (session 17): with ``drive="voltage"`` the overcurrent trip is located before a
       turning point in the same integration step (a phase current could pass I_max by 0.02 A).
       No shipped result used that drive.
     * v0, later (session 18): where no leg clips, the phase currents follow the regulated law's
       exact solution instead of RK4's (and a substep that misses the drive's energy balance is
       redone with more steps), so the balance holds within 1e-3 on every valid parameter set.
-      Every trajectory moves by a little (README, "What the exact regulated currents moved");
-      same id.
+      Every trajectory moves by a little (docs/results_history.md, "Session 18"); same id.
+    * v0, later (session 22): a turning point in the window counts toward success only if the
+      cylinder it compresses holds a charge trapped at port closing since reset. Before, a start
+      could swing back a few millimetres from an off-centre rest position and then compress
+      the nearer cylinder's gas left at rest (59 % of a charge, 8 bar instead of 15) into the
+      window, 20 % sooner than the oracle's best start. The oracle's search had found such
+      starts on some episodes; what moved is in docs/results_history.md ("Session 22"). Same
+      id.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}

@@ -6,7 +6,8 @@ that both give identical numbers. ``T`` holds the task settings (layout T_* belo
 
 Task (FreePistonStart-v0):
   success          a turning point inside the TDC window (|x| in [low, high]) whose previous
-                   turning point was inside it too, on the other side: both cylinders compressed
+                   turning point was inside it too, on the other side: both cylinders compressed,
+                   each on a charge it trapped at port closing (not on the gas left in it at rest)
   over_compression a turning point past the window (|x| > high)
   head_strike      the translator reached a cylinder head
   overcurrent_trip voltage drive only: the phase current reached the limit and the bridge tripped
@@ -138,7 +139,8 @@ def turning_point_outcome(S, T, tp_count_before: float) -> int:
     if abs(last) > T[T_WIN_HI] or (new >= 2.0 and abs(prev) > T[T_WIN_HI]):
         return OVER_COMPRESSION
     if (T[T_WIN_LO] <= abs(last) and T[T_WIN_LO] <= abs(prev) <= T[T_WIN_HI]
-            and last * prev < 0.0):
+            and last * prev < 0.0
+            and S[layout.S_TP_LAST_FRESH] > 0.5 and S[layout.S_TP_PREV_FRESH] > 0.5):
         return SUCCESS
     return RUNNING
 

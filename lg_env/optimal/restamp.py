@@ -31,10 +31,17 @@ must be recomputed (``python -m lg_env.optimal.regenerate``). This is for refact
 physics change fails check 2 by design.
 
     python -m lg_env.optimal.restamp --rebound       # a change to the bound alone (bound.py)
+    python -m lg_env.optimal.restamp --added-state 4 # the plant state gained 4 slots at its end
 
 ``--rebound``: checks 1-3 (and 5) must hold as above; a lower bound that differs (check 4) is
 replaced by the recomputed one, and the entry's ``gap`` with it (the oracle's answer does not
 depend on the bound). How many moved is recorded in the file's ``restamped`` field.
+
+``--added-state K``: the plant state (``layout.N_STATE``) gained K slots at its end, so every
+start state hashes differently. Check 1 then holds if the start state without its last K
+slots, with the plant and task arrays, hashes as stored and those K slots are zero at reset:
+the episode is the one solved, and the new ``episode`` hash is written with the code hash.
+Checks 2-5 as above.
 """
 
 from __future__ import annotations
@@ -46,10 +53,14 @@ import sys
 from pathlib import Path
 from typing import Any, Iterator
 
+import numpy as np
+
 from lg_env.optimal.episode import make_episode
-from lg_env.optimal.provenance import code_hash, combined_hash, fingerprint, versions
+from lg_env.optimal.provenance import (code_hash, combined_hash, episode_hash, fingerprint,
+                                       versions)
 from lg_env.optimal.solutions import DATA_FILE, ENTRY_KEYS, entry_of, load_file
 from lg_env.optimal.solve import energy_shaping_actions, replay_in_env, solve_episode
+from lg_env.plant import layout
 
 SAME_REL = 1e-12    # rounding across CPUs, module docstring
 
@@ -71,10 +82,12 @@ def _entries(data: dict[str, Any]) -> Iterator[tuple[str, str, dict[str, Any]]]:
             yield scenario, seed, entry
 
 
-def check_entry(scenario: str, seed: int, entry: dict[str, Any]
+def check_entry(scenario: str, seed: int, entry: dict[str, Any], added_state: int = 0
                 ) -> tuple[list[str], float | None]:
     """What differs between the stored entry and the present code but the lower bound (empty:
-    nothing), and the recomputed lower bound where it differs from the stored one (else None)."""
+    nothing), and the recomputed lower bound where it differs from the stored one (else None).
+    With ``added_state`` > 0 the start state's last slots are new (see the module docstring);
+    where the episode checks out so, ``entry["fingerprint"]["episode"]`` is updated in place."""
     from lg_env.scenarios import SCENARIOS
     spec = SCENARIOS[scenario]
     env_id, kwargs = spec.env_id, dict(spec.oracle_env_kwargs or {})
@@ -82,7 +95,12 @@ def check_entry(scenario: str, seed: int, entry: dict[str, Any]
     problems = []
     fp = fingerprint(env_id, kwargs, ep.S0, ep.P, ep.T)
     if fp["episode"] != entry["fingerprint"]["episode"]:
-        problems.append("episode arrays (reset state, packed plant or task) differ")
+        k = added_state
+        if k > 0 and not np.any(ep.S0[-k:]) and episode_hash(
+                env_id, kwargs, ep.S0[:-k], ep.P, ep.T) == entry["fingerprint"]["episode"]:
+            entry["fingerprint"]["episode"] = fp["episode"]
+        else:
+            problems.append("episode arrays (reset state, packed plant or task) differ")
     if entry["actions"] is not None:
         got = replay_in_env(ep, entry["actions"])
         want = {"success": True, "time_s": entry["t_opt_s"], "strokes": entry["strokes"],
@@ -110,7 +128,8 @@ def resolve_matches(scenario: str, seed: int, entry: dict[str, Any]) -> list[str
 
 
 def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
-            say=lambda m: print(m, file=sys.stderr, flush=True), rebound: bool = False) -> bool:
+            say=lambda m: print(m, file=sys.stderr, flush=True), rebound: bool = False,
+            added_state: int = 0) -> bool:
     """Check every entry of the solutions file at path; if all hold, write the new code hash
     (with ``rebound``: and the recomputed lower bounds)."""
     data = load_file(path)
@@ -119,7 +138,7 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
     checked = 0
     moved: dict[str, int] = {}
     for scenario, seed, entry in _entries(data):
-        problems, t_lb = check_entry(scenario, int(seed), entry)
+        problems, t_lb = check_entry(scenario, int(seed), entry, added_state)
         checked += 1
         if t_lb is not None and rebound:      # the entry gets the recomputed bound and gap
             moved[scenario] = moved.get(scenario, 0) + 1
@@ -154,7 +173,9 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
         data.update({"code": code, "versions": versions(),
                      "restamped": {"command": "python -m lg_env.optimal.restamp"
                                               + (f" --resolve {resolve}" if resolve else "")
-                                              + (" --rebound" if rebound else ""),
+                                              + (" --rebound" if rebound else "")
+                                              + (f" --added-state {added_state}"
+                                                 if added_state else ""),
                                    "entries_checked": checked,
                                    "episodes_resolved": sum(per_scenario.values()),
                                    **({"lower_bounds_recomputed": moved} if rebound else {})}})
@@ -171,12 +192,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check", action="store_true", help="check only, write nothing")
     p.add_argument("--rebound", action="store_true",
                    help="the bound alone changed: store the recomputed lower bounds")
+    p.add_argument("--added-state", type=int, default=0, metavar="K",
+                   help="the plant state gained K slots at its end (zero at reset)")
     p.add_argument("--file", type=Path, default=DATA_FILE)
     args = p.parse_args(argv)
     if args.resolve < 0:
         p.error(f"--resolve must be >= 0, got {args.resolve}")
+    if not 0 <= args.added_state < layout.N_STATE:
+        p.error(f"--added-state must be in [0, {layout.N_STATE - 1}], got {args.added_state}")
     return 0 if restamp(args.file, args.resolve, write=not args.check,
-                        rebound=args.rebound) else 1
+                        rebound=args.rebound, added_state=args.added_state) else 1
 
 
 if __name__ == "__main__":

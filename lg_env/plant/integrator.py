@@ -414,12 +414,14 @@ def _apply_event(S, P, command, kind):
         if S[layout.S_V] > 0.0:       # piston 1 covers its port: trap ambient gas
             S[layout.S_X] = xp + _SNAP
             S[layout.S_M1] = P[layout.P_RHO_A] * volume(xp, 1.0, P)
+            S[layout.S_FRESH1] = 1.0
         else:
             S[layout.S_X] = xp
     elif kind == EV_PORT2:
         if S[layout.S_V] < 0.0:
             S[layout.S_X] = -xp - _SNAP
             S[layout.S_M2] = P[layout.P_RHO_A] * volume(-xp, -1.0, P)
+            S[layout.S_FRESH2] = 1.0
         else:
             S[layout.S_X] = -xp
     elif kind == EV_HEAD:
@@ -433,6 +435,8 @@ def _apply_event(S, P, command, kind):
         S[layout.S_TP_PREV] = S[layout.S_TP_LAST]
         S[layout.S_TP_LAST] = x
         S[layout.S_TP_COUNT] += 1.0
+        S[layout.S_TP_PREV_FRESH] = S[layout.S_TP_LAST_FRESH]
+        S[layout.S_TP_LAST_FRESH] = S[layout.S_FRESH1] if x > 0.0 else S[layout.S_FRESH2]
         _settle(S, P, command)
     elif kind == EV_STALL:
         S[layout.S_V] = 0.0

@@ -101,7 +101,11 @@ S_SECTOR = 27      # commutation sector index (integer; changes at sector-bounda
 S_OFF = 28         # six-step off leg: 0 floating (i = 0), -1 clamped to the lower rail by its
                    #   diode (i > 0), +1 clamped to the upper rail (i < 0)
 S_WMOT = 29        # work done by the motor force on the translator, J (cumulative)
-N_STATE = 30
+S_FRESH1 = 30      # 1 once cylinder 1 has trapped a charge at port closing since reset: the
+S_FRESH2 = 31      #   gas left in a cylinder at rest is not a charge (see S_TP_LAST_FRESH)
+S_TP_LAST_FRESH = 32  # 1 if the cylinder the last turning point compressed (x > 0: cylinder 1)
+S_TP_PREV_FRESH = 33  #   held a charge trapped at port closing; the same for the one before
+N_STATE = 34
 
 
 def pack_parameters(si: Mapping[str, float]) -> np.ndarray:
