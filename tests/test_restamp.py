@@ -102,3 +102,34 @@ def test_regenerate_solves_only_the_named_scenarios(tmp_path, capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err
     assert "unknown square_wav; valid: nominal, randomized, square_wave" in err
+
+
+def _as_before_the_state_grew(entry, scenario, seed, k):
+    """The entry's episode hash as it was when the state had k fewer slots (zero at reset)."""
+    from lg_env.optimal.episode import make_episode
+    from lg_env.optimal.provenance import episode_hash
+    from lg_env.scenarios import SCENARIOS
+    spec = SCENARIOS[scenario]
+    kwargs = dict(spec.oracle_env_kwargs or {})
+    ep = make_episode(spec.env_id, int(seed), kwargs)
+    entry["fingerprint"]["episode"] = episode_hash(spec.env_id, kwargs, ep.S0[:-k], ep.P, ep.T)
+    ep.env.close()
+
+
+def test_added_state_slots_carry_an_episode_only_when_the_rest_hashes_as_stored(tmp_path):
+    """After the state grew by k slots at its end, --added-state k accepts an entry whose start
+    state without them hashes as stored, writes the new episode hash, and refuses one that
+    does not; without the option every such entry is refused."""
+    path = _small_file(tmp_path)
+    data = json.loads(path.read_text())
+    for scenario, entries in data["scenarios"].items():
+        for seed, entry in entries.items():
+            _as_before_the_state_grew(entry, scenario, seed, 4)
+    path.write_text(json.dumps(data))
+    said = []
+    assert not restamp.restamp(path, say=said.append, write=False)
+    assert any("episode arrays" in m for m in said)
+    assert not restamp.restamp(path, say=lambda m: None, added_state=3)   # the wrong count
+    assert restamp.restamp(path, say=lambda m: None, added_state=4)
+    assert json.loads(path.read_text())["restamped"]["command"].endswith("--added-state 4")
+    assert restamp.restamp(path, say=lambda m: None)      # the new hashes: plain restamp holds
