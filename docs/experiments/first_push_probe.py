@@ -1,0 +1,127 @@
+"""A probe push, then a reversal: what choosing the first push after the start has begun buys.
+
+    python docs/experiments/first_push_probe.py --json docs/results/first_push_probe.json
+
+The better first push (toward the farther or the nearer head) turns on the plant's friction
+(docs/experiments/first_push_knowledge.py), which shows only once the translator moves. So a
+starter could push toward one head for a few control periods, identify, and then either keep
+going or brake and reverse. This measures an upper bound on what that buys: the decision is
+made by the plan told the episode's *true* friction (no identification error), and the probe is
+energy shaping's own first push for ``p`` periods; after a reversal (full current against the
+motion until the translator turns) energy shaping carries on, pushing along the motion. Against
+energy shaping with the farther-first push (the shipped choice on these six-step plants).
+
+Validation seeds 20000-20199 of the randomised env, the off-centre plants where the two first
+pushes differ. A report: nothing is trained, tuned or shipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import lg_env  # noqa: E402,F401  (registers the environments)
+from agents.base import current_action  # noqa: E402
+from agents.energy_shaping import EnergyShapingStarter, plan_first_push  # noqa: E402
+from evaluate import drive_settings, run_episode  # noqa: E402
+from lg_env.config import load_plant_config  # noqa: E402
+from lg_env.run_record import run_record  # noqa: E402
+
+ENV_ID = "FreePistonStartRandomized-v0"
+SEEDS = range(20000, 20200)
+PROBE_PERIODS = (1, 2, 3, 4)
+
+
+class ProbeThenReverse:
+    """Energy shaping whose first push goes toward ``probe`` ("nearer" or "farther"); after
+    ``periods`` control periods, if ``reverse``, full current against the motion until the
+    translator turns, then energy shaping again (it pushes along the motion)."""
+
+    def __init__(self, starter: EnergyShapingStarter, periods: int) -> None:
+        self.es, self.periods, self.reverse = starter, periods, False
+
+    def reset(self) -> None:
+        self.es.reset()
+        self.k, self.braking = 0, None
+
+    def act(self, obs, info=None):
+        action = self.es.act(obs, info)      # every period: its fits follow the episode
+        self.k += 1
+        v = self.es.decode(obs).v_m_s
+        if self.k > self.periods and self.reverse and self.braking is None:
+            self.braking = 1 if v > 0.0 else -1
+        if self.braking:
+            if v * self.braking > 0.0:
+                return current_action(-self.braking * self.es.i_max, self.es.i_max)
+            self.braking = 0
+        return action
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    env = gym.make(ENV_ID)
+    u, d = env.unwrapped, drive_settings(env.unwrapped)
+
+    def make(first: str) -> EnergyShapingStarter:
+        return EnergyShapingStarter(u.base_config, commutation=d.commutation,
+                                    control_period_s=d.control_period_s, window_mm=d.window_mm,
+                                    first_push=first)
+
+    far, near = make("farther"), make("nearer")
+    rows = []
+    for seed in SEEDS:
+        a = run_episode(env, far, seed)
+        friction = u.config.values["coulomb_friction"]
+        b = run_episode(env, near, seed)
+        if a.outcome == b.outcome == "success" and abs(a.time_s - b.time_s) > 1e-4:
+            rows.append({"seed": seed, "coulomb_friction": friction, "t_farther": a.time_s,
+                         "t_nearer": b.time_s})
+    options = dict(commutation=d.commutation, control_period_s=d.control_period_s,
+                   window_mm=tuple(d.window_mm), aim_fraction=0.5, landing_gain=0.5,
+                   push_first=True, brake_reserve=0.7, identify=True, lag_compensation=True,
+                   lead_s=far.lead_s, drive_map=True, identify_gas=True)
+    for r in rows:                       # the plan told the true friction (True: nearer)
+        r["plan_nearer"] = plan_first_push(load_plant_config(None, {
+            **u.base_config.values, "coulomb_friction": r["coulomb_friction"]}), **options)
+    t_far = np.array([r["t_farther"] for r in rows])
+    known = np.array([r["t_nearer"] if r["plan_nearer"] else r["t_farther"] for r in rows])
+    best = np.minimum(t_far, [r["t_nearer"] for r in rows])
+    out = {"plants": len(rows), "hindsight_gain_ms": float((t_far - best).mean() * 1e3),
+           "friction_known_at_rest_gain_ms": float((t_far - known).mean() * 1e3), "probes": {}}
+    print(f"{len(rows)} plants; hindsight {out['hindsight_gain_ms']:.2f} ms a start; the true "
+          f"friction known at rest {out['friction_known_at_rest_gain_ms']:.2f} ms")
+    for probe in ("nearer", "farther"):
+        for p in PROBE_PERIODS:
+            starter, times, failures = ProbeThenReverse(make(probe), p), [], 0
+            reversals = 0
+            for r in rows:
+                starter.reverse = r["plan_nearer"] != (probe == "nearer")
+                reversals += starter.reverse
+                e = run_episode(env, starter, r["seed"])
+                failures += e.outcome != "success"
+                times.append(e.time_s if e.outcome == "success" else np.nan)
+            key = f"{probe} {p}"
+            out["probes"][key] = {"probe": probe, "periods": p, "failures": failures,
+                                  "reversals": reversals,
+                                  "gain_ms": float(np.nanmean(t_far - np.array(times)) * 1e3)}
+            print(f"probe toward the {probe} head for {p} ms: {failures} failures, "
+                  f"{reversals} reversals, gain {out['probes'][key]['gain_ms']:.2f} ms a start")
+    if args.json:
+        args.json.write_text(json.dumps({"what": __doc__.splitlines()[0], "env_id": ENV_ID,
+                                         "seeds": [SEEDS[0], SEEDS[-1]], **out, "episodes": rows,
+                                         **run_record(seed=0, command=" ".join(
+                                             ["python", *sys.argv]))}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
