@@ -27,16 +27,15 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "docs" / "experiments"))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
 from agents.base import current_action  # noqa: E402
-from agents.energy_shaping import EnergyShapingStarter, plan_first_push  # noqa: E402
-from evaluate import drive_settings, run_episode  # noqa: E402
-from lg_env.config import load_plant_config  # noqa: E402
+from agents.energy_shaping import EnergyShapingStarter  # noqa: E402
+from evaluate import run_episode  # noqa: E402
+from first_push_knowledge import ENV_ID, SEEDS, _env_and_starter, episodes, plans  # noqa: E402
 from lg_env.run_record import run_record  # noqa: E402
 
-ENV_ID = "FreePistonStartRandomized-v0"
-SEEDS = range(20000, 20200)
 PROBE_PERIODS = (1, 2, 3, 4)
 
 
@@ -69,30 +68,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
+    rows = episodes()                   # as first_push_knowledge.py: the same plants
+    for r, nearer in zip(rows, plans(("coulomb_friction",), rows)):
+        r["plan_nearer"] = nearer       # the plan told the true friction (True: nearer)
     env = gym.make(ENV_ID)
-    u, d = env.unwrapped, drive_settings(env.unwrapped)
 
-    def make(first: str) -> EnergyShapingStarter:
-        return EnergyShapingStarter(u.base_config, commutation=d.commutation,
-                                    control_period_s=d.control_period_s, window_mm=d.window_mm,
-                                    first_push=first)
+    def make(first: str):
+        return _env_and_starter(first)[1]
 
-    far, near = make("farther"), make("nearer")
-    rows = []
-    for seed in SEEDS:
-        a = run_episode(env, far, seed)
-        friction = u.config.values["coulomb_friction"]
-        b = run_episode(env, near, seed)
-        if a.outcome == b.outcome == "success" and abs(a.time_s - b.time_s) > 1e-4:
-            rows.append({"seed": seed, "coulomb_friction": friction, "t_farther": a.time_s,
-                         "t_nearer": b.time_s})
-    options = dict(commutation=d.commutation, control_period_s=d.control_period_s,
-                   window_mm=tuple(d.window_mm), aim_fraction=0.5, landing_gain=0.5,
-                   push_first=True, brake_reserve=0.7, identify=True, lag_compensation=True,
-                   lead_s=far.lead_s, drive_map=True, identify_gas=True)
-    for r in rows:                       # the plan told the true friction (True: nearer)
-        r["plan_nearer"] = plan_first_push(load_plant_config(None, {
-            **u.base_config.values, "coulomb_friction": r["coulomb_friction"]}), **options)
     t_far = np.array([r["t_farther"] for r in rows])
     known = np.array([r["t_nearer"] if r["plan_nearer"] else r["t_farther"] for r in rows])
     best = np.minimum(t_far, [r["t_nearer"] for r in rows])
