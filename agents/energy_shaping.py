@@ -198,6 +198,12 @@ class EnergyShapingStarter:
         """The present aim |x*| (m): the window's centre moved by the metered strokes' misses."""
         return self._aim
 
+    @property
+    def direction(self) -> int:
+        """The direction (+1 / -1) of the present stroke after ``act(obs)``: the motion's, or at
+        rest the first push's (0 before the first act)."""
+        return self._direction
+
     def predicted_turning_points(self, obs: np.ndarray) -> tuple[float, float, float]:
         """Where the fitted stroke model turns the present stroke, as the distance from the
         centre along its direction (m): coasting, at full current along the motion, and at full

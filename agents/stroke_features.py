@@ -12,7 +12,8 @@ the present stroke at zero current, at full current along the motion and at full
 it (distance from the centre along the motion), x* its present aim and x*_0 the window's centre.
 The relation between these and the right current is the same on every plant (the plant is in
 the model), so a student that uses them need not extrapolate in the plant's parameters
-(docs/learned_starters.md, session 19-20).
+(docs/learned_starters.md, session 19-20). ``turning_points_direction`` adds a fifth: the
+direction d = +-1 they are measured along (the motion's; at rest the observer's first push).
 
 Such a student is a hybrid: a learned feedback law on a hand-designed observer. It needs what
 energy shaping needs (the nominal plant data and the drive's settings), which
@@ -38,9 +39,20 @@ def turning_point_features(observer: EnergyShapingStarter, obs: np.ndarray) -> n
                     np.float32)
 
 
+def turning_point_direction_features(observer: EnergyShapingStarter,
+                                     obs: np.ndarray) -> np.ndarray:
+    """The four inputs above and the direction (+1 / -1) they are measured along: the motion's,
+    at rest the observer's first push. The first four are in the stroke's frame, so without it
+    a student must tell the frame from the sign of the position, which at rest near the centre
+    is a step an MLP smooths over (session 23: the turning-point student pushed first toward the
+    nearer head on 25 of 200 validation plants resting within 0.5 mm of it, each 1-3 ms later)."""
+    return np.append(turning_point_features(observer, obs), np.float32(observer.direction))
+
+
 # name -> (feature function of (observer, obs) after the observer's act(obs), number of values)
 FEATURES: dict[str, tuple[Callable[["EnergyShapingStarter", np.ndarray], np.ndarray], int]] = {
     "turning_points": (turning_point_features, 4),
+    "turning_points_direction": (turning_point_direction_features, 5),
 }
 
 
@@ -67,12 +79,15 @@ class StrokeFeatures:
         """The observer as evaluate.py builds energy shaping: the nominal data, the drive's
         commutation and control period, the TDC window."""
         from agents.energy_shaping import EnergyShapingStarter
-        # first_push="farther": the observer the shipped students were trained beside (their
-        # training plants are six-step, where the plan says farther too); its direction at rest
-        # is part of the first step's features
+        # turning_points: first_push="farther", the observer those students were trained beside
+        # (their training plants are six-step, where the plan says farther too), whose direction
+        # at rest shapes the first step's features. turning_points_direction: the plan, as
+        # energy shaping's own (farther on six-step plants, so in training the same), since
+        # those students are told the direction and can follow it where the plan says nearer.
+        first_push = "planned" if name == "turning_points_direction" else "farther"
         return cls(name, EnergyShapingStarter(config, commutation=commutation,
                                               control_period_s=control_period_s,
-                                              window_mm=window_mm, first_push="farther"))
+                                              window_mm=window_mm, first_push=first_push))
 
     def reset(self) -> None:
         self.observer.reset()

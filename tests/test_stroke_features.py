@@ -25,7 +25,8 @@ from agents.catalogue import DriveSettings, make_model_starter, make_starter  # 
 from agents.energy_shaping import EnergyShapingStarter  # noqa: E402
 from agents.imitation import StudentStarter  # noqa: E402
 from agents.policy_file import PolicyLoadError, read_policy, read_state_dict  # noqa: E402
-from agents.stroke_features import StrokeFeatures, turning_point_features  # noqa: E402
+from agents.stroke_features import (StrokeFeatures, turning_point_direction_features,  # noqa: E402
+                                    turning_point_features)
 from tiny_configs import TINY_DAGGER  # noqa: E402
 
 TINY_FEATURES = {**TINY_DAGGER, "dagger": {**TINY_DAGGER["dagger"],
@@ -54,6 +55,38 @@ def test_more_current_along_the_motion_turns_the_stroke_later() -> None:
         if te or tr:
             break
     assert checked > 50
+
+
+@pytest.mark.parametrize("commutation", ["six_step", "square_wave"])
+def test_the_direction_feature_is_the_first_push_then_the_motion(commutation: str) -> None:
+    """turning_points_direction's fifth input: at rest the observer's planned first push (the
+    direction energy shaping then drives: farther on six-step plants, nearer with square-wave
+    commutation), then the sign of the velocity; the first four as turning_points'."""
+    env = gym.make("FreePistonStart-v0", commutation=commutation)
+    u = env.unwrapped
+    source = StrokeFeatures.for_plant("turning_points_direction", u.base_config, u.commutation,
+                                      u.control_period_s, u.tdc_window_mm)
+    es = EnergyShapingStarter(u.base_config, commutation=commutation)
+    obs, info = env.reset(seed=3)
+    assert abs(info["position_mm"]) > 5.0        # an off-centre rest, where the plan decides
+    source.reset()
+    es.reset()
+    first = source(obs, info)
+    push = float(es.act(obs, info)[0])
+    nearer = np.sign(push) == np.sign(obs[0])
+    assert first[4] == np.sign(push) and nearer == (commutation == "square_wave")
+    moving = 0
+    for _ in range(200):
+        obs, _, te, tr, info = env.step(es.act(obs, info))
+        if te or tr:
+            break
+        f = source(obs, info)
+        assert np.array_equal(f[:4], turning_point_features(source.observer, obs))
+        if obs[1] != 0.0:
+            assert f[4] == np.sign(obs[1])
+            moving += 1
+    assert moving > 50                           # (a start takes 70-100 periods)
+    assert turning_point_direction_features is source.function
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +158,8 @@ def test_a_policy_file_with_unknown_features_is_refused(tiny_run: Path, tmp_path
 
 @pytest.mark.parametrize("change, message", [
     ({"student_features": "crystal_ball"}, "'dagger.student_features' must be one of "
-                                           "turning_points, got 'crystal_ball'"),
+                                           "turning_points, turning_points_direction, got "
+                                           "'crystal_ball'"),
     ({"student_features": "turning_points", "expert_view": "full_state"},
      "'dagger.student_features' needs 'dagger.expert_view: same'"),
 ])
