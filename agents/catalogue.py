@@ -105,7 +105,8 @@ LEARNED: dict[str, tuple[str, Path, str]] = {
                     "agents/policies/ppo_encoder_stacked.zip", ENCODER_POLICY, "encoder"),
     "learned_robust": ("the best learned starter on the full observation: DAgger from energy "
                        "shaping on wide randomisation, with energy shaping's stroke predictions "
-                       "as inputs (configs/train/dagger_turning_points.yaml)",
+                       "and their direction as inputs "
+                       "(configs/train/dagger_turning_points_direction.yaml)",
                        DEFAULT_POLICY.with_name("learned_robust.zip"), "full"),
     "learned_rig": ("the best learned starter on the rig's sensors: DAgger from a privileged "
                     "teacher, learning rate annealed over the rounds "

@@ -349,7 +349,8 @@ def test_bad_dagger_config_names_the_field(tmp_path: Path, change, message) -> N
         train.load_config(write_config(tmp_path, cfg), {})
 
 
-@pytest.mark.parametrize("name, config", [("learned_robust", "dagger_turning_points.yaml"),
+@pytest.mark.parametrize("name, config", [("learned_robust",
+                                           "dagger_turning_points_direction.yaml"),
                                           ("learned_rig", "dagger_rig_annealed.yaml")])
 def test_shipped_learned_starters_come_from_their_configs(name: str, config: str) -> None:
     """agents/policies/learned_robust.zip and learned_rig.zip: train.py runs (seed 0, chosen

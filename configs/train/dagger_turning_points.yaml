@@ -5,7 +5,9 @@
 # aim) and the aim's offset. A hybrid: it carries an energy-shaping observer (its action is not
 # used) and needs the nominal plant data as energy shaping does. Session 20 made it trainable by
 # train.py; session 19's experiment (docs/experiments/dagger_with_estimates.py --features
-# turning_points) is the same design with its own initial weights.
+# turning_points) is the same design with its own initial weights. Its seed 0 was learned_robust
+# from session 20 to 22 (now docs/policies/dagger_turning_points_seed0.zip); since session 23
+# learned_robust comes from dagger_turning_points_direction.yaml (one input more).
 # How learned_robust is chosen (written 2026-12-24, before any of this config's runs): seed 0,
 # if on validation seeds 20000-20199 (docs/experiments/validation_seeds.py, randomised plants,
 # outside every training, validation and test set) it starts >= 198/200 with a mean
