@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -21,7 +22,8 @@ from lg_env.optimal import rollout as R
 from lg_env.optimal.bound import lower_bound, peak_force_n
 from lg_env.optimal.cli import main as cli_main
 from lg_env.optimal.episode import make_episode
-from lg_env.optimal.scores import episode_score, iqm, iqm_ci95, mean_ci95, success_ci95
+from lg_env.optimal.scores import (episode_score, iqm, iqm_ci95, mean_ci95,
+                                   paired_difference_ci95, success_ci95)
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, load_file
 from lg_env.optimal.solve import solve_episode
 from lg_env.optimal.toy import SpringMass, search_minimum_time
@@ -352,6 +354,39 @@ def test_iqm_and_intervals_come_from_scipy():
     assert success_ci95(100, 100)[1] == 1.0 and success_ci95(0, 100)[0] == 0.0
     with pytest.raises(ValueError):
         success_ci95(3, 2)
+
+
+def test_a_paired_interval_sees_a_small_difference_the_plant_spread_hides():
+    """Two starters on the same 100 plants, b 1 % slower than a on every one, the plants'
+    scores spread over 0.7-1.0: each one's IQM interval overlaps the other's, the paired
+    interval of the difference lies above zero and holds the true 1 %."""
+    rng = np.random.default_rng(1)
+    a = rng.uniform(0.7, 1.0, 100)
+    b = a * 0.99
+    (ia, (la, ha)), (ib, (lb, hb)) = iqm_ci95(a), iqm_ci95(b)
+    assert la < hb and lb < ha                          # unpaired: the intervals overlap
+    d, (low, high) = paired_difference_ci95(a, b)
+    assert d == pytest.approx(ia - ib)
+    assert 0.0 < low <= d <= high and low < 0.01 * iqm(a) < high
+    assert paired_difference_ci95(b, a)[1][1] < 0.0
+    dm, (lm, hm) = paired_difference_ci95(a, b, "mean")
+    assert dm == pytest.approx(np.mean(a - b)) and 0.0 < lm <= dm <= hm
+
+
+def test_a_paired_interval_of_a_starter_with_itself_is_zero():
+    x = np.random.default_rng(2).uniform(0.5, 1.0, 50)
+    assert paired_difference_ci95(x, x) == (0.0, [0.0, 0.0])
+    assert paired_difference_ci95([1.0] * 5, [0.5] * 5) == (0.5, [0.5, 0.5])
+
+
+@pytest.mark.parametrize("a, b, statistic, message", [
+    ([1.0, 0.9], [1.0], "iqm", "two equal, non-empty 1-D samples"),
+    ([], [], "iqm", "two equal, non-empty 1-D samples"),
+    ([1.0], [0.9], "median", "statistic must be 'iqm' or 'mean', got 'median'"),
+])
+def test_bad_paired_input_is_named(a, b, statistic, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        paired_difference_ci95(a, b, statistic)
 
 
 # --- shipped solutions ---------------------------------------------------------------------------

@@ -69,6 +69,39 @@ def _bootstrap_ci95(scores: Sequence[float], statistic, seed: int) -> tuple[floa
     return point, [max(low, float(x.min())), min(high, float(x.max()))]
 
 
+def paired_difference_ci95(scores_a: Sequence[float], scores_b: Sequence[float],
+                           statistic: str = "iqm", seed: int = 0) -> tuple[float, list[float]]:
+    """(stat(a) - stat(b), [low, high]) for two starters' scores on the same episodes, the
+    statistic "iqm" or "mean"; the bootstrap resamples episodes, keeping each one's pair
+    together (scipy.stats.bootstrap, paired=True), so the plant-to-plant spread that both
+    starters share does not widen the interval as it widens each one's own."""
+    a, b = np.asarray(scores_a, dtype=float), np.asarray(scores_b, dtype=float)
+    if a.shape != b.shape or a.ndim != 1 or a.size == 0:
+        raise ValueError(f"paired scores need two equal, non-empty 1-D samples, got shapes "
+                         f"{a.shape} and {b.shape}")
+    if statistic not in ("iqm", "mean"):
+        raise ValueError(f"statistic must be 'iqm' or 'mean', got {statistic!r}")
+
+    def stat(x, axis=-1):
+        return stats.trim_mean(x, 0.25, axis=axis) if statistic == "iqm" else np.mean(x, axis)
+
+    def difference(x, y, axis=-1):
+        return stat(x, axis) - stat(y, axis)
+
+    point = float(difference(a, b))
+    if np.all(a == a[0]) and np.all(b == b[0]):
+        return point, [point, point]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=stats.DegenerateDataWarning)
+        res = stats.bootstrap((a, b), difference, paired=True, confidence_level=CONFIDENCE,
+                              n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
+                              random_state=np.random.default_rng(seed))
+    low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    if not (np.isfinite(low) and np.isfinite(high)):
+        low = high = point
+    return point, [low, high]
+
+
 def success_ci95(successes: int, episodes: int) -> list[float]:
     """Exact (Clopper-Pearson) 95 % interval of the success rate."""
     if not 0 <= successes <= episodes or episodes < 1:
