@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -75,13 +76,18 @@ def main(argv=None) -> int:
         told[label] = dict(counts)
         print(f"told {label:48s} {counts['success']}/{len(seeds)}  {dict(counts)}", flush=True)
     x, y = np.array(draws), np.array(failed, dtype=float)
-    corr = {k: float(np.corrcoef(x[:, j], y)[0, 1]) for j, k in enumerate(ranges)}
-    for k, c in sorted(corr.items(), key=lambda kv: -abs(kv[1])):
-        print(f"  corr(failure, {k}) = {c:+.2f}")
+    corr: dict[str, float] | None = None
+    if 0.0 < y.mean() < 1.0:        # (with no failure, or no start, there is nothing to correlate)
+        corr = {k: float(np.corrcoef(x[:, j], y)[0, 1]) for j, k in enumerate(ranges)}
+        for k, c in sorted(corr.items(), key=lambda kv: -abs(kv[1])):
+            print(f"  corr(failure, {k}) = {c:+.2f}")
+    else:
+        print(f"  as shipped it {'failed' if y.mean() else 'started'} every episode: "
+              "no correlation to report")
     if args.json:
-        args.json.write_text(json.dumps({"episodes": args.episodes, "told": told,
-                                         "failure_correlation": corr,
-                                         "record": run_record()}, indent=1))
+        args.json.write_text(json.dumps({
+            "episodes": args.episodes, "told": told, "failure_correlation": corr,
+            "record": run_record(seed=0, command=["python", *sys.argv])}, indent=1))
     return 0
 
 
