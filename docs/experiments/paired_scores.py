@@ -41,7 +41,12 @@ def main() -> None:
     ap.add_argument("--scenario", required=True)
     ap.add_argument("--against", default="energy_shaping", help="the reference row's agent")
     args = ap.parse_args()
-    data = json.loads(args.json.read_text())
+    try:
+        data = json.loads(args.json.read_text())
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"{args.json}: not an evaluate.py --json result file ({e})")
+    if not isinstance(data, dict) or not {"results", "seed"} <= data.keys():
+        raise SystemExit(f"{args.json}: not an evaluate.py --json result file (no results/seed)")
     rows = {r["agent"]: r for r in data["results"] if r["scenario"] == args.scenario}
     if not rows:
         raise SystemExit(f"no rows for scenario {args.scenario!r} in {args.json}")

@@ -7,7 +7,15 @@ rig teacher and for learned_robust against its teacher.
 
 Prints, for the policy and for energy shaping (behind the rig observer with --rig), the starts
 out of 200, the median time to start and the failures; without --rig also the mean of
-T_energy_shaping / T_policy over the episodes energy shaping started.
+T_energy_shaping / T_policy over the episodes energy shaping started. ``--per-plant`` adds where
+the two part (session 23's diagnosis of the turning-point student):
+
+    python docs/experiments/validation_seeds.py docs/policies/dagger_turning_points_seed0.zip --per-plant
+
+on how many plants the policy started sooner / at the same control step / later, and by how
+much; on how many it pushed first the other way from energy shaping, and from which rest
+positions; and, of the later ones, how many had a first current more than 10 A from energy
+shaping's.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
 from agents.catalogue import DriveSettings, make_starter  # noqa: E402
+from agents.policy_file import PolicyLoadError  # noqa: E402
 from agents.ppo import PPOStarter  # noqa: E402
 from evaluate import run_episode  # noqa: E402
 
@@ -32,6 +41,7 @@ def main() -> None:
     ap.add_argument("policy", type=Path)
     ap.add_argument("--rig", action="store_true", help="the rig env and the rig observation")
     ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--per-plant", action="store_true", help="where the two part, plant by plant")
     args = ap.parse_args()
     env = gym.make("FreePistonStartRig-v0" if args.rig else "FreePistonStartRandomized-v0")
     u = env.unwrapped
@@ -39,13 +49,17 @@ def main() -> None:
                           observation="rig" if args.rig else "full",
                           delay_periods=1 if args.rig else 0)
     # (for_plant gives a policy on energy shaping's stroke predictions its observer)
-    agents = {"policy": PPOStarter(args.policy, observation_size=3 if args.rig else 6
-                                   ).for_plant(u.base_config, drive),
+    try:
+        policy = PPOStarter(args.policy, observation_size=3 if args.rig else 6)
+    except PolicyLoadError as e:
+        raise SystemExit(f"validation_seeds.py: {e}")
+    agents = {"policy": policy.for_plant(u.base_config, drive),
               "energy_shaping": make_starter("energy_shaping", u.base_config, drive)}
     seeds = range(20000, 20000 + args.episodes)
-    runs = {}
+    runs, traces = {}, {}
     for name, agent in agents.items():
-        runs[name] = eps = [run_episode(env, agent, s) for s in seeds]
+        traces[name] = [[] for _ in seeds]     # (t, x mm, i A, ...) after each control period
+        runs[name] = eps = [run_episode(env, agent, s, tr) for s, tr in zip(seeds, traces[name])]
         ok = [e.time_s for e in eps if e.outcome == "success"]
         fails: dict[str, int] = {}
         for e in eps:
@@ -57,6 +71,37 @@ def main() -> None:
         ratio = [b.time_s / a.time_s if a.outcome == "success" else 0.0
                  for a, b in zip(runs["policy"], runs["energy_shaping"]) if b.outcome == "success"]
         print(f"mean T_energy_shaping / T_policy: {np.mean(ratio):.3f}")
+    if args.per_plant:
+        per_plant(runs, traces)
+
+
+def per_plant(runs: dict, traces: dict) -> None:
+    """Where the policy and energy shaping part, on the plants both started."""
+    later_ms, flipped, first_current_off = [], [], 0
+    for a, b, ta, tb in zip(runs["policy"], runs["energy_shaping"], traces["policy"],
+                            traces["energy_shaping"]):
+        if a.outcome != "success" or b.outcome != "success":
+            continue
+        d_ms = round((a.time_s - b.time_s) * 1e3)       # whole control periods
+        later_ms.append(d_ms)
+        x0 = ta[0][1]                                   # after the first period, mm
+        if np.sign(ta[3][1] - x0) != np.sign(tb[3][1] - tb[0][1]):
+            flipped.append((x0, d_ms))                  # the first push the other way
+        elif d_ms > 0 and abs(ta[0][2] - tb[0][2]) > 10.0:
+            first_current_off += 1
+    d = np.array(later_ms)
+    print(f"per plant ({d.size} both started): sooner on {np.sum(d < 0)} "
+          f"(by 1-2 ms {np.sum((d < 0) & (d >= -2))}, by more {np.sum(d < -2)}), the same on "
+          f"{np.sum(d == 0)}, later on {np.sum(d > 0)} (by 1-2 ms {np.sum((d > 0) & (d <= 2))}, "
+          f"by 3-9 ms {np.sum((d > 2) & (d < 10))}, by a stroke or more {np.sum(d >= 10)})")
+    if flipped:
+        xs = [x for x, _ in flipped]
+        print(f"first push the other way on {len(flipped)}, resting at {min(xs):+.2f} to "
+              f"{max(xs):+.2f} mm, later by {sorted({ms for _, ms in flipped})} ms")
+    else:
+        print("first push the other way on 0")
+    print(f"later with the same first direction and a first current > 10 A off: "
+          f"{first_current_off}")
 
 
 if __name__ == "__main__":
