@@ -174,7 +174,7 @@ def dagger(model, train_env: gym.Env, validation_env: gym.Env, expert: Starter,
     observer of its own, built for the validation plant."""
     features, observer = None, None
     if student_features is not None:
-        features = FEATURES[student_features][0]
+        features = FEATURES[student_features].function
         uv = validation_env.unwrapped
         observer = StrokeFeatures.for_plant(student_features, uv.base_config, uv.commutation,
                                             uv.control_period_s, uv.tdc_window_mm)

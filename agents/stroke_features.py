@@ -22,7 +22,7 @@ energy shaping needs (the nominal plant data and the drive's settings), which
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -45,14 +45,26 @@ def turning_point_direction_features(observer: EnergyShapingStarter,
     at rest the observer's first push. The first four are in the stroke's frame, so without it
     a student must tell the frame from the sign of the position, which at rest near the centre
     is a step an MLP smooths over (session 23: the turning-point student pushed first toward the
-    nearer head on 25 of 200 validation plants resting within 0.5 mm of it, each 1-3 ms later)."""
+    nearer head on 25 of 200 validation plants resting within 0.5 mm of it, 1-3 ms later, one
+    a stroke)."""
     return np.append(turning_point_features(observer, obs), np.float32(observer.direction))
 
 
-# name -> (feature function of (observer, obs) after the observer's act(obs), number of values)
-FEATURES: dict[str, tuple[Callable[["EnergyShapingStarter", np.ndarray], np.ndarray], int]] = {
-    "turning_points": (turning_point_features, 4),
-    "turning_points_direction": (turning_point_direction_features, 5),
+class FeatureSet(NamedTuple):
+    """One set of student inputs read from an energy-shaping observer."""
+    function: Callable[["EnergyShapingStarter", np.ndarray], np.ndarray]  # (observer, obs)
+    count: int          # how many values it returns
+    first_push: str     # the observer's rule at rest (EnergyShapingStarter's first_push)
+
+
+# turning_points: first_push="farther", the observer those students were trained beside (their
+# training plants are six-step, where the plan says farther too), whose direction at rest shapes
+# the first step's features. turning_points_direction: the plan, as energy shaping's own
+# (farther on six-step plants, so in training the same), since those students are told the
+# direction and can follow it where the plan says nearer.
+FEATURES: dict[str, FeatureSet] = {
+    "turning_points": FeatureSet(turning_point_features, 4, "farther"),
+    "turning_points_direction": FeatureSet(turning_point_direction_features, 5, "planned"),
 }
 
 
@@ -62,7 +74,7 @@ def feature_count(name: str | None) -> int:
         return 0
     if name not in FEATURES:
         raise ValueError(f"unknown student features {name!r}; valid: {', '.join(FEATURES)}")
-    return FEATURES[name][1]
+    return FEATURES[name].count
 
 
 class StrokeFeatures:
@@ -71,7 +83,7 @@ class StrokeFeatures:
     def __init__(self, name: str, observer: EnergyShapingStarter) -> None:
         feature_count(name)
         self.name, self.observer = name, observer
-        self.function = FEATURES[name][0]
+        self.function = FEATURES[name].function
 
     @classmethod
     def for_plant(cls, name: str, config: PlantConfig, commutation: str,
@@ -79,15 +91,11 @@ class StrokeFeatures:
         """The observer as evaluate.py builds energy shaping: the nominal data, the drive's
         commutation and control period, the TDC window."""
         from agents.energy_shaping import EnergyShapingStarter
-        # turning_points: first_push="farther", the observer those students were trained beside
-        # (their training plants are six-step, where the plan says farther too), whose direction
-        # at rest shapes the first step's features. turning_points_direction: the plan, as
-        # energy shaping's own (farther on six-step plants, so in training the same), since
-        # those students are told the direction and can follow it where the plan says nearer.
-        first_push = "planned" if name == "turning_points_direction" else "farther"
+        feature_count(name)
         return cls(name, EnergyShapingStarter(config, commutation=commutation,
                                               control_period_s=control_period_s,
-                                              window_mm=window_mm, first_push=first_push))
+                                              window_mm=window_mm,
+                                              first_push=FEATURES[name].first_push))
 
     def reset(self) -> None:
         self.observer.reset()

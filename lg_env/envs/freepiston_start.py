@@ -112,8 +112,9 @@ class FreePistonStartEnv(gym.Env):
     ## Episode End
     Terminated on success (two consecutive turning points inside the TDC window 34.0-35.5 mm,
     one on each side, each compressing a charge its cylinder trapped when the piston covered
-    the exhaust port; the gas left in a cylinder at rest is not a charge), on over-compression (a turning point past 35.5 mm), on a head strike
-    (|x| = 38.5 mm) or on an overcurrent trip (voltage drive). Truncated at 2 s simulated.
+    the exhaust port; the gas left in a cylinder at rest is not a charge), on over-compression
+    (a turning point past 35.5 mm), on a head strike (|x| = 38.5 mm) or on an overcurrent trip
+    (voltage drive). Truncated at 2 s simulated.
     ``info["failure"]`` names the failure, ``info["is_success"]`` the success.
 
     ## Info

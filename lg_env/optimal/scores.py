@@ -56,17 +56,25 @@ def _bootstrap_ci95(scores: Sequence[float], statistic, seed: int) -> tuple[floa
     point = float(statistic(x))
     if np.all(x == x[0]):
         return point, [point, point]
+    low, high = _percentile_interval((x,), statistic, seed, point)
+    # A percentile interval of the IQM lies within the sample's range; scipy's rounding can put
+    # it an ulp outside (a score interval reaching 1.0000000000000002 above the oracle's 1).
+    return point, [max(low, float(x.min())), min(high, float(x.max()))]
+
+
+def _percentile_interval(samples: tuple[np.ndarray, ...], statistic, seed: int, point: float,
+                         paired: bool = False) -> tuple[float, float]:
+    """scipy's percentile bootstrap interval of statistic(*samples); the point where scipy
+    gives no finite interval (a degenerate resample distribution)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=stats.DegenerateDataWarning)
-        res = stats.bootstrap((x,), statistic, confidence_level=CONFIDENCE,
+        res = stats.bootstrap(samples, statistic, paired=paired, confidence_level=CONFIDENCE,
                               n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
                               random_state=np.random.default_rng(seed))
     low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
     if not (np.isfinite(low) and np.isfinite(high)):
-        low = high = point
-    # A percentile interval of the IQM lies within the sample's range; scipy's rounding can put
-    # it an ulp outside (a score interval reaching 1.0000000000000002 above the oracle's 1).
-    return point, [max(low, float(x.min())), min(high, float(x.max()))]
+        return point, point
+    return low, high
 
 
 def paired_difference_ci95(scores_a: Sequence[float], scores_b: Sequence[float],
@@ -91,15 +99,7 @@ def paired_difference_ci95(scores_a: Sequence[float], scores_b: Sequence[float],
     point = float(difference(a, b))
     if np.all(a == a[0]) and np.all(b == b[0]):
         return point, [point, point]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", category=stats.DegenerateDataWarning)
-        res = stats.bootstrap((a, b), difference, paired=True, confidence_level=CONFIDENCE,
-                              n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
-                              random_state=np.random.default_rng(seed))
-    low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
-    if not (np.isfinite(low) and np.isfinite(high)):
-        low = high = point
-    return point, [low, high]
+    return point, list(_percentile_interval((a, b), difference, seed, point, paired=True))
 
 
 def success_ci95(successes: int, episodes: int) -> list[float]:
