@@ -76,11 +76,13 @@ class FreePistonStartEnv(gym.Env):
     paper's Fig. 13 simulation); ``commutation="square_wave"`` (180-degree instead of six-step).
 
     ## Observation Space
-    ``Box(float32, (6,))``: [x / 34.5 mm, v / (5 m/s), i / 34 A, p1 / 20 bar, p2 / 20 bar,
-    last turning point / 34.5 mm (0 before the first)] with absolute cylinder pressures; this is
-    Markov for the task. ``observation="encoder"``: [x / 34.5 mm] only.
+    ``Box(float32, (6,))``: [x / x_tdc, v / (5 m/s), i / I_max, p1 / 20 bar, p2 / 20 bar,
+    last turning point / x_tdc (0 before the first)] with absolute cylinder pressures; this is
+    Markov for the task. x_tdc and I_max are the plant's own ``tdc_amplitude`` and
+    ``current_limit`` (34.5 mm and 34 A for the paper's plant; a ``plant`` override moves them).
+    ``observation="encoder"``: [x / x_tdc] only.
     ``observation="rig"``: what the real rig measures and nothing else, ``Box(float32, (3,))``:
-    [encoder position / 34.5 mm, measured current / 34 A, last command], the last command being
+    [encoder position / x_tdc, measured current / I_max, last command], the last command being
     the previous step's clipped action (0 at reset), which the controller knows as commanded.
 
     ## Sensing
@@ -122,12 +124,34 @@ class FreePistonStartEnv(gym.Env):
     "The environment").
 
     ## Arguments
-    ``gym.make("FreePistonStart-v0", plant={...}, drive=..., commutation=..., action_type=...,
-    observation=..., encoder_resolution_um=0.0, measurement_delay_periods=0,
-    current_noise_a=0.0, current_offset_a=0.0, control_period_ms=1.0, time_limit_s=2.0, tdc_window_mm=(34.0, 35.5),
-    time_penalty=1.0, success_bonus=1.0, failure_penalty=1.0, shaping=0.0, shaping_gamma=1.0,
-    randomize=None, render_mode=None)``; ``plant`` overrides parameters of
-    configs/plant/paper.yaml in its units; ``randomize`` maps parameter names to (low, high).
+    ``gym.make(env_id, **kwargs)`` with any of these (the defaults are the signature's; each
+    entry is ``name`` [unit; valid range]: meaning; lg_env.envs.docs_page reads them):
+
+    * ``plant`` [the plant file's units; each parameter's range in that file]: overrides of
+      plant parameters, e.g. ``{"bus_voltage": 60}``, or a whole ``PlantConfig``.
+    * ``drive`` [-; "current", "voltage" or "force"]: current-regulated drive, raw bridge duty
+      with an overcurrent trip at the current limit, or an ideal force source.
+    * ``commutation`` [-; "six_step" or "square_wave"]: 120-degree or 180-degree commutation.
+    * ``action_type`` [-; "continuous" or "discrete"]: ``Box(-1, 1, (1,))`` or ``Discrete(3)``.
+    * ``observation`` [-; "full", "encoder" or "rig"]: the observed fields (lg_env/envs/fields.py).
+    * ``encoder_resolution_um`` [um; 0 to 100]: position quantisation step (0: ideal).
+    * ``measurement_delay_periods`` [control periods; 0, 1 or 2]: measurement delay.
+    * ``current_noise_a`` [A; 0 to 10]: standard deviation of the measured current's noise.
+    * ``current_offset_a`` [A; -10 to 10]: offset added to the measured current.
+    * ``control_period_ms`` [ms; 0.05 to 20]: time between actions (substeps of 200 us inside).
+    * ``time_limit_s`` [s; 0.01 to 60]: simulated time at which an episode is truncated.
+    * ``tdc_window_mm`` [mm; (low, high) with 10 <= low < high <= 60, high below the head]:
+      the TDC window a turning point must land in.
+    * ``time_penalty`` [reward per simulated second; 0 to 1e6]: the time cost.
+    * ``success_bonus`` [reward; 0 to 1e6]: added on success.
+    * ``failure_penalty`` [reward; 0 to 1e6]: subtracted on a failure.
+    * ``shaping`` [-; 0 to 1e6]: weight w of the potential-based energy shaping (0: none).
+    * ``shaping_gamma`` [-; 0 to 1]: gamma_s of the shaping term.
+    * ``randomize`` [the plant file's units; (low, high) inside each parameter's range]: plant
+      parameters drawn uniformly at every reset, name -> (low, high).
+    * ``render_mode`` [-; None, "human" or "rgb_array"]: Gymnasium's render mode.
+    * ``plant_file`` [path; a plant YAML of the same schema]: the plant file that ``plant``
+      overrides (None: configs/plant/paper.yaml).
 
     ## Version History
     * v0: initial release (FreePistonStart 0.1.0). Same id after the per-phase drive replaced
