@@ -154,33 +154,11 @@ class FreePistonStartEnv(gym.Env):
       overrides (None: configs/plant/paper.yaml).
 
     ## Version History
-    * v0: initial release (FreePistonStart 0.1.0). Same id after the per-phase drive replaced
-      the DC-equivalent circuit (issue #10): results before and after differ (docs/results_history.md,
-      "The per-phase drive").
-    * v0, FreePistonStart 0.2.0: realistic sensing options (``encoder_resolution_um``,
-      ``measurement_delay_periods``, ``current_noise_a``, ``current_offset_a``) and the
-      ``observation="rig"`` preset (issue #13). Defaults are ideal: every earlier result holds.
-    * v0, later: ``info["rms_current_a"]`` (RMS phase current since reset) and the read-only
-      ``tdc_window_mm`` / ``time_limit_s``; the info and observation fields are declared in
-      lg_env/envs/fields.py. Additive: every earlier result holds.
-    * v0, later (session 14): the six-step drive's clamped-leg saturation law is continuous
-      where both switched legs clip (it jumped by up to the bus voltage inside an integration
-      step). Results move in the episodes that reach it (docs/results_history.md,
-      "Session 14"); same id, as for the per-phase drive.
-    * v0, later (session 17): with ``drive="voltage"`` the overcurrent trip is located before a
-      turning point in the same integration step (a phase current could pass I_max by 0.02 A).
-      No shipped result used that drive.
-    * v0, later (session 18): where no leg clips, the phase currents follow the regulated law's
-      exact solution instead of RK4's (and a substep that misses the drive's energy balance is
-      redone with more steps), so the balance holds within 1e-3 on every valid parameter set.
-      Every trajectory moves by a little (docs/results_history.md, "Session 18"); same id.
-    * v0, later (session 22): a turning point in the window counts toward success only if the
-      cylinder it compresses holds a charge trapped at port closing since reset. Before, a start
-      could swing back a few millimetres from an off-centre rest position and then compress
-      the nearer cylinder's gas left at rest (59 % of a charge, 8 bar instead of 15) into the
-      window, 20 % sooner than the oracle's best start. The oracle's search had found such
-      starts on some episodes; what moved is in docs/results_history.md ("Session 22"). Same
-      id.
+    * v0: initial release (FreePistonStart 1.0.0)
+
+    Each registered id's trajectories are frozen by its committed fingerprint
+    (lg_env/envs/fingerprint.py); a change that moves one registers the next version of that
+    id. What changed under v0 before 1.0.0: CHANGELOG.md.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
