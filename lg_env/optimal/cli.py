@@ -25,21 +25,26 @@ class _OneLine(argparse.ArgumentParser):
         raise OracleInputError(message)
 
 
-def parse(argv: list[str] | None) -> argparse.Namespace:
-    p = _OneLine(prog="python -m lg_env.optimal", description=__doc__.split("\n")[0])
+def parse(argv: list[str] | None, prog: str | None = None) -> argparse.Namespace:
+    p = _OneLine(prog=prog or "python -m lg_env.optimal", description=__doc__.split("\n")[0])
+    p.add_argument("--version", action="version", version=f"%(prog)s {lg_env.__version__}")
     p.add_argument("--env", required=True, metavar="ENV_ID",
-                   help=f"environment id; known: {', '.join(lg_env.ENV_IDS)}")
-    p.add_argument("--seed", required=True, type=int, help="reset seed of the episode")
+                   help=f"environment id (required, no default); known: "
+                   f"{', '.join(lg_env.ENV_IDS)}")
+    p.add_argument("--seed", required=True, type=int,
+                   help="reset seed of the episode (required, no default)")
     p.add_argument("--env-kwargs", metavar="JSON", help="gym.make keyword arguments as JSON, "
-                   "e.g. '{\"plant\": {\"bus_voltage\": 60}}'")
-    p.add_argument("--json", type=Path, metavar="FILE", help="write the result here")
+                   "e.g. '{\"plant\": {\"bus_voltage\": 60}}' (default: none, the id's own)")
+    p.add_argument("--json", type=Path, metavar="FILE",
+                   help="write the result here (default: none, the summary line only)")
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                    help=f"plan evaluations (default {DEFAULT_BUDGET})")
     p.add_argument("--leak-allowance", type=float, default=DEFAULT_LEAK_ALLOWANCE,
                    help="the lower bound's assumption: no trapped charge loses more than this "
                    f"fraction of its mass (default {DEFAULT_LEAK_ALLOWANCE}; 1: no assumption, "
                    "a lower bound for every controller; lg_env/optimal/bound.py)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines (default: off, progress on stderr)")
     args = p.parse_args(argv)
     check_env_id(args.env)
     check_seed(args.seed)
@@ -53,9 +58,10 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """``python -m lg_env.optimal``; ``prog``: the console script's name (freepiston-oracle)."""
     try:
-        args = parse(argv)
+        args = parse(argv, prog)
         from lg_env.optimal.solve import solve_episode
         progress = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
         result = solve_episode(args.env, args.seed, args.kwargs, budget=args.budget,

@@ -11,6 +11,13 @@ counts n, both first directions, started from the greedy pump and from the energ
 starter's own switching times; the energy-shaping starter's action sequence is itself a
 candidate, so the oracle is never slower than it on the same episode.
 
+Those searches are local: on a weak plant the fastest start lies elsewhere in the same family
+(a short push one way from rest, then a reversal and fewer full strokes). A global stage
+(:mod:`lg_env.optimal.global_search`) therefore samples offset-only plans of 2-7 strokes in
+both first directions, thousands per compiled call, and refines the best of them; every start
+it finds is a candidate beside the local searches' ones. ``python -m lg_env.optimal.selfcheck``
+compares the answer with an independent, larger search on validation episodes.
+
 Cost of a plan (what the search ranks): on success, the estimated time of the final turning
 point (continuous, unlike the 1-ms grid of the environment's time; ties on that grid are broken
 towards the earlier turning point); otherwise 10 + the smallest window violation (mm) of two
@@ -33,6 +40,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from lg_env.envs import task
+from lg_env.optimal import global_search as G
 from lg_env.optimal import rollout as R
 from lg_env.optimal.episode import Episode
 from lg_env.optimal.search import cma_minimise
@@ -101,15 +109,19 @@ class PlanRunner:
         return max(self.lo + self.margin - a, 0.0) + max(a - (self.hi - self.margin), 0.0)
 
     def cost(self, trial: Trial) -> float:
-        tps = trial.tp_mm
-        if trial.outcome == task.SUCCESS:
+        return self.cost_of(trial.outcome, trial.tp_mm, trial.tp_time_s, trial.head_x_mm)
+
+    def cost_of(self, outcome: int, tps: np.ndarray, tp_time_s: np.ndarray,
+                head_x_mm: float) -> float:
+        """The cost (module docstring) of a rollout's outcome and turning points."""
+        if outcome == task.SUCCESS:
             shortfall = self.violation_mm(tps[-1]) + self.violation_mm(tps[-2])
             if shortfall == 0.0:
-                return float(trial.tp_time_s[-1])
+                return float(tp_time_s[-1])
             return FAIL_BASE + shortfall
         points = list(tps)
-        if trial.outcome == task.HEAD_STRIKE:
-            points.append(trial.head_x_mm)
+        if outcome == task.HEAD_STRIKE:
+            points.append(head_x_mm)
         if len(points) < 2:
             reach = max((abs(p) for p in points), default=0.0)
             return FAIL_BASE + self.lo + (self.lo - reach)
@@ -173,8 +185,10 @@ class Oracle:
     """Search for the fastest start of one episode (module docstring)."""
 
     def __init__(self, ep: Episode, *, margin_mm: float = 0.01, budget_evaluations: int = 12_000,
-                 seed: int = 0, progress: Callable[[str], None] | None = None) -> None:
+                 seed: int = 0, progress: Callable[[str], None] | None = None,
+                 global_settings: G.GlobalSettings | None = G.GlobalSettings()) -> None:
         self.ep = ep
+        self.global_settings = global_settings
         self.runner = PlanRunner(ep, margin_mm)
         self.budget = budget_evaluations
         self.seed = seed
@@ -289,9 +303,27 @@ class Oracle:
                           + (f"start at {c.cost * 1e3:.2f} ms" if c.cost < FAIL_BASE
                              else f"no start (miss {c.cost - FAIL_BASE:.2f} mm)")
                           + f"  ({time.perf_counter() - t1:.1f} s)")
+        if jobs and self.global_settings is not None:
+            self._search_globally(horizon)
         if not any(c.cost < FAIL_BASE for c in self.candidates):
             self._search_reach(greedy)
         return self._answer(greedy, es_trial, time.perf_counter() - t0)
+
+    def _search_globally(self, horizon_steps: int) -> None:
+        """The global stage (lg_env.optimal.global_search): sampled plans of every stroke
+        count in both first directions, the best of them refined."""
+        settings = self.global_settings
+        t1 = time.perf_counter()
+        groups = G.sample_groups(self.runner, settings, self.seed)
+        starts = G.refinement_starts(groups, settings.refine_starts)
+        for k, (d, n, z0) in enumerate(starts):
+            z = G.refine(self.runner, d, n, z0, settings, self.seed + 1000 + 13 * k)
+            self._keep(f"global n={n} d={d:+.0f}", Plan(d, n, 0, 0.0, z * 1e-3),
+                       horizon_steps)
+        best = min((c.cost for c in self.candidates), default=np.inf)
+        self.progress(f"  global stage: {len(groups)} groups, {len(starts)} refined; best "
+                      + (f"start at {best * 1e3:.2f} ms" if best < FAIL_BASE else "no start")
+                      + f"  ({time.perf_counter() - t1:.1f} s)")
 
     def _search_reach(self, greedy) -> None:
         """No start: the largest turning point any plan reaches (rocking strokes first, then

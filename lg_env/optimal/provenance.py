@@ -6,7 +6,9 @@ A fingerprint has three parts, each a SHA-256:
   the environment id and kwargs: the plant drawn, the drive mode and the task;
 * ``code``: the source of everything that decides the numbers: the plant core, the task step,
   the environment, the oracle and the energy-shaping starter it starts from, and the plant
-  config file;
+  config file's values. The source is hashed without its comments, docstrings and blank lines
+  (:func:`behaviour_source`), so rewording documentation keeps every shipped solution, while any
+  change to a statement refuses it;
 * ``config_hash``: both together (what a result file is keyed by).
 
 A new drive model changes ``code`` (and usually ``episode``), so every artefact computed before
@@ -29,11 +31,45 @@ CODE_FILES: tuple[str, ...] = (
     "lg_env/plant/*.py", "lg_env/envs/task.py", "lg_env/envs/fields.py",
     "lg_env/envs/freepiston_start.py",
     "lg_env/config.py", "lg_env/optimal/rollout.py", "lg_env/optimal/oracle.py",
-    "lg_env/optimal/search.py", "lg_env/optimal/bound.py",
+    "lg_env/optimal/search.py", "lg_env/optimal/bound.py", "lg_env/optimal/global_search.py",
     "lg_env/optimal/solve.py", "agents/energy_shaping.py", "agents/stroke_model.py",
     "agents/identification.py", "agents/base.py",
     "lg_env/force_speed.py",     # the energy-shaping starter's force map
 )
+
+
+def _chars(line: str, byte_offset: int) -> int:
+    """ast gives columns in UTF-8 bytes, tokenize in characters."""
+    return len(line.encode()[:byte_offset].decode(errors="ignore"))
+
+
+def behaviour_source(text: str) -> str:
+    """Python source without what cannot change behaviour: comments, docstrings, trailing
+    spaces and blank lines. Docstrings are located by the ``ast`` module and comments by
+    ``tokenize``, both by position in the text, so the result is the same on every Python
+    version (a dump of the syntax tree would not be: its fields change between versions)."""
+    import ast
+    import io
+    import tokenize
+
+    lines = text.splitlines()
+    cuts: list[tuple[int, int, int, int]] = []     # (line0, col0, line1, col1), 1-based lines
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                    and isinstance(body[0].value.value, str)):
+                d = body[0]
+                cuts.append((d.lineno, _chars(lines[d.lineno - 1], d.col_offset),
+                             d.end_lineno, _chars(lines[d.end_lineno - 1], d.end_col_offset)))
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        if tok.type == tokenize.COMMENT:
+            (r0, c0), (r1, c1) = tok.start, tok.end
+            cuts.append((r0, c0, r1, c1))
+    for r0, c0, r1, c1 in sorted(cuts, reverse=True):     # from the end: positions stay valid
+        head, tail = lines[r0 - 1][:c0], lines[r1 - 1][c1:]
+        lines[r0 - 1:r1] = [head + tail]
+    return "\n".join(line.rstrip() for line in lines if line.strip())
 
 
 @lru_cache(maxsize=1)
@@ -46,7 +82,8 @@ def code_hash() -> str:
     for pattern in CODE_FILES:
         for path in sorted(ROOT.glob(pattern)):
             h.update(str(path.relative_to(ROOT)).encode())
-            h.update(path.read_bytes())
+            text = path.read_text()
+            h.update((behaviour_source(text) if path.suffix == ".py" else text).encode())
     h.update(np.ascontiguousarray(load_plant_config().pack(), dtype=np.float64).tobytes())
     return h.hexdigest()
 

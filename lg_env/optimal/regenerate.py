@@ -7,10 +7,10 @@
 Solutions: for each of evaluate.py's scenarios and default reset seeds (``--seed 0``, 100
 episodes), the oracle's result with its fingerprint, into lg_env/optimal/data/
 evaluate_default.json; entries whose fingerprint and replay still hold are kept (``--force``
-recomputes them all). About 3-5 s per episode on one core; ``--jobs 2`` uses two processes.
+recomputes them all). About 8-10 s per episode on one core; ``--jobs 2`` uses two processes.
 
-A code change that moves the oracle in some scenarios only (session 21: energy shaping's first
-push changed with square-wave commutation alone) need not re-solve the rest:
+A code change that moves the oracle in some scenarios only (say, one that changes energy
+shaping's first push with square-wave commutation alone) need not re-solve the rest:
 
     python -m lg_env.optimal.regenerate --only solutions --scenarios square_wave --force --jobs 2
     python -m lg_env.optimal.restamp      # checks every entry, stamps the new code on all

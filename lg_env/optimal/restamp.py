@@ -11,8 +11,8 @@ per entry, before the new code hash is written:
 
 Numbers are compared to ``SAME_REL`` (1e-12 relative), not bit for bit: numpy's vectorised
 kernels take other paths on another CPU (AVX-512 against AVX2), so the same code gives
-answers a few ulps apart on two machines (measured: up to 3.7e-16 relative between the machine
-that shipped the file and an AMD EPYC one, in 38 of 600 entries, energy shaping's time and the
+answers a few ulps apart on two machines (measured: up to 3.7e-16 relative between two x86-64
+machines, in 38 of 600 entries, energy shaping's time and the
 lower bound; every replay bit for bit). A change that moves the physics moves a number by far
 more than 1e-12.
 

@@ -148,3 +148,31 @@ def replay(S0, P, T, n_substeps: int, actions, stats_out) -> tuple:
     stats_out[ST_END_TIME_S] = M[task.I_TIME, 0] if steps > 0 else 0.0
     return outcome, steps, M[task.I_TIME, 0]
 
+
+
+@njit(cache=True, error_model="numpy")
+def run_stroke_plans(S0, P, T, n_substeps: int, dt: float, directions, n_strokes, offsets_s,
+                     max_steps: int, outcome_out, steps_out, tp_out, tp_count_out,
+                     head_x_out) -> None:
+    """Many offset-only stroke plans (no feedback strokes) in one compiled call.
+
+    Plan i: first direction ``directions[i]``, ``n_strokes[i]`` strokes whose switching times
+    are ``offsets_s[i, :n_strokes[i]]`` after the previous turning point. Writes, per plan, the
+    outcome, the steps played, the turning points ``tp_out[i, row, j]`` (rows TP_POSITION_MM,
+    TP_TIME_S), their count and the head-strike position. This is what makes a global search
+    affordable: thousands of candidate plans per call, with no Python between them.
+    """
+    K = directions.shape[0]
+    actions = np.zeros(max_steps)
+    tp = np.zeros((2, tp_out.shape[2]))
+    stats = np.zeros(N_STATS)
+    for i in range(K):
+        outcome, steps, count = run_stroke_plan(
+            S0, P, T, n_substeps, dt, directions[i], 0.0, 0, offsets_s[i, :n_strokes[i]],
+            n_strokes[i], max_steps, actions, tp, stats)
+        outcome_out[i] = outcome
+        steps_out[i] = steps
+        tp_count_out[i] = count
+        n = min(count, tp.shape[1])
+        tp_out[i, :, :n] = tp[:, :n]
+        head_x_out[i] = stats[ST_HEAD_X_MM]

@@ -14,6 +14,7 @@ after ``env.reset(seed)``), ``max_turning_point_mm``, ``peak_pressure_bar``,
 from __future__ import annotations
 
 import time
+from dataclasses import asdict
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -23,7 +24,9 @@ from lg_env.optimal.episode import Episode, make_episode
 from lg_env.optimal.oracle import Oracle
 from lg_env.optimal.provenance import fingerprint, versions
 
-DEFAULT_BUDGET = 12_000      # plan evaluations per episode (about 3 s on one core)
+# Plan evaluations of the local searches per episode (about 3 s on one core); the global stage
+# adds GlobalSettings' samples and refinements (about 12k evaluations, 4 s).
+DEFAULT_BUDGET = 12_000
 
 
 def energy_shaping_actions(ep: Episode, first_push: str = "planned"
@@ -82,9 +85,8 @@ def solve_episode(env_id: str, seed: int, env_kwargs: Mapping[str, Any] | None =
         f"searching (budget {budget} evaluations) ...")
     oracle = Oracle(ep, margin_mm=margin_mm, budget_evaluations=budget, seed=search_seed,
                     progress=say)
-    # Where energy shaping's planned first push is not the farther head (the only rule before
-    # session 21), the farther-first sequence seeds a search too: the oracle keeps every start
-    # it found from it before.
+    # Where energy shaping's planned first push is not toward the farther head, the
+    # farther-first sequence seeds a search too: both first pushes are starting points.
     farther, _, _ = energy_shaping_actions(ep, first_push="farther")
     alternatives = ([("energy_shaping_farther_first", farther)]
                     if not np.array_equal(farther, es_actions) else [])
@@ -117,7 +119,8 @@ def solve_episode(env_id: str, seed: int, env_kwargs: Mapping[str, Any] | None =
     result["fingerprint"] = fingerprint(env_id, result["env_kwargs"], ep.S0, ep.P, ep.T)
     result["versions"] = versions()
     result["settings"] = {"budget": budget, "margin_mm": margin_mm, "search_seed": search_seed,
-                          "leak_allowance": leak_allowance}
+                          "leak_allowance": leak_allowance,
+                          "global_stage": asdict(oracle.global_settings)}
     result["wall_s"] = time.perf_counter() - wall0
     ep.env.close()
     return result
