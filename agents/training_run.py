@@ -114,7 +114,8 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
 def code_provenance() -> dict[str, Any]:
     """What a run record says about the code and packages it ran on."""
     return {"versions": package_versions(), "plant_commit": git_commit("configs/plant/paper.yaml"),
-            "code_commit": git_commit("lg_env", "agents", "configs", "train.py")}
+            "code_commit": git_commit("lg_env", "agents", "configs", "freepistonstart",
+                                      "train.py")}
 
 
 def start_text(validation: dict[str, Any]) -> str:

@@ -1,4 +1,4 @@
-"""Compare starters on a fixed scenario suite: ``python evaluate.py``.
+"""Compare starters on a fixed scenario suite: ``freepiston-evaluate`` (``python evaluate.py``).
 
 Runs every starter (the paper's bang-bang variants, the energy-shaping starter, the shipped PPO
 policy, any ``--model PATH``) over the scenarios below, N episodes each, and prints one markdown
@@ -9,6 +9,10 @@ bus energy to start, peak and RMS phase current, peak compression pressure, fail
     python evaluate.py --agents energy_shaping bang_bang_350n --scenarios nominal --episodes 5
     python evaluate.py --model runs/ppo_seed0/best_model.zip --json out/eval.json --plots out/
     python evaluate.py --workers 1     # serially, without Ray (the same table)
+    python evaluate.py --list-agents   # the starters with one line each; --list-scenarios too
+
+In a checkout evaluate.py is a shim of this module (freepistonstart.evaluate); installed, the
+same command is ``freepiston-evaluate``.
 
 ``--workers`` (default ``auto``) splits the episodes over Ray workers, one per core, when Ray is
 installed (the ``parallel`` extra) and the run has at least AUTO_MIN_EPISODES episodes; a
@@ -66,6 +70,7 @@ import gymnasium as gym
 import numpy as np
 
 import lg_env  # noqa: F401  (registers the FreePistonStart environments)
+from lg_env import __version__
 from lg_env import scenarios as scenario_registry
 from lg_env.run_record import package_versions
 from agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
@@ -127,9 +132,44 @@ class OneLineParser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def catalogue_lines() -> list[str]:
+    """``--list-agents``: every starter with its one-line description (agents/catalogue.py)."""
+    width = max(map(len, ALL_NAMES))
+    lines = [f"{name:{width}s}  {(HAND_DESIGNED.get(name) or LEARNED[name])[0]}"
+             + ("" if name in DEFAULT_NAMES else "  [ablation: only when named]")
+             for name in ALL_NAMES]
+    return lines + [f"{'optimal':{width}s}  privileged reference, always evaluated: the oracle's "
+                    "start of each episode (lg_env.optimal), not a starter"]
+
+
+def scenario_lines() -> list[str]:
+    """``--list-scenarios``: every scenario, its environment id and one line (lg_env/scenarios.py)."""
+    width = max(map(len, scenario_registry.SCENARIOS))
+    id_width = max(len(sc.env_id) for sc in scenario_registry.SCENARIOS.values())
+    return [f"{name:{width}s}  {sc.env_id:{id_width}s}  {sc.description}"
+            for name, sc in scenario_registry.SCENARIOS.items()]
+
+
+class PrintLines(argparse.Action):
+    """A flag that prints lines and exits, like --version (before the other checks)."""
+
+    def __init__(self, option_strings, dest, lines, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+        self.lines = lines
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print("\n".join(self.lines()))
+        parser.exit()
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = OneLineParser(description=__doc__.split("\n\n")[0],
                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    p.add_argument("--list-agents", action=PrintLines, lines=catalogue_lines,
+                   help="print every starter with one line on it, and exit")
+    p.add_argument("--list-scenarios", action=PrintLines, lines=scenario_lines,
+                   help="print every scenario with its environment id and one line, and exit")
     p.add_argument("--agents", nargs="+", metavar="NAME",
                    help=f"starters (default: all but the energy_shaping_* ablations); known: "
                    f"{', '.join(ALL_NAMES)}")
@@ -139,18 +179,20 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help=f"episodes per agent and scenario (default {DEFAULT_EPISODES})")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--model", action="append", default=[], metavar="PATH",
-                   help="also evaluate this PPO policy zip (repeatable)")
-    p.add_argument("--json", type=Path, metavar="FILE", help="write the results as JSON")
+                   help="also evaluate this PPO policy zip (repeatable; default: none)")
+    p.add_argument("--json", type=Path, metavar="FILE",
+                   help="write the results as JSON (default: none, the table only)")
     p.add_argument("--plots", type=Path, default=Path("out"), metavar="DIR",
                    help="directory for the PNG plots (default out/)")
-    p.add_argument("--no-plots", action="store_true", help="skip the plots")
+    p.add_argument("--no-plots", action="store_true",
+                   help="skip the plots (default: off, plots drawn)")
     p.add_argument("--workers", default="auto", metavar="N|auto",
                    help="split the agent x scenario x episode work over N Ray workers; the "
                    "same table (default auto: every core when Ray is installed and the run has "
                    f"at least {AUTO_MIN_EPISODES} episodes, else serial; 1: serial, no Ray; "
                    "with --address: every CPU of the cluster)")
     p.add_argument("--address", metavar="HOST:PORT",
-                   help="run the workers on this Ray cluster (with --workers alone: "
+                   help="run the workers on this Ray cluster (default: with --workers, "
                    "$RAY_ADDRESS if set, else an embedded local cluster)")
     args = p.parse_args(argv)
     args.workers = workers_arg(args.workers)
@@ -489,7 +531,7 @@ def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
             if starter is None or runs_on(starter, observation):
                 jobs[("episodes", sc, name)] = distributed.Job(
                     "run_episodes_chunk", (spec.env_id, agent, model, trace_seed), seeds[sc])
-    script = Path(__file__).resolve()
+    script = "freepistonstart.evaluate"   # each worker imports this module by name
     if not distributed.will_embed(args.address):
         cluster, _ = distributed.start(args.address, args.workers)
         chunks = distributed.ScriptChunks(script, jobs, cluster.workers)

@@ -1,6 +1,8 @@
-"""Train PPO (stable-baselines3) to start the free-piston engine: ``python train.py``.
+"""Train PPO (stable-baselines3) to start the free-piston engine: ``freepiston-train``.
 
-Reads a training config (default ``configs/train/ppo.yaml``), trains on the shaped task, evaluates
+The same command as ``python train.py`` in a checkout (train.py there is a shim of this module).
+
+Reads a training config (default ``configs/train/ppo.yaml``, shipped in the package), trains on the shaped task, evaluates
 the deterministic policy on a held-out, fixed set of reset seeds of the nominal task every
 ``eval.every_steps`` steps, and writes the run folder ``runs/<name>/`` (policies, statistics,
 checkpoints, TensorBoard logs, the resolved config and record.json; agents/training_run.py lists
@@ -25,52 +27,111 @@ T_LAUNCH = time.perf_counter()  # wall time is reported from here (imports and n
 import argparse  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402
 
-try:
-    import torch  # noqa: E402,F401
-    import stable_baselines3  # noqa: E402,F401
-except ImportError as _missing:   # the environment-only install: say what to install
-    print(f"train.py: error: {_missing.name} is not installed; training needs the train extra: "
-          'pip install torch==2.13.0 -e ".[train]" (see README, "Set-up")', file=sys.stderr)
-    sys.exit(2)
+from lg_env import __version__  # noqa: E402
+from lg_env.config import configs_dir  # noqa: E402
 
-# One run (train, validate, save, record) and the config it reads: importable from the package,
-# so a sweep's and a search's workers run the same code (agents/training_run.py, training.py).
-from agents.training import ConfigError, load_config  # noqa: E402
-from agents.training_run import default_run_name, train_run  # noqa: E402
+# One run (train, validate, save, record) and the config it reads live in the package, so a
+# sweep's and a search's workers run the same code (agents/training_run.py, agents/training.py).
+# They need torch and stable-baselines3 (the train extra) and take seconds to import, so they
+# are imported on first use (a training run, or ``train.load_config`` & co. as the tests use
+# them): --help and --version answer at once, also without the train extra.
+_TRAINING = {"ConfigError": "agents.training", "load_config": "agents.training",
+             "default_run_name": "agents.training_run", "train_run": "agents.training_run"}
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "train" / "ppo.yaml"
+if TYPE_CHECKING:   # bound at run time by _import_training
+    from agents.training import ConfigError, load_config
+    from agents.training_run import default_run_name, train_run
+
+
+def missing_training_packages() -> str | None:
+    """The first of torch, stable_baselines3 that is not installed, or None."""
+    import importlib.util
+    return next((m for m in ("torch", "stable_baselines3")
+                 if importlib.util.find_spec(m) is None), None)
+
+
+def _import_training() -> None:
+    """Bind the training functions as this module's globals (kept if already set, e.g. by a
+    test's monkeypatch)."""
+    import importlib
+    for name, module in _TRAINING.items():
+        if name not in globals():
+            globals()[name] = getattr(importlib.import_module(module), name)
+
+
+def __getattr__(name: str):
+    if name in _TRAINING:
+        _import_training()
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+# The package's copy of configs/train/ppo.yaml (the checkout's configs/ in an editable install).
+DEFAULT_CONFIG = configs_dir() / "train" / "ppo.yaml"
+
+
+def default_config_values() -> dict:
+    """The default config's top-level values, for --help (read, not copied, so it cannot drift)."""
+    import yaml
+    try:
+        values = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    except (OSError, yaml.YAMLError):
+        values = None
+    return values if isinstance(values, dict) else {}
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    cfg = default_config_values()
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("--config", type=Path, nargs="+", default=[DEFAULT_CONFIG],
                         metavar="FILE", help="training config; with --seeds, several configs "
-                        "sweep every config over every seed")
-    parser.add_argument("--seed", type=int)
-    parser.add_argument("--total-steps", type=int)
-    parser.add_argument("--n-envs", type=int)
-    parser.add_argument("--run-name")
-    parser.add_argument("--out", type=Path, default=Path("runs"))
-    parser.add_argument("--no-progress-bar", action="store_true")
+                        "sweep every config over every seed (default: the shipped "
+                        "configs/train/ppo.yaml)")
+    parser.add_argument("--seed", type=int, metavar="N",
+                        help=f"seed of the run (default: the config's seed; {cfg.get('seed')} in "
+                        "ppo.yaml)")
+    parser.add_argument("--total-steps", type=int, metavar="N",
+                        help="environment steps to train (default: the config's total_steps; "
+                        f"{cfg.get('total_steps')} in ppo.yaml)")
+    parser.add_argument("--n-envs", type=int, metavar="N",
+                        help="parallel training environments (default: the config's n_envs; "
+                        f"{cfg.get('n_envs')} in ppo.yaml)")
+    parser.add_argument("--run-name", metavar="NAME",
+                        help="the run folder's name under --out (default: ppo_seed<SEED>_<UTC date-time>; "
+                        "a sweep's: ppo_sweep_<UTC date-time>)")
+    parser.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR",
+                        help="folder of the run folders (default: runs/)")
+    parser.add_argument("--no-progress-bar", action="store_true",
+                        help="no progress bar (default: off, the config's progress_bar decides; "
+                        f"{cfg.get('progress_bar')} in ppo.yaml)")
     sweep = parser.add_argument_group("sweeps on Ray (README, \"Sweeps on Ray\"; extra: sweep)")
     sweep.add_argument("--seeds", type=int, nargs="+", metavar="N",
                        help="one run per seed as Ray tasks, into OUT/NAME/seed<N>/, with "
-                       "OUT/NAME/summary.json and summary.md")
+                       "OUT/NAME/summary.json and summary.md (default: none, one run in this process)")
     sweep.add_argument("--workers", type=int, metavar="N",
                        help="runs at a time (default: every CPU of the machine or cluster)")
     sweep.add_argument("--address", metavar="HOST:PORT",
                        help="a running Ray cluster (default: $RAY_ADDRESS, else an embedded "
                        "local one)")
     sweep.add_argument("--resume", action="store_true",
-                       help="keep the finished runs of an existing sweep, rerun the others")
+                       help="keep the finished runs of an existing sweep, rerun the others "
+                       "(default: off)")
     sweep.add_argument("--overwrite", action="store_true",
-                       help="delete an existing OUT/NAME/ first")
+                       help="delete an existing OUT/NAME/ first (default: off)")
     return parser.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    missing = missing_training_packages()
+    if missing is not None:
+        print(f"train.py: error: {missing} is not installed; training needs the train extra: "
+              'pip install torch==2.13.0 "freepistonstart[train]" (in a checkout: '
+              'pip install torch==2.13.0 -e ".[train]"; see README, "Install")', file=sys.stderr)
+        return 2
+    _import_training()
     if args.seeds is not None:
         from lg_env.sweep import main as sweep_main   # Ray is imported only for a sweep
         return sweep_main(args)

@@ -7,6 +7,8 @@ work.
 
 from __future__ import annotations
 
+from importlib import metadata as _metadata
+
 from gymnasium.envs.registration import register, registry
 
 from lg_env import scenarios as _scenarios
@@ -14,7 +16,21 @@ from lg_env.compiled_cache import configure as _configure_compiled_cache
 
 _configure_compiled_cache()        # before any compiled module is imported
 
-__version__ = "0.2.0"
+
+def _installed_version() -> str:
+    """pyproject.toml's version, from the installed distribution's metadata. An installer (pip,
+    for a wheel or an editable install) records itself in INSTALLER; a freepistonstart.egg-info
+    folder that building a wheel leaves in a checkout does not, and may be older than the
+    install, so it counts only if nothing installed does. A bare checkout on sys.path, not
+    installed, has no version and says so rather than guess."""
+    found = list(_metadata.distributions(name="freepistonstart"))
+    for dist in found:
+        if dist.read_text("INSTALLER") is not None:
+            return dist.version
+    return found[0].version if found else "0+unknown"
+
+
+__version__: str = _installed_version()
 
 _ENTRY = "lg_env.envs.freepiston_start:FreePistonStartEnv"
 

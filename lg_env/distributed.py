@@ -259,14 +259,15 @@ def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
     return [o for o in outcomes if o is not None]
 
 
-# Scripts (evaluate.py) loaded by path in a worker, once per worker process.
+# Script files loaded by path in a worker, once per worker process.
 _SCRIPTS: dict[str, ModuleType] = {}
 
 
 def load_script(path: str | Path) -> ModuleType:
-    """The module of a script file (evaluate.py is not part of the installed package: the
-    driver passes its path, which names the same checkout on every node), or, for a dotted
-    name without ".py" (``agents.training_run``), that module of the installed package."""
+    """For a dotted name without ".py" (``freepistonstart.evaluate``, ``agents.training_run``),
+    that module of the installed package, the same on every node that has the package; for a
+    file path ending in ".py" (a test's or an experiment's script, which names the same checkout
+    on every node), the module of that file."""
     if not str(path).endswith(".py"):
         return importlib.import_module(str(path))
     key = str(Path(path).resolve())

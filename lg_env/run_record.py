@@ -21,6 +21,9 @@ def package_versions() -> dict[str, str]:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
             out[pkg] = "not installed"
+    # this package's as lg_env reads it: the installed one, not a checkout's stale egg-info
+    from lg_env import __version__
+    out["freepistonstart"] = __version__
     return out
 
 

@@ -258,12 +258,20 @@ def validate(cfg: PlantConfig, out: Path | None = None) -> list[dict]:
     return targets
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="Reproduce the seed paper's figures and targets")
-    ap.add_argument("--out", type=Path, required=True, help="folder for figures and validation.json")
-    ap.add_argument("--seed", type=int, default=0, help="recorded (the runs are deterministic)")
-    ap.add_argument("--config", type=Path, default=None, help="plant YAML (default: paper.yaml)")
-    ap.add_argument("--no-plots", action="store_true", help="validation.json only, no figures")
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """``python -m lg_env.validate``; ``prog``: the console script's name (freepiston-validate)."""
+    from lg_env import __version__
+    ap = argparse.ArgumentParser(prog=prog or "python -m lg_env.validate",
+                                 description="Reproduce the seed paper's figures and targets")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    ap.add_argument("--out", type=Path, required=True, metavar="DIR",
+                    help="folder for figures and validation.json (required, no default)")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="recorded in validation.json; the runs are deterministic (default: 0)")
+    ap.add_argument("--config", type=Path, default=None, metavar="FILE",
+                    help="plant YAML (default: the shipped configs/plant/paper.yaml)")
+    ap.add_argument("--no-plots", action="store_true",
+                    help="validation.json only, no figures (default: off, figures drawn)")
     args = ap.parse_args(argv)
     if not args.no_plots and importlib.util.find_spec("matplotlib") is None:
         print('error: the figures need matplotlib: pip install -e ".[plots]", or pass --no-plots',

@@ -1,6 +1,7 @@
 """The layout shows the architecture: each layer imports only from the layers below it.
 
-    lg_env.plant (physics)  <-  lg_env.config, lg_env.envs (API, reward)  <-  agents  <-  scripts
+    lg_env.plant (physics)  <-  lg_env.config, lg_env.envs (API, reward)  <-  agents
+        <-  freepistonstart (the programs: evaluate, train)  <-  evaluate.py, train.py (shims)
 
 Checked on the source (every import statement, also those inside functions), so a shortcut
 taken in a hurry fails here rather than in a reader's head.
@@ -58,6 +59,36 @@ def test_the_package_does_not_import_the_agents_or_the_scripts(path):
         return
     bad = {m for m in imported_modules(path) if m.split(".")[0] in ("agents", "train", "evaluate")}
     assert not bad, f"lg_env/{rel} imports {sorted(bad)}"
+
+
+SCRIPTS = ("freepistonstart", "train", "evaluate")   # the programs and the checkout's shims
+
+
+@pytest.mark.parametrize("path", sorted([*(ROOT / "lg_env").rglob("*.py"),
+                                         *(ROOT / "agents").rglob("*.py")]),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_benchmark_and_the_starters_do_not_import_the_programs(path):
+    """freepistonstart is the layer above lg_env and agents: it may import both, neither of them
+    imports it (nor the shims), not even the tools that compare starters. A worker that runs a
+    program's function imports it by name at run time (lg_env.distributed.load_script)."""
+    bad = {m for m in imported_modules(path) if m.split(".")[0] in SCRIPTS}
+    assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "freepistonstart").rglob("*.py")),
+                         ids=lambda p: p.name)
+def test_the_programs_do_not_import_the_shims(path):
+    """The package must work from a wheel, where no evaluate.py or train.py exists."""
+    bad = {m for m in imported_modules(path) if m.split(".")[0] in ("train", "evaluate")}
+    assert not bad, f"freepistonstart/{path.name} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("name", ["evaluate.py", "train.py"])
+def test_the_top_level_scripts_are_shims(name):
+    """evaluate.py and train.py hold no code of their own: they import their module of
+    freepistonstart and nothing else of the project."""
+    mods = imported_modules(ROOT / name)
+    assert mods - {"sys"} == {"freepistonstart"}, f"{name} imports {sorted(mods)}"
 
 
 def test_the_first_compile_is_announced_on_a_terminal_only(tmp_path, monkeypatch, capsys):

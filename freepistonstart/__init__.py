@@ -1,0 +1,16 @@
+"""FreePistonStart's command-line programs, as installed console scripts.
+
+The benchmark itself is two packages: ``lg_env`` (the plant, the environments, the optimal
+reference) and ``agents`` (the starters). This package sits above both and holds the programs
+that use them, so that a wheel carries them too:
+
+* ``freepiston-evaluate`` (:mod:`freepistonstart.evaluate`; ``python evaluate.py`` in a checkout):
+  every starter on every scenario, scored against the optimal reference;
+* ``freepiston-train`` (:mod:`freepistonstart.train`; ``python train.py``): train PPO;
+* ``freepiston-validate`` (:mod:`lg_env.validate`): reproduce the seed paper's figures;
+* ``freepiston-oracle`` (:mod:`lg_env.optimal.cli`): the optimal start of one episode.
+"""
+
+from lg_env import __version__
+
+__all__ = ["__version__"]

@@ -1,0 +1,16 @@
+"""Entry points of the console scripts whose code lives in ``lg_env`` (pyproject.toml,
+``[project.scripts]``): each runs that module's ``main`` under the script's own name."""
+
+from __future__ import annotations
+
+
+def validate() -> int:
+    """``freepiston-validate``: the seed paper's figures and targets (lg_env.validate)."""
+    from lg_env.validate import main
+    return main(prog="freepiston-validate")
+
+
+def oracle() -> int:
+    """``freepiston-oracle``: the optimal start of one episode (lg_env.optimal.cli)."""
+    from lg_env.optimal.cli import main
+    return main(prog="freepiston-oracle")
