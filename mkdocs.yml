@@ -91,5 +91,14 @@ nav:
       - guide/limitations.md
   - Research notes:
       - research/index.md
+      - research/first_push.md
+      - research/energy_shaping.md
+      - research/learned.md
+      - research/plant.md
   - API reference:
       - reference/index.md
+      - reference/plant.md
+      - reference/envs.md
+      - reference/config.md
+      - reference/optimal.md
+      - reference/agents.md
