@@ -13,8 +13,8 @@ Per scenario, starters are ranked by their score's interquartile mean (score = T
 per episode, 0 for a failed one; lg_env.optimal.scores), then by success rate, then by the
 median time to start, each as printed; rows that read the same share a rank. The privileged
 ``optimal`` row is the reference every score is measured against (1 by definition) and heads
-each table unranked. Starters that start no episode of a scenario are named in one line under
-its table, and a scenario where no row starts an episode gets one line instead of a table.
+each table unranked. Starters that start no episode of a scenario share the table's last row,
+and a scenario where no row starts an episode gets one line instead of a table.
 
 ``--add FILE`` ranks the rows of another evaluate.py record (your policy's, ``evaluate.py
 --model my_policy.zip --json FILE``) into the shipped tables, marked as yours; its scenarios
@@ -107,10 +107,10 @@ def scenario_table(scenario: str, rows: Sequence[dict[str, Any]], env_id: str,
         name = rows[i]["agent"] + (" (yours)" if i in yours else "")
         lines.append(f"| {rank} | {name} | {_score(rows[i])} | {_success(rows[i])} "
                      f"| {_median(rows[i])} |")
-    if none:
-        names = ", ".join(rows[i]["agent"] + (" (yours)" if i in yours else "") for i in none)
-        lines += ["", f"No episode started ({rows[none[0]]['successes']}/"
-                  f"{rows[none[0]]['episodes']}): {names}."]
+    for episodes in sorted({rows[i]["episodes"] for i in none}):
+        group = [i for i in none if rows[i]["episodes"] == episodes]
+        names = ", ".join(rows[i]["agent"] + (" (yours)" if i in yours else "") for i in group)
+        lines.append(f"| - | started none: {names} | - | {_success(rows[group[0]])} each | - |")
     return lines
 
 

@@ -4,8 +4,9 @@
   docs/results/evaluate.json (a table pasted from an older run, or edited by hand, fails), and
   ``--check`` reports a stale block in one line with exit code 1.
 * Each markdown table in docs/results/ is rebuilt from its JSON with evaluate.py's table code.
-* The README's python blocks run as a reader would paste them, in order, in one session; the
-  evaluation of block (c) runs on 2 episodes instead of 100 (the same first episodes).
+* The README's python blocks run as a reader would paste them, one after another into one
+  interpreter; the evaluation of block (c) runs on 2 episodes instead of 100 (the same first
+  episodes).
 * The extras table names every extra of pyproject.toml and what it brings; relative links
   point to files that exist; the README stays within 250 lines.
 """
