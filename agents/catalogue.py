@@ -93,7 +93,7 @@ ABLATIONS: dict[str, tuple[str, Factory]] = {
                                    "force map of the drive at speed)",
                                    _energy_shaping_without(drive_map=False)),
     "energy_shaping_farther_first": ("energy shaping whose first push always goes toward the "
-                                     "farther head (the rule until session 21)",
+                                     "farther head, not the planned direction",
                                      _energy_shaping_without(first_push="farther")),
 }
 HAND_DESIGNED.update(ABLATIONS)

@@ -37,10 +37,11 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    the gas trapped at reset, a soft spring). Which starts sooner depends on the plant and the
    drive: farther on the paper's plant with six-step commutation (10-13 ms), nearer with
    square-wave commutation (5-7 ms; docs/experiments/first_direction.py). ``first_push=
-   "planned"`` (the default since session 21) decides once, at construction, by simulating
+   "planned"`` (the default) decides once, at construction, by simulating
    both on the data-sheet plant with this drive from start positions spread like the env's
    (+-0.5 mm about the rest position), as an engineer would before the first run, and takes
-   the one sooner on average; ties go to the farther head. ``"farther"`` is the rule before it.
+   the one sooner on average; ties go to the farther head. ``"farther"`` always takes the
+   farther head (the ablation ``energy_shaping_farther_first``).
 
 Uses: the observation only (x, v, i, p1, p2, last turning point); the nominal ``PlantConfig``
 (mass and friction as first guesses, geometry, cogging, force constant, pole pitch, current

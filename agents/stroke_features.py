@@ -12,7 +12,7 @@ the present stroke at zero current, at full current along the motion and at full
 it (distance from the centre along the motion), x* its present aim and x*_0 the window's centre.
 The relation between these and the right current is the same on every plant (the plant is in
 the model), so a student that uses them need not extrapolate in the plant's parameters
-(docs/learned_starters.md, session 19-20). ``turning_points_direction`` adds a fifth: the
+(docs/research/learned.md). ``turning_points_direction`` adds a fifth: the
 direction d = +-1 they are measured along (the motion's; at rest the observer's first push).
 
 Such a student is a hybrid: a learned feedback law on a hand-designed observer. It needs what
@@ -44,9 +44,8 @@ def turning_point_direction_features(observer: EnergyShapingStarter,
     """The four inputs above and the direction (+1 / -1) they are measured along: the motion's,
     at rest the observer's first push. The first four are in the stroke's frame, so without it
     a student must tell the frame from the sign of the position, which at rest near the centre
-    is a step an MLP smooths over (session 23: the turning-point student pushed first toward the
-    nearer head on 25 of 200 validation plants resting within 0.5 mm of it, 1-3 ms later, one
-    a stroke)."""
+    is a step an MLP smooths over (the student without it pushed first toward the nearer head on
+    25 of 200 validation plants resting within 0.5 mm of it, 1-3 ms later, one a stroke)."""
     return np.append(turning_point_features(observer, obs), np.float32(observer.direction))
 
 

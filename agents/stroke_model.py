@@ -42,10 +42,9 @@ parameter spread) the starter corrects by feedback: it re-plans every control pe
 Compiled: the balance is evaluated tens of times per control period (the fixed point, its
 segments, the turning-point march), so its equations are numba functions of one parameter
 vector (``p``, indices below) that :class:`StrokeModel` reads and writes as attributes. They
-are the plain-Python methods they replaced (session 16) with the same operations in the same
-order, and give the same bits: checked action for action on every energy-shaping and rig
-bang-bang episode of the default evaluate.py run (docs/experiments/starter_code_change.py;
-README, "Speed"). current_to_turn_at, 6,426 calls in three 60 V episodes under cProfile: 0.06 s
+perform the plain-Python equations' operations in the same order, and give the same bits:
+checked action for action on every energy-shaping and rig bang-bang episode of the default
+evaluate.py run (docs/experiments/starter_code_change.py). current_to_turn_at, 6,426 calls in three 60 V episodes under cProfile: 0.06 s
 against 2.2 s in plain Python.
 """
 

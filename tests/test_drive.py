@@ -84,8 +84,8 @@ def test_phase_constants_are_balanced(cfg):
 def test_phase_currents_never_exceed_the_rating(cfg, bus_voltage, commutation, kind):
     """The regulated phases stay within 34 A (the bounded integrator), also through every
     commutation; the three currents sum to zero; bus energy = motor work + copper loss +
-    magnetic energy within 1e-3 of the bus energy (issue #10's bound; RK4's truncation of the
-    balance is ~2e-5 here, 600 ms of bang-bang)."""
+    magnetic energy within 1e-3 of the bus energy (the drive's specified bound; RK4's truncation
+    of the balance is ~2e-5 here, 600 ms of bang-bang)."""
     rng = np.random.default_rng(7)
     plant = Plant(cfg.replace(bus_voltage=bus_voltage), drive="current", commutation=commutation)
     plant.reset(0.0)
@@ -199,14 +199,15 @@ def test_inductance_costs_force_at_speed(cfg):
     assert shipped < 0.6 * averaged_force(cfg, 5.0)
 
 
-# The independent three-phase model of issue #10 at the shipped parameters (150 V, 2 mH, 0.5 ohm,
+# An independent three-phase model of the drive at the shipped parameters (150 V, 2 mH, 0.5 ohm,
 # tau_i 0.5 ms, feed-forward on), six-step, 34 A: mean force in N.
 INDEPENDENT_MODEL = {2.0: 776.0, 3.0: 752.0, 4.0: 667.0, 4.5: 525.0, 5.0: 366.0}
 
 
 @pytest.mark.parametrize("speed", sorted(INDEPENDENT_MODEL))
 def test_force_speed_agrees_with_an_independent_three_phase_model(cfg, speed):
-    """Target of issue #10: within 15 % of the low-speed force (786 N) at every speed."""
+    """The drive's specified agreement: within 15 % of the low-speed force (786 N) at every
+    speed."""
     f = force_at_speed(cfg, speed)["mean_force_n"]
     assert abs(f - INDEPENDENT_MODEL[speed]) < 0.15 * 786.0
 
@@ -327,8 +328,8 @@ def _run_energy_case(values, commutation, rule_kind, rk4_factor=1):
 # h (1/tau_i + R/L) near STIFF_HL, converging as h^4. The first is the corner the property test
 # drew (500 us substep, h lambda = 0.5: 1.01e-3); the second is at the shipped 200 us substep
 # (square wave, h lambda = 0.44, 0.04 ohm, a 2.3 J net bus energy: 4.1e-2), found by
-# docs/experiments/energy_balance_search.py ("log_boundary", values rounded). Since session 18
-# the integrator redoes a substep that misses the balance with more steps (substep()).
+# docs/experiments/energy_balance_search.py ("log_boundary", values rounded). The integrator
+# now redoes a substep that misses the balance with more steps (substep()), so both pass.
 MISSES_ENERGY_BALANCE = {
     "coarsest_corner": ("six_step", dict(
         phase_inductance=12.0, phase_resistance=9.0, current_loop_time_constant=4.0,

@@ -247,8 +247,8 @@ def test_the_gas_left_at_rest_is_not_a_charge():
     compresses the gas left there at rest (trapped at +10 mm, not at port closing: a partial
     charge, so a low pressure at the window): that turning point does not count toward a
     start, though it and the next one, in cylinder 2 on a charge trapped at its port, are
-    both in the window (before session 22 the episode ended there, 20 % sooner than the
-    oracle's best start)."""
+    both in the window (counting it would end the episode there, 20 % sooner than the oracle's
+    best start)."""
     env = gym.make("FreePistonStart-v0")
     tps, info = _swing_back_then_push(env, swing_periods=8)
     lo, hi = env.unwrapped.tdc_window_mm

@@ -2,8 +2,8 @@
 
 Numba reference-counts every array it passes to a compiled function: an atomic increment on
 entry and a decrement on exit (``NRT_incref`` / ``NRT_decref``). The integrator passes S and P
-through ~30 calls per RK4 step, and those atomic operations took a fifth of its time (perf on
-the 2-core EPYC; README "Speed"). A view built with ``numba.carray`` over the same memory has
+through ~30 calls per RK4 step, and those atomic operations took a fifth of its time (measured
+with perf on a 2-core machine). A view built with ``numba.carray`` over the same memory has
 no owner to count (its meminfo is NULL), so each count becomes a null test. Same memory, same
 arithmetic: the numbers do not change. The caller's array must outlive the view: borrow only
 arguments (the caller holds them for the whole call), never a temporary.

@@ -36,12 +36,11 @@ zero cancels the winding's pole R / L: C(s) G(s) = 1 / (tau_i s)). The default f
 the back-EMF, from the drive's own encoder position and speed, and the resistive drop: exact for
 this plant, so each regulated phase follows its set point with time constant tau_i, never
 overshoots it (|i_j| <= I_max for every regulated phase), and holds it up to the speed where the
-bus runs out; this is a lab drive under a real-time controller, and the independent three-phase
-model of issue #10. An integrator on top of exact feed-forward would only wind up in every
-commutation transient (measured: 35.0 A peaks at 3 m/s with the PI plus feed-forward). FF = 0 is
-the drive without a motor model: its integrator must carry R i* + e, so it lags at speed (one
-integrator serves the whole pattern, so an incoming phase gets its share at once). The phase
-voltages are turned into leg voltages knowing which leg is off:
+bus runs out; this is a lab drive under a real-time controller, modelled phase by phase. An
+integrator on top of exact feed-forward would only wind up in every commutation transient
+(measured: 35.0 A peaks at 3 m/s with the PI plus feed-forward). FF = 0 is the drive without a
+motor model: its integrator must carry R i* + e, so it lags at speed (one integrator serves the
+whole pattern, so an incoming phase gets its share at once). The phase voltages are turned into leg voltages knowing which leg is off:
 
     all three switched (square wave):   u_j = v_j* - (max_k v_k* + min_k v_k*) / 2
     off leg floating:                   u_p = -u_n = (v_p* - v_n*) / 2      (centred PWM)
@@ -51,9 +50,9 @@ voltages are turned into leg voltages knowing which leg is off:
                                         both would, the two hold rules are blended by how far
                                         each leg is beyond its rail (w = a / (a + b)), so that
                                         the leg voltages stay continuous where the second leg
-                                        reaches its rail. Plain clipping of both there (until
-                                        session 13) jumped by up to the whole bus inside an RK4
-                                        step, and the energy balance converged as h^2.
+                                        reaches its rail. Plain clipping of both there would
+                                        jump by up to the whole bus inside an RK4 step, and
+                                        the energy balance would converge as h^2 only.
 
 Every leg voltage is clipped to the rails. When the back-EMF exceeds what the bus can drive, the
 clipped legs let the current collapse and, past the bus, reverse through the bridge's diodes:

@@ -50,7 +50,7 @@ STIFF_HL = 0.5
 
 # The drive's energy balance (bus energy = motor work + copper loss + magnetic energy) is kept
 # within ENERGY_TOL of the bus energy drawn so far (at least ENERGY_FLOOR_J, the spec's own
-# floor) at the end of every substep: half issue 10's 1e-3 spec, the other half a margin for
+# floor) at the end of every substep: half the drive's 1e-3 spec, the other half a margin for
 # substeps refined to the limit. A substep that misses it is redone with 2, 4, ...
 # ENERGY_REFINE_MAX times the RK4 steps (RK4's miss falls 16x per halving of its step).
 ENERGY_TOL = 5e-4
