@@ -52,7 +52,6 @@ exclude_docs: |
   policies/
   results_history.md
   timing_history.md
-  learned_starters.md
 
 validation:
   nav:
@@ -62,6 +61,7 @@ validation:
     not_found: warn
     absolute_links: warn
     unrecognized_links: warn
+    anchors: warn
 
 nav:
   - Home: index.md

@@ -2,7 +2,7 @@
 # along (agents/stroke_features.py, turning_points_direction): dagger_turning_points.yaml (the
 # config of the shipped learned_robust since session 20) with one input more, the direction of
 # the present stroke (+-1: the motion's, at rest the observer's planned first push). Why
-# (session 23, docs/learned_starters.md): on validation seeds 20000-20199 the turning-point
+# (session 23, docs/research/learned.md): on validation seeds 20000-20199 the turning-point
 # student pushed first the other way from its teacher on 25 of 200 plants, every one resting
 # within 0.5 mm of the centre (the features are in the stroke's frame, and the student has to
 # tell the frame from the sign of a position near zero), each 1-3 ms later; and on 31 more its

@@ -27,7 +27,7 @@ Fixed before any run (nothing here is chosen on the results):
    200k steps, lr 1e-4, log sigma -2).
 4. Validation, before and after fine-tuning: the deterministic student on the randomised env's
    reset seeds 10000-10099 and the generalisation env's 10000-10099 (reported, never selected
-   on), as the fine-tuning rows of docs/learned_starters.md. ``--save-policy`` writes both
+   on), as the fine-tuning rows of docs/research/learned.md. ``--save-policy`` writes both
    students to docs/policies/ for evaluate.py --model.
 
 Seeds 0, 1, 2: the student's initial weights, the minibatch order and PPO's seed; the solved
