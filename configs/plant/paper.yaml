@@ -6,7 +6,7 @@
 # to SI; nothing here is changed silently: an override outside the range is an error.
 #
 # "fitted to Fig. N" means: chosen by `python -m lg_env.calibrate` so that the model reproduces
-# that figure of the paper; the fit and its result are in README.md ("Calibration").
+# that figure of the paper; the fit and its result are in docs/plant/validation.md.
 schema: freepiston-plant/1
 parameters:
   # --- geometry -------------------------------------------------------------------------------

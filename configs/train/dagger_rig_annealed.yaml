@@ -1,5 +1,5 @@
 # learned_rig's config (dagger_rig.yaml) with two changes that target the round-to-round noise
-# found in session 14 (seed 0, rounds 10-19: 74-98 % validation success; the kept round's 98 %
+# of dagger_rig.yaml (seed 0, DAgger rounds 10-19: 74-98 % validation success; the kept round's 98 %
 # on 50 plants was 87 % on 200 independent ones): the learning rate decays by 0.9 a round
 # (1e-3 in round 0, 1.35e-4 in round 19), and the kept round is chosen on 200 validation plants
 # (reset seeds 10000-10199) instead of 50. Developed on the independent validation seeds

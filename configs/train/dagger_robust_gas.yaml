@@ -4,7 +4,7 @@
 # exhaust port 24 mm +-1.5 (21-27), polytropic index 1.38 +-0.02 (1.30-1.40), breakaway ratio
 # 1.0-1.15 (1.0-1.3); everything else as dagger_robust.yaml. The question: does the student
 # fail on the generalisation plants because it never saw a gas spring other than the nominal
-# one? An experiment (README, "Learned starters that hold up"), not a shipped starter. For this
+# one? An experiment (docs/research/learned.md), not a shipped starter. For this
 # student the generalisation scenario tests ranges about twice as wide as trained, no longer
 # parameters it never saw.
 algo: dagger

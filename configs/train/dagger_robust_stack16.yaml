@@ -1,7 +1,7 @@
 # A variant of dagger_robust.yaml (learned_robust) with the last 16 observations stacked
 # instead of 4, and nothing else changed: does a longer memory let the student follow what the
 # expert learns online (its identification of the mass, friction and gas springs)? An
-# experiment (README, "Learned starters that hold up"), not a shipped starter.
+# experiment (docs/research/learned.md), not a shipped starter.
 algo: dagger
 env_id: FreePistonStart-v0
 env_kwargs:

@@ -3,18 +3,18 @@
 # stacked observations the student gets where energy shaping's fitted stroke model turns the
 # present stroke (coasting, full current along and against the motion, in 10 mm units past its
 # aim) and the aim's offset. A hybrid: it carries an energy-shaping observer (its action is not
-# used) and needs the nominal plant data as energy shaping does. Session 20 made it trainable by
-# train.py; session 19's experiment (docs/experiments/dagger_with_estimates.py --features
-# turning_points) is the same design with its own initial weights. Its seed 0 was learned_robust
-# from session 20 to 22 (now docs/policies/dagger_turning_points_seed0.zip); since session 23
+# used) and needs the nominal plant data as energy shaping does. The experiment
+# docs/experiments/dagger_with_estimates.py --features turning_points is the same design with
+# its own initial weights. Its seed 0 is docs/policies/dagger_turning_points_seed0.zip;
 # learned_robust comes from dagger_turning_points_direction.yaml (one input more).
 # How learned_robust is chosen (written 2026-12-24, before any of this config's runs): seed 0,
 # if on validation seeds 20000-20199 (docs/experiments/validation_seeds.py, randomised plants,
 # outside every training, validation and test set) it starts >= 198/200 with a mean
-# T_energy_shaping / T_student >= 0.98 (what the session-18 learned_robust gives: 200/200,
-# 0.991); seeds 1 and 2 are reported, never chosen among. The design itself (these inputs) was
-# chosen after session 19 saw it start 99 % of the generalisation scenario: a choice of method
-# made with that scenario in view, said in the README. The blind check is evaluate.py --seed 2's
+# T_energy_shaping / T_student >= 0.98 (what the student without these inputs,
+# docs/policies/dagger_robust_seed0.zip, gives: 200/200, 0.991); seeds 1 and 2 are reported,
+# never chosen among. The design itself (these inputs) was chosen after its experiment had
+# started 99 % of the generalisation scenario: a choice of method made with that scenario in
+# view (docs/guide/learned.md). The blind check is evaluate.py --seed 2's
 # generalisation episodes, which nobody had run, run once after the choice.
 algo: dagger
 env_id: FreePistonStart-v0

@@ -1,13 +1,13 @@
 # A DAgger student on energy shaping's stroke predictions and the direction they are measured
 # along (agents/stroke_features.py, turning_points_direction): dagger_turning_points.yaml (the
-# config of the shipped learned_robust since session 20) with one input more, the direction of
+# config of docs/policies/dagger_turning_points_seed0.zip) with one input more, the direction of
 # the present stroke (+-1: the motion's, at rest the observer's planned first push). Why
-# (session 23, docs/research/learned.md): on validation seeds 20000-20199 the turning-point
+# (docs/research/learned.md): on validation seeds 20000-20199 the turning-point
 # student pushed first the other way from its teacher on 25 of 200 plants, every one resting
 # within 0.5 mm of the centre (the features are in the stroke's frame, and the student has to
 # tell the frame from the sign of a position near zero), each 1-3 ms later; and on 31 more its
 # first current differed from the teacher's by over 10 A.
-# The rule (written 2026-12-24, session 23, before any run of this config): seed 0 replaces
+# The rule (written 2026-12-24, before any run of this config): seed 0 replaces
 # learned_robust if on validation seeds 20000-20199 (python docs/experiments/validation_seeds.py
 # FILE; randomised plants outside every training, validation and test set) it starts >= 198 of
 # 200 with a mean T_energy_shaping / T_student above 0.993, the shipped learned_robust's there.

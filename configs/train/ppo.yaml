@@ -4,7 +4,7 @@
 env_id: FreePistonStart-v0
 env_kwargs:
   shaping: 1.0          # weight of Phi = -|E - E*| / E_scale (potential-based: optimum unchanged)
-  shaping_gamma: 1.0    # see README: undiscounted potential difference, an energy-progress reward
+  shaping_gamma: 1.0    # undiscounted potential difference: an energy-progress reward
   time_limit_s: 0.6     # a start takes 0.1-0.3 s; a short horizon wastes fewer steps on stuck episodes
 n_envs: 8
 vec_env: batched

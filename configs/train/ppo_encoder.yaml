@@ -1,11 +1,11 @@
 # PPO on the encoder-only observation (position alone, as on the rig): a partially observed task.
 # Same as ppo.yaml but observation: encoder in training and validation; an MLP policy sees
-# only x, so it must act without velocity, current or pressures (the README reports the result).
+# only x, so it must act without velocity, current or pressures (docs/guide/training.md reports the result).
 env_id: FreePistonStart-v0
 env_kwargs:
   observation: encoder
   shaping: 1.0          # weight of Phi = -|E - E*| / E_scale (potential-based: optimum unchanged)
-  shaping_gamma: 1.0    # see README: undiscounted potential difference, an energy-progress reward
+  shaping_gamma: 1.0    # undiscounted potential difference: an energy-progress reward
   time_limit_s: 0.6     # a start takes 0.1-0.3 s; a short horizon wastes fewer steps on stuck episodes
 n_envs: 8
 vec_env: batched

@@ -1,12 +1,12 @@
 # PPO on the encoder-only observation with frame stacking: ppo_encoder.yaml plus frame_stack: 16,
 # so the MLP sees the last 16 positions (1 ms apart) instead of one. A memoryless policy on one
 # position cannot tell the velocity or the stroke's energy (ppo_encoder.yaml: 0 % success).
-# Measured for seed 0 (README, "Training PPO"): 4 frames 0 %, 8 frames 9 %, 16 frames 100 %.
+# Measured for seed 0 (docs/guide/training.md): 4 frames 0 %, 8 frames 9 %, 16 frames 100 %.
 env_id: FreePistonStart-v0
 env_kwargs:
   observation: encoder
   shaping: 1.0          # weight of Phi = -|E - E*| / E_scale (potential-based: optimum unchanged)
-  shaping_gamma: 1.0    # see README: undiscounted potential difference, an energy-progress reward
+  shaping_gamma: 1.0    # undiscounted potential difference: an energy-progress reward
   time_limit_s: 0.6     # a start takes 0.1-0.3 s; a short horizon wastes fewer steps on stuck episodes
 n_envs: 8
 vec_env: batched

@@ -6,9 +6,10 @@
 #                                rollout instead of 80 (PPO's updates were 60 % of the default's
 #                                wall time)
 #   learning_rate 1.2e-3         4x the default's, with the 4x batch (the linear scaling rule)
-# On the averaged drive it learned as the default did over 12 seeds (that study is in git
-# history; not re-run on the per-phase drive, see README, "Training PPO"); with 10 epochs, or
-# without the scaled learning rate, PPO more often learned a starter one stroke slower. Everything else (reward shaping, horizon, validation) is the default's.
+# Over 12 seeds on an earlier, DC-equivalent drive model it learned as the default did (not
+# re-run on the present drive); with 10 epochs, or without the scaled learning rate, PPO more
+# often learned a starter one stroke slower. Everything else (reward shaping, horizon,
+# validation) is the default's.
 env_id: FreePistonStart-v0
 env_kwargs:
   shaping: 1.0

@@ -1,7 +1,7 @@
 # PPO on wider domain randomisation: the randomised scenario's ranges plus the winding and the
 # current loop (phase resistance, inductance, loop time constant, +-20 % around nominal), with
-# the last 4 observations stacked (memory for what the plant is). Issue 13's "wider
-# randomisation" experiment; validated on the randomised scenario (held-out reset seeds). The
+# the last 4 observations stacked (memory for what the plant is). An experiment on wider
+# randomisation; validated on the randomised scenario (held-out reset seeds). The
 # generalisation scenario (lg_env/scenarios.py) is wider than every range here and never used.
 env_id: FreePistonStart-v0
 env_kwargs:
@@ -15,7 +15,7 @@ env_kwargs:
     phase_inductance: [1.5, 2.5]
     current_loop_time_constant: [0.4, 0.6]
   shaping: 1.0          # weight of Phi = -|E - E*| / E_scale (potential-based: optimum unchanged)
-  shaping_gamma: 1.0    # see README: undiscounted potential difference, an energy-progress reward
+  shaping_gamma: 1.0    # undiscounted potential difference: an energy-progress reward
   time_limit_s: 0.6     # a start takes 0.1-0.3 s; a short horizon wastes fewer steps on stuck episodes
 n_envs: 8
 vec_env: batched
