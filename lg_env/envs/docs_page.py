@@ -274,6 +274,19 @@ def env_page(env_id: str) -> str:
     out += ["## Info", "", "Every step's and reset's `info` (lg_env/envs/fields.py, "
             "`INFO_FIELDS`); the batched env gives the same keys as arrays.", ""]
     out += info_rows() + [""]
+    out += ["## Rendering and batching", "",
+            "`render_mode`: " + " or ".join(f'`"{m}"`' for m in env.metadata["render_modes"])
+            + " (`human` needs pygame, the "
+            f"`render` extra): the translator between the cylinders with the current and both "
+            f"pressures, at `metadata[\"render_fps\"]` = {env.metadata['render_fps']}.", "",
+            f'`gym.make_vec("{env_id}", num_envs=N)` returns the batched '
+            "`FreePistonStartVectorEnv`: all N plants stepped in one compiled call, Gymnasium "
+            "1.x autoreset (`NEXT_STEP` by default; `SAME_STEP` and `DISABLED`), sub-env i "
+            "seeded with seed + i, the same info keys as arrays with `_key` masks, and "
+            "`parallel=True` for numba's threads; for the same seeds and actions every "
+            "sub-environment follows the single environment's trajectory to 1e-9 relative. "
+            "`lg_env.envs.sb3_vec.make_sb3_vec_env` wraps it as a stable-baselines3 `VecEnv`.",
+            ""]
     out += ["## Version history", ""]
     version = _version(env_id)
     for v, what in VERSION_HISTORY.items():
