@@ -8,11 +8,11 @@ records which clip branch each of its four stages took: with the off leg clamped
 clipped, one (the other then holds its phase voltage) or both; with it floating, clipped or
 not. A step whose stages take different branches has a clip surface inside it, which no event
 locates. Where both legs are beyond a rail, the script also computes how far the one-clipped
-rule's value lies from plain clipping: the jump that the law before session 14's fix (plain
-clipping there) made at that surface (a kink is harmless to RK4's order, a jump is not). The law
-in use blends the two rules and is continuous (tests/test_drive.py), so on today's code this
-counts the old law's jumps along today's trajectory: 9 steps, 3392 V for the 200-us case; the
-README's 11 steps and 5780 V are what the code before the fix (84a088e) printed along its own.
+rule's value lies from plain clipping: the jump that plain clipping there would make at that
+surface (a kink is harmless to RK4's order, a jump is not). The law in use blends the two rules
+and is continuous (tests/test_drive.py), so this counts plain clipping's jumps along the
+present trajectory: 9 steps, 3392 V for the 200-us case (the plain-clipping law of 0.2.0,
+CHANGELOG.md, made 11 steps and 5780 V along its own trajectory).
 Prints, for a bang-bang start of 150 ms, the count of steps per branch pair and the steps with
 such a jump above 1 uV with their total. Writes nothing.
 """

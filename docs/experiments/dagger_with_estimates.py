@@ -15,7 +15,7 @@ training the expert is that same object (it is called at every step anyway). Eve
 is `configs/train/dagger_robust_gas.yaml` (the same training plants as the gas students, the
 same rounds, labels and validation on randomised seeds 10000-10049, the best round kept).
 
-``--features turning_points`` (session 19) gives the student, instead of the fits, where the
+``--features turning_points`` gives the student, instead of the fits, where the
 observer's fitted stroke model puts the present stroke's turning point: coasting, at full
 current along the motion and at full current against it, each in mm past the observer's aim,
 and the aim's offset. The relation between those and the right current is the same on every
@@ -29,9 +29,10 @@ episodes, with energy shaping on the same plants. ``--test-observer NAME`` puts 
 energy-shaping variant behind the trained student in the tests (an ablation of what its inputs
 know). ``--scores RUN.json ...`` prints finished runs' success and score IQM (T_opt / T_agent,
 the shipped oracle solutions) beside energy shaping's and learned_robust's on the same episodes.
-An experiment: it saves no policy. Since session 20 the turning-point student is trainable by
-train.py (configs/train/dagger_turning_points.yaml) and loadable by evaluate.py: that is how
-``learned_robust`` is made now; this script keeps the session 12 and 19 runs reproducible.
+An experiment: it saves no policy. The turning-point student is also trainable by train.py
+(configs/train/dagger_turning_points.yaml) and loadable by evaluate.py, which is how
+``learned_robust`` is made; this script keeps the experiment's own runs (the fits and the
+turning points as inputs) reproducible.
 """
 
 from __future__ import annotations
@@ -73,8 +74,8 @@ def estimates(es, obs=None) -> np.ndarray:
                      (es._aim - es.aim_m) / 1e-3], np.float32)
 
 
-# turning_points: agents/stroke_features.py (since session 20 trainable by train.py:
-# configs/train/dagger_turning_points.yaml, learned_robust)
+# turning_points: agents/stroke_features.py (trainable by train.py too:
+# configs/train/dagger_turning_points.yaml)
 FEATURES = {"fits": (estimates, 5), "turning_points": (turning_point_features, 4)}
 
 
@@ -146,8 +147,8 @@ REFERENCE = ROOT / "docs" / "results" / "evaluate_learned.json"
 
 def score_table(paths: list[Path]) -> None:
     """Success and score IQM [95 % CI] of finished runs on their test episodes, beside energy
-    shaping's and learned_robust's on the same episodes (evaluate_learned.json, --seed 0; since
-    session 20 learned_robust is the turning-point student, and the file it replaced is the
+    shaping's and learned_robust's on the same episodes (evaluate_learned.json, --seed 0;
+    learned_robust is a turning-point student, and the student on the observation alone is the
     row model:dagger_robust_seed0)."""
     from lg_env.optimal.scores import episode_score, iqm_ci95
     oracle = json.loads(ORACLE.read_text())["scenarios"]

@@ -1,23 +1,23 @@
-"""Would redoing a substep that misses the energy balance meet issue 10's 1e-3 spec, and at what cost?
+"""Would redoing a substep that misses the energy balance meet the drive's 1e-3 spec, and at what cost?
 
     git worktree add /tmp/before-exact 83d3272
     PYTHONPATH=/tmp/before-exact python /tmp/before-exact/docs/experiments/energy_balance_control.py --draws 400 --json docs/results/energy_balance_control.json
 
-Written against the integrator before session 18's exact regulated currents (83d3272, as
-above): since then the integrator itself redoes a substep that misses the balance, so run on
-the present code this script checks a checked integrator and measures nothing new.
+Written against the integrator of 0.3.0 (CHANGELOG.md), before the exact regulated currents,
+checked out as above: the present integrator itself redoes a substep that misses the balance,
+so run on the present code this script checks a checked integrator and measures nothing new.
 
 The fixed split rule (P_NSPLIT RK4 steps per substep, h (1/tau_i + R/L) <= STIFF_HL) misses the
 balance bus energy = motor work + copper loss + magnetic energy on some valid parameter sets
-(README, "Known limits"). This script tries the a-posteriori cure without touching the shipped
+(docs/guide/limitations.md). This script tries the a-posteriori cure without touching the shipped
 integrator: it drives the compiled ``substep`` from Python and, after each substep, checks the
 spec's own measure on the state,
 
     |bus energy - (motor work + copper loss + magnetic energy)| <= tol * max(|bus energy|, 1 mJ),
 
 and where it fails redoes the substep from its saved start with 2, 4, ... up to --cap times the
-RK4 steps (the discarded steps are counted in the cost). tol = 5e-4 is half the spec. Tried in
-session 18 as a change to lg_env/plant/integrator.py, then taken back; this reproduces the
+RK4 steps (the discarded steps are counted in the cost). tol = 5e-4 is half the spec. Tried as
+a change to lg_env/plant/integrator.py alone, and not kept alone; this reproduces the
 measurements behind that decision:
 
 * cases: the two sets that missed with one RK4 step per substep (tests/test_drive.py
@@ -29,15 +29,15 @@ measurements behind that decision:
 * ``--draws N``: energy_balance_search.py's uniform / boundary / log_boundary draws, N each, under
   random-with-motion, with the check: how many still miss the spec.
 
-What it showed (session 18): both former misses pass (4.9e-4 and 4.9e-4 of their bus energy, from
+What it showed: both former misses pass (4.9e-4 and 4.9e-4 of their bus energy, from
 1.01e-3 and 4.1e-2); the shipped six-step plant is never refined under bang-bang or
 random-with-motion; but under "random" set points the shipped plant's fixed-step miss is itself
 1.5e-3 (square wave 2.5e-3) of its bus energy, so the check redoes most of its substeps and
 costs about 13x the RK4 steps. The single-env benchmark (pre-sampled random actions) and PPO's
 exploration run exactly there. So the check alone was not the fix: the miss of each transient
-had to shrink first. Session 18 then took the regulated intervals' currents from their exact
-solution (integrator._rk4) and kept this check on top, for the clipped corners (README, "Known
-limits"). Reads nothing, writes only --json.
+had to shrink first. The integrator therefore takes the regulated intervals' currents from
+their exact solution (integrator._rk4) and keeps this check on top, for the clipped corners
+(docs/guide/limitations.md). Reads nothing, writes only --json.
 """
 
 from __future__ import annotations

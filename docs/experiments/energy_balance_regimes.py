@@ -3,8 +3,8 @@ or while a leg is clipped? What an exact update of the regulated current would a
 
     python docs/experiments/energy_balance_regimes.py --json docs/results/energy_balance_regimes.json
 
-Issue 10's fix for the 1e-3 energy-balance misses ("Known limits") was proposed as an exact
-update of the regulated current. With the default back-EMF feed-forward and no leg clipped,
+An exact update of the regulated current is one cure for the 1e-3 energy-balance misses
+(docs/guide/limitations.md). With the default back-EMF feed-forward and no leg clipped,
 every switched phase obeys di_j/dt = lambda (w_j i* - i_j), lambda = 1/tau_i + R/L, exactly
 (drive.py: the feed-forward cancels e_j and R i_j*), a linear ODE an exponential solves exactly.
 Where a leg is clipped, the phase voltages follow the rail, not the regulator, and no such closed
@@ -20,8 +20,8 @@ no sector boundary in it; "commutation" if a sector boundary is; else "clipped" 
 rail, a diode, a zero current). The last line per case: the miss if the regulated substeps'
 share were removed (what an exact update of the regulated current could reach at best).
 Cases: the two strict-xfail sets of tests/test_drive.py, the worst set of the search's
-log-uniform draws, and the shipped plant; since session 18 also the shipped plant (six-step and
-square wave) under a new random set point each 1 ms, where its own miss is above the spec. Reads nothing, writes only --json.
+log-uniform draws, and the shipped plant, also (six-step and square wave) under a new random
+set point each 1 ms, where its own miss is above the spec. Reads nothing, writes only --json.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ CASES = {
 }
 # The shipped plant under a new random set point each 1 ms (tests/test_drive.py's "random" rule:
 # what pre-sampled actions and PPO's exploration send), where its own miss is above the spec
-# (session 18, docs/experiments/energy_balance_control.py).
+# (docs/experiments/energy_balance_control.py).
 RANDOM_SET_POINTS = {"shipped_plant_random_set_points": ("six_step", {}),
                      "shipped_plant_square_wave_random_set_points": ("square_wave", {})}
 

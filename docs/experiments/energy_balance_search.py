@@ -4,7 +4,7 @@
     python docs/experiments/energy_balance_search.py --draws 400 --split-factor 2     # twice the RK4 steps
     python docs/experiments/energy_balance_search.py --order      # convergence order, 3 plants
 
-Issue 10 asks that every parameter set the config accepts keep bus energy = motor work + copper
+The drive's specification: every parameter set the config accepts keeps bus energy = motor work + copper
 loss + change of magnetic energy within 1e-3 of the bus energy. tests/test_drive.py checks it on
 60 derandomized Hypothesis examples, which found one failing corner (a 500 us substep). This
 script draws many more sets, the same way (and in two more ways), runs each for 150 ms of the

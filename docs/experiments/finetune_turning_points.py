@@ -1,5 +1,5 @@
-"""PPO fine-tuning of the turning-point student (learned_robust since session 20) on the task
-reward: can reinforcement learning take a distilled student past its teacher's start time?
+"""PPO fine-tuning of the turning-point student (docs/policies/dagger_turning_points_seed0.zip) on
+the task reward: can reinforcement learning take a distilled student past its teacher's start time?
 
     python docs/experiments/finetune_turning_points.py --seed 0
     python docs/experiments/finetune_turning_points.py --seed 1 \
@@ -26,14 +26,14 @@ seeds 1 and 2 (from their own DAgger seeds) are reported, never chosen among. Ot
 is shipped and the result is reported.
 
 **Result at 300k steps** (112-113 s of learning each): 200/200 on every seed, mean T_ES / T
-0.993 -> 0.997 (seed 0), 0.991 -> 0.995 (seed 1): closer to the teacher, not past it, so not
+from 0.993 to 0.997 (seed 0), from 0.991 to 0.995 (seed 1): closer to the teacher, not past it, so not
 shipped. **Second rule, written after those validation numbers and before any longer run**
 (the test scenarios still unseen): the same criterion for seed 0 at ``--steps 1000000``; a
 budget chosen on validation plants, never on evaluate.py's.
 
 **Results** (docs/results/learned/finetune_tp*.json; T - T_ES in control periods per plant):
-seed 2 at 300k 196/200 (4 over-compressions), 0.992 -> 0.971; seed 0 at 1M (412 s of learning)
-200/200, 0.993 -> 0.995, 1 ms faster than energy shaping on 55 plants, slower on 22 (8 of them
+seed 2 at 300k 196/200 (4 over-compressions), from 0.992 to 0.971; seed 0 at 1M (412 s of
+learning) 200/200, from 0.993 to 0.995, 1 ms faster than energy shaping on 55 plants, slower on 22 (8 of them
 by a whole stroke, 16-19 ms). No run passes the rule: nothing shipped. Reported afterwards on
 the test scenarios (docs/results/evaluate_finetune_tp.md): randomised 0.950 / 0.951 / 0.951
 (1M: 0.9516) against energy shaping's 0.9518, generalisation 99 / 98 / 86 % (1M: 97 %). Writes docs/results/learned/finetune_tp_seed<N>.json

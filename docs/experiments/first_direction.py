@@ -2,11 +2,11 @@
 
     python docs/experiments/first_direction.py --json docs/results/first_direction.json
 
-Until session 21 energy shaping started from rest toward the *farther* head (the longer first
-push), while the oracle often pushes toward the nearer one first (README, "The optimal start").
-This runs, on the same episodes, energy shaping with each rule (``first_push="farther"``, the
-rule until session 21; ``"nearer"`` from an off-centre rest position, |x0| > 2 mm: the cogging
-rest positions at +-10 mm; ``"planned"``, shipped since session 21: it simulates both on the
+Energy shaping can start from rest toward the *farther* head (the longer first push), while the
+oracle often pushes toward the nearer one first (docs/research/first_push.md).
+This runs, on the same episodes, energy shaping with each rule (``first_push="farther"``;
+``"nearer"`` from an off-centre rest position, |x0| > 2 mm: the cogging rest positions at
++-10 mm; ``"planned"``, the shipped default: it simulates both on the
 *data-sheet* plant with the scenario's drive, from start positions spread like the env's, and
 takes the one that starts that model sooner on average)
 and scores them against the oracle's shipped solutions (docs/results/evaluate.json's

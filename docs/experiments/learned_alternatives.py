@@ -1,4 +1,4 @@
-"""Learned starters tried for issue 13 beside PPO and DAgger: memory (RecurrentPPO), an
+"""Learned starters tried beside PPO and DAgger: memory (RecurrentPPO), an
 off-policy algorithm (SAC), and RL fine-tuning of the DAgger student (PPO from the shipped
 learned_robust weights), on the same wide randomisation as configs/train/ppo_wide_randomized.yaml.
 
@@ -7,8 +7,8 @@ learned_robust weights), on the same wide randomisation as configs/train/ppo_wid
     python docs/experiments/learned_alternatives.py --algo finetune_dagger --seed 0 --steps 100000
 
 Fine-tuning: PPO's MlpPolicy with the student's layout (128 x 128, the last 4 observations)
-starts from docs/policies/dagger_robust_seed0.zip (learned_robust until session 20; actor and
-the untrained critic), its action
+starts from docs/policies/dagger_robust_seed0.zip (the DAgger student on the observation alone;
+actor and the untrained critic), its action
 noise narrowed to ``--log-std`` (e.g. -2: sigma = 0.14 of 34 A; the student's own log_std of 0
 would sample +-34 A noise and undo it in the first rollouts), then learns at ``--learning-rate``.
 It is validated like the others and, on the same seeds, before fine-tuning (the shipped student)
@@ -17,8 +17,8 @@ and on the generalisation scenario, so the change is paired.
 Trains on the shaped task (energy-progress shaping, 0.6 s horizon), then validates the
 deterministic policy on the randomised scenario's held-out reset seeds 10000-10099 (as train.py
 does) and writes docs/results/learned/<algo>_seed<N>.json: config, seed, versions, wall time and
-validation. Not shipped starters (they are not MlpPolicy files that agents/ppo.py reads); the
-README reports them, failures included. Needs sb3-contrib for RecurrentPPO (the `learned` extra).
+validation. Not shipped starters (they are not MlpPolicy files that agents/ppo.py reads);
+docs/research/learned.md reports them, failures included. Needs sb3-contrib for RecurrentPPO (the `learned` extra).
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ ROOT = Path(__file__).resolve().parents[2]
 WIDE = yaml.safe_load((ROOT / "configs/train/ppo_wide_randomized.yaml").read_text())["env_kwargs"]
 
 
-# learned_robust until session 20 (the student these fine-tunings started from); the shipped
-# learned_robust now takes energy shaping's stroke predictions too, which this PPO cannot feed
+# the DAgger student on the observation alone (the one these fine-tunings start from); the
+# shipped learned_robust takes energy shaping's stroke predictions too, which this PPO cannot feed
 STUDENT = ROOT / "docs/policies/dagger_robust_seed0.zip"
 STUDENT_FRAMES = 4
 

@@ -1,5 +1,5 @@
 """Imitation of the optimal reference: behaviour cloning from the oracle's solutions, then PPO
-fine-tuning (issue 13, item 3).
+fine-tuning.
 
     python docs/experiments/oracle_imitation.py --solve --jobs 2     # the oracle on the training plants (once)
     python docs/experiments/oracle_imitation.py --seed 0 --json docs/results/learned/oracle_bc_seed0.json

@@ -1,4 +1,4 @@
-"""Residual reinforcement learning on energy shaping (issue 13): PPO learns a bounded correction
+"""Residual reinforcement learning on energy shaping: PPO learns a bounded correction
 to the hand-designed starter's set point, instead of a whole starter.
 
     python docs/experiments/residual_energy_shaping.py --seed 0 --steps 200000

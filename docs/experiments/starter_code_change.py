@@ -10,8 +10,9 @@ with ``git show``; they are what the starter and the observers plan with) and on
 checkout's, and compares the actions the environment received, bit for bit (float32). Equal
 actions on every episode mean equal episodes: every evaluate.py row, oracle search start and
 design-curve point of these starters is what it was. Prints, per starter and scenario, the
-episodes whose actions differ (and by how much) and the two codes' wall times. Written for
-session 16's compiled stroke model and gas fit (README, "Speed"). Reads, writes nothing.
+episodes whose actions differ (and by how much) and the two codes' wall times. Written to check
+that compiling the stroke model and the gas fit (0.3.0, CHANGELOG.md) moved no action; the
+revision in the command above is the plain-Python code before it. Reads, writes nothing.
 """
 
 from __future__ import annotations

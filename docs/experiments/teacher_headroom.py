@@ -2,7 +2,7 @@
 
     python docs/experiments/teacher_headroom.py --episodes 100 --reserves 0.7 0.5 0.3
 
-A DAgger student of energy shaping at best ties it (issue 13's score target asks for at least
+A DAgger student of energy shaping at best ties it (a learned starter's target is at least
 energy shaping's score). A privileged teacher, energy shaping built from the episode's drawn
 plant data instead of the nominal data sheet (so its identification has nothing left to find,
 and its force map is the true drive's), with its brake reserve lowered (less authority kept for

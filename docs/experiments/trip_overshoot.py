@@ -4,9 +4,9 @@
 
 tests/test_env.py::test_phase_current_within_34_a_in_every_action_mode runs 500 random actions
 on the voltage drive (reset seed 1, 0.5 s episodes) and asks that the peak phase current stay
-within 34 A (1e-9 relative). Until session 17 its action space was unseeded; this script runs
-the same loop for action seeds 0..N-1 and lists those whose peak passed the limit (before the
-trip fix of session 17: 1 of 60, seed 57, 34.018 A). Reads nothing, writes nothing.
+within 34 A (1e-9 relative) with its action space seeded; this script runs the same loop for
+action seeds 0..N-1 and lists those whose peak passed the limit (with the trip location of
+0.2.0, CHANGELOG.md: 1 of 60, seed 57, 34.018 A). Reads nothing, writes nothing.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The learned starters against energy shaping on validation seeds 20000-20199 (outside every
-training, validation and evaluate.py seed set): the numbers the README quotes for choosing the
-rig teacher and for learned_robust against its teacher.
+training, validation and evaluate.py seed set): the numbers docs/guide/learned.md quotes for
+choosing the rig teacher and for learned_robust against its teacher.
 
     python docs/experiments/validation_seeds.py agents/policies/learned_robust.zip
     python docs/experiments/validation_seeds.py agents/policies/learned_rig.zip --rig
@@ -8,7 +8,7 @@ rig teacher and for learned_robust against its teacher.
 Prints, for the policy and for energy shaping (behind the rig observer with --rig), the starts
 out of 200, the median time to start and the failures; without --rig also the mean of
 T_energy_shaping / T_policy over the episodes energy shaping started. ``--per-plant`` adds where
-the two part (session 23's diagnosis of the turning-point student):
+the two part (the diagnosis of the turning-point student without its direction input):
 
     python docs/experiments/validation_seeds.py docs/policies/dagger_turning_points_seed0.zip --per-plant
 
