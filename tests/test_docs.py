@@ -24,13 +24,14 @@ def test_generated_pages_are_what_the_generator_writes_now():
                        "`python -m lg_env.envs.docs_page`")
 
 
-def test_the_check_command_names_a_stale_page(tmp_path, monkeypatch):
+def test_the_check_command_names_a_stale_page(tmp_path, monkeypatch, capsys):
     page = tmp_path / "docs" / "envs" / "FreePistonStart-v0.md"
     page.parent.mkdir(parents=True)
     page.write_text("old\n")
     monkeypatch.setattr(docs_page, "ROOT", tmp_path)
     monkeypatch.setattr(docs_page, "DOCS", tmp_path / "docs")
     assert docs_page.main(["--check"]) == 1
+    assert "stale: docs/" in capsys.readouterr().err
 
 
 def test_every_constructor_argument_is_documented():

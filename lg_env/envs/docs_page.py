@@ -311,6 +311,16 @@ def index_page() -> str:
         out.append(f"| [`{env_id}`]({_file_name(env_id)}) | {s.name if s else ''} | "
                    f"{_cell(s.description) if s else ''} | {'yes' if s and s.held_out else 'no'} |")
     out.append("")
+    import gymnasium as gym
+    override = {"tdc_amplitude": 40.0, "current_limit": 40.0}
+    env = gym.make("FreePistonStart-v0", plant=override).unwrapped
+    out += ["## Scales follow the plant", "",
+            "The observation scales are the plant's own values, not constants: the position "
+            "is divided by the plant's `tdc_amplitude` and the current by its "
+            "`current_limit`. For example `gym.make(\"FreePistonStart-v0\", plant="
+            + json.dumps(override) + ")` observes:", ""]
+    out += observation_rows(env) + [""]
+    env.close()
     return "\n".join(out)
 
 
