@@ -21,7 +21,7 @@ comparison per turning point, no model:
            1.5 mm window is wide, so two consecutive turning points never both land inside.
   "halve"  half the current instead of none while the last turning point reached the window,
            full again once a later one falls short. The simplest rule that lets the full 34 A
-           start the engine on this plant (README, "Starters", has the numbers).
+           start the engine on this plant (docs/guide/starters.md has the numbers).
 
 Uses: the observation only (v and the last turning point); the nominal ``PlantConfig`` for the
 force constant and the current limit (to turn a force in N into a current). Never the info dict.

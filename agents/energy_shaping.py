@@ -14,7 +14,7 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    evaluate.py's: 0.4-0.6 over-compress some off-nominal plants) is the authority kept for what
    the model gets wrong. Re-planning every period closes the loop on blow-by, the 0.5 ms current
    lag, one period of delay and a randomised plant. ``push_first=False`` meters with u* all
-   the way (no push phase): 1-3 ms slower, 9-10 % less bus energy (README, "Ablations").
+   the way (no push phase): 1-3 ms slower, 9-10 % less bus energy (docs/guide/starters.md, ablations).
 4. Identify online what the data sheet knows worst: the translator mass and the Coulomb friction
    (least squares on Newton's law between observations, :mod:`agents.identification`), used from
    the first turning point on; the gas springs' clearance and polytropic index (least squares
@@ -30,7 +30,7 @@ What an engine-control engineer would write with the plant's data sheet. Every c
 6. The drive's force at speed: the stroke model plans with the drive's force map (mean force at
    constant speed per set point, lg_env.force_speed.force_map, computed once per plant data
    and commutation), so a push at 5 m/s is credited with the half of its force it really gives.
-   ``drive_map=False`` plans with the ideal current source (README, "Ablations").
+   ``drive_map=False`` plans with the ideal current source (docs/guide/starters.md, ablations).
 
 7. The first push. From a rest position off the centre (the cogging rest positions at +-10 mm)
    the start can begin toward the farther head (a longer first push) or the nearer one (into

@@ -23,7 +23,7 @@ point at a chosen x* is u = -K_0(x*) / W(x0, x*), K_0 being K at u = 0.
 
 The drive's force at speed. Above about 3 m/s a six-step drive cannot give the force its
 set point asks for: every commutation's incoming phase current builds up against the back-EMF
-on what is left of the bus (lg_env/force_speed.py, README "The drive at speed"). With a force
+on what is left of the bus (lg_env/force_speed.py, docs/plant/index.md). With a force
 map (``force_map``: mean force at constant speed over the standstill force, per set point and
 speed, as a drive test bench measures it), the motor's work becomes
 

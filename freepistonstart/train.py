@@ -12,7 +12,7 @@ environments, model and validation it builds on are agents/training.py.
 Overrides: --config FILE --seed N --total-steps N --n-envs N --run-name NAME --out DIR.
 Sweeps: ``--seeds 0 1 2 ... [--workers N] [--address HOST:PORT]`` runs one run per seed as Ray
 tasks into OUT/NAME/seed<N>/ and writes OUT/NAME/summary.json, summary.md and
-learning_curves.png (lg_env.sweep; README, "Sweeps on Ray"); ``--config A.yaml B.yaml --seeds
+learning_curves.png (lg_env.sweep; docs/guide/sweeps.md); ``--config A.yaml B.yaml --seeds
 ...`` runs every config with every seed, into OUT/NAME/<config stem>/seed<N>/.
 A bad config (unknown key, wrong type, missing file, invalid env argument) prints one line and
 exits with code 2.
@@ -106,7 +106,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--no-progress-bar", action="store_true",
                         help="no progress bar (default: off, the config's progress_bar decides; "
                         f"{cfg.get('progress_bar')} in ppo.yaml)")
-    sweep = parser.add_argument_group("sweeps on Ray (README, \"Sweeps on Ray\"; extra: sweep)")
+    sweep = parser.add_argument_group("sweeps on Ray (docs/guide/sweeps.md; extra: sweep)")
     sweep.add_argument("--seeds", type=int, nargs="+", metavar="N",
                        help="one run per seed as Ray tasks, into OUT/NAME/seed<N>/, with "
                        "OUT/NAME/summary.json and summary.md (default: none, one run in this process)")

@@ -1,6 +1,6 @@
 """Print the plant parameter table as markdown: ``python -m lg_env.parameter_table [FILE]``.
 
-README.md's parameter table is this command's output for configs/plant/paper.yaml.
+docs/plant/parameters.md's table is this command's output for configs/plant/paper.yaml.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ published numbers (tests/test_scenarios.py). The registration (``lg_env/__init__
 
 Adding a scenario is one entry in ``SCENARIOS`` with a new, unused seed index (the next free
 one is ``max(index) + 1``; indices of removed scenarios are not reused) and, if it is new
-ground, its own environment id; see the README, "Extending".
+ground, its own environment id; see docs/guide/extending.md.
 
 Held-out scenarios (``held_out=True``) exist to measure generalisation: ``train.py`` refuses to
 train or validate on them, and nothing in the repository tunes on them.

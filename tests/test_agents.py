@@ -173,8 +173,8 @@ def test_energy_shapings_planned_first_push_is_the_sooner_start_on_the_data_shee
 
 
 # --- behaviour -----------------------------------------------------------------------------------
-# (bang_bang_400n_halve started the nominal plant on the averaged drive; on the per-phase drive
-# its halved 200 N cannot make up the amplitude lost at speed: 0/100, see README.)
+# (bang_bang_400n_halve is not here: on the per-phase drive its halved 200 N cannot make up the
+# amplitude lost at speed, 0/100 on the nominal plant; docs/guide/starters.md.)
 @pytest.mark.parametrize("name", ["energy_shaping", "energy_shaping_encoder", "bang_bang_350n"])
 def test_starter_starts_the_nominal_plant_deterministically(name, nominal):
     env = gym.make("FreePistonStart-v0")
@@ -448,7 +448,7 @@ def test_280n_starts_from_an_ideal_force_source_but_not_through_the_drive(nomina
     """The paper's weakest Fig. 13 force: as an ideal force source (the paper's simulation) it
     starts the engine (~0.71 s); as 11.6 A through six-step commutation it cannot, because the
     commutated force ripples between 0.866 and 1 of its peak (mean 0.955) and lags at reversals.
-    README ("Which starter is best") reports this; evaluate.py's table shows the drive case."""
+    docs/guide/starters.md reports this; evaluate.py's table shows the drive case."""
     outcomes = {}
     for drive in ("force", "current"):
         env = gym.make("FreePistonStart-v0", drive=drive)

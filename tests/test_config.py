@@ -85,7 +85,7 @@ def test_head_gap_must_be_inside_the_clearance(cfg):
 def test_stiff_electrics_are_split_not_refused(cfg):
     """The integrator splits a substep into P_NSPLIT RK4 steps so that h (1/tau_i + R/L) stays
     <= STIFF_HL: 1 for the shipped plant (0.45), more for stiff corners of the valid ranges,
-    which the config accepts (they used to give NaN or a wrong steady state)."""
+    which the config accepts (a single RK4 step there gives NaN or a wrong steady state)."""
     assert cfg.pack()[layout.P_NSPLIT] == 1.0
     stiff = cfg.replace(current_loop_time_constant=0.05)             # 0.2 ms x 20250 /s = 4.05
     assert stiff.pack()[layout.P_NSPLIT] == 9.0

@@ -213,7 +213,7 @@ def test_force_speed_agrees_with_an_independent_three_phase_model(cfg, speed):
 
 
 def test_force_speed_command_writes_its_record(tmp_path, monkeypatch, capsys):
-    """`python -m lg_env.force_speed --json FILE`: the issue's fields in every row, a plot, and
+    """`python -m lg_env.force_speed --json FILE`: every documented field in every row, a plot, and
     the printed table (each row against its own commutation's slowest row)."""
     import json
 
@@ -324,7 +324,7 @@ def _run_energy_case(values, commutation, rule_kind, rk4_factor=1):
 
 
 # Parameter sets that missed the property test's energy balance with the fixed split rule alone
-# (P_NSPLIT RK4 steps per substep; README, "Known limits"): RK4's truncation error at
+# (P_NSPLIT RK4 steps per substep; docs/guide/limitations.md): RK4's truncation error at
 # h (1/tau_i + R/L) near STIFF_HL, converging as h^4. The first is the corner the property test
 # drew (500 us substep, h lambda = 0.5: 1.01e-3); the second is at the shipped 200 us substep
 # (square wave, h lambda = 0.44, 0.04 ohm, a 2.3 J net bus energy: 4.1e-2), found by
@@ -441,7 +441,7 @@ def test_clamped_leg_voltages_are_continuous_in_the_demand():
     phase voltages across every clip surface (both legs clipped included): along random lines
     through the clipped region, every 0.5-V interval whose leg voltages change by more than 10x
     its length is bisected 24 times toward its larger half; a jump stays a jump (its slope
-    grows without bound: 5e9 V/V under the old rule), a kink does not."""
+    grows without bound: 5e9 V/V with plain clipping of both legs), a kink does not."""
     from lg_env.plant.drive import _legs_for_clamped
     rng = np.random.default_rng(0)
     rail = 75.0

@@ -90,12 +90,12 @@ def test_decode_names_the_observation_it_needs():
         fields.decode("full", np.zeros(3), {"tdc_amplitude": 1.0, "current_limit": 1.0})
 
 
-def test_readme_lists_the_declared_info_keys_in_order():
+def test_the_environment_page_lists_the_declared_info_keys_in_order():
     import re
     from pathlib import Path
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = text[text.index("* **info**:"):text.index("* **Control period**")]
-    failure_names = {"over_compression", "head_strike", "overcurrent_trip"}
-    listed = [k for k in re.findall(r"`([a-z_0-9]+)`", block) if k not in failure_names
-              and not k.endswith(".py")]
+    page = Path(__file__).resolve().parents[1] / "docs" / "envs" / "FreePistonStart-v0.md"
+    text = page.read_text()
+    block = text[text.index("## Info"):]
+    block = block[:block.index("\n## ", 1)] if "\n## " in block[1:] else block
+    listed = re.findall(r"^\| `([a-z_0-9]+)` \|", block, flags=re.M)
     assert tuple(listed) == fields.INFO_KEYS

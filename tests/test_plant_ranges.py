@@ -109,8 +109,8 @@ def start_positions_mm(config, n: int = 60) -> np.ndarray:
 
 
 def test_a_long_cogging_period_starts_at_the_centre_rest_position():
-    """The issue's case: a 44.7 mm cogging period against a 24.75 mm TDC amplitude (head at
-    37.15 mm) put one start in three past the cylinder head."""
+    """A 44.7 mm cogging period against a 24.75 mm TDC amplitude (head at 37.15 mm): a rest
+    position one period off centre would put one start in three past the cylinder head."""
     config = BASE.replace(tdc_amplitude=24.75, head_gap=12.4, clearance_length=13.0,
                           exhaust_port_from_bdc=20.0, cogging_period=44.7)
     x0 = start_positions_mm(config)

@@ -28,7 +28,7 @@ def test_published_scenarios_keep_their_seed_indices_and_seeds():
     assert {n: SCENARIOS[n].seed_index for n in ("nominal", "randomized", "square_wave",
                                                  "bus_60v")} == {
         "nominal": 0, "randomized": 1, "square_wave": 2, "bus_60v": 3}
-    # the seeds behind the README's tables (docs/results/evaluate.json, --seed 0, 100 episodes)
+    # the seeds behind the leaderboard (docs/results/evaluate.json, --seed 0, 100 episodes)
     published = json.loads((ROOT / "docs" / "results" / "evaluate.json").read_text())["seeds"]
     for name, seeds in published.items():
         assert episode_seeds(0, name, len(seeds)) == seeds == evaluate.episode_seeds(0, name, 100)

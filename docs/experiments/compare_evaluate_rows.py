@@ -4,8 +4,8 @@
 
 For every (agent, scenario) row in both files, the largest relative difference of any number in
 it (per-episode fields included) and the field where it is, and whether an episode's outcome
-differs; rows in one file only are listed. For runs of the same code on two machines (README,
-"Across machines the rows are not bit for bit"). Reads, writes nothing.
+differs; rows in one file only are listed. For runs of the same code on two machines, whose rows are not bit for bit
+(docs/guide/performance.md). Reads, writes nothing.
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
     python docs/experiments/first_push_knowledge.py --jobs 2 --json docs/results/first_push_knowledge.json
 
 On randomised plants the better first push (toward the farther or the nearer head) varies from
-plant to plant, and choosing it in hindsight is worth about 4 ms a start (README, "Where energy
-shaping loses"; docs/experiments/first_direction.py). Energy shaping plans it on the data sheet
+plant to plant, and choosing it in hindsight is worth about 4 ms a start (docs/research/first_push.md;
+docs/experiments/first_direction.py). Energy shaping plans it on the data sheet
 (``plan_first_push``), which cannot tell the plants apart. This asks how much of the hindsight
 gain the same plan recovers when it is given some of the episode's true plant parameters (an
 oracle's knowledge: no starter has them at rest): for each subset of the randomised parameters,

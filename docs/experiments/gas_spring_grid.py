@@ -5,7 +5,7 @@ seeds 900000+ (apart from every evaluate.py seed), with and without the identifi
     python docs/experiments/gas_spring_grid.py --episodes 10
 
 Prints per plant the starts and median time of both, and the identified values after one
-episode; the README quotes the totals (81/90 without, 90/90 with).
+episode; docs/research/energy_shaping.md quotes the totals (81/90 without, 90/90 with).
 """
 
 from __future__ import annotations

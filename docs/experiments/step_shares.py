@@ -3,7 +3,7 @@ alone and the info dict, beside Pendulum-v1 (timeit, best of 5 x 20,000 steps).
 
     python docs/experiments/step_shares.py
 
-Shares, not seconds, are what the README quotes (they hold on a loaded machine too).
+Shares, not seconds, are what docs/guide/performance.md quotes (they hold on a loaded machine too).
 """
 
 from __future__ import annotations

@@ -120,8 +120,8 @@ class FreePistonStartEnv(gym.Env):
     ``info["failure"]`` names the failure, ``info["is_success"]`` the success.
 
     ## Info
-    Every key with its unit and meaning: ``lg_env.envs.fields.INFO_FIELDS`` (README,
-    "The environment").
+    Every key with its unit and meaning: ``lg_env.envs.fields.INFO_FIELDS`` (each id's page in
+    docs/envs/).
 
     ## Arguments
     ``gym.make(env_id, **kwargs)`` with any of these (the defaults are the signature's; each

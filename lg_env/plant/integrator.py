@@ -84,7 +84,7 @@ def _rk4(S, P, command: float, h: float):
     w_j i_set) exp(-lambda t), at each stage and at the end, and so are the electrical
     integrals, in closed form (the motor work, which involves the motion, by RK4 as the
     mechanics). RK4's own current update is 4th-order only, and its error at h lambda = 0.45
-    carried most of the energy balance's miss (README "Known limits"). Where a stage finds a
+    carried most of the energy balance's miss (docs/guide/limitations.md). Where a stage finds a
     leg clipped (or a diode, or the plain PI), the step is taken again as plain RK4.
     """
     y0 = (S[layout.S_X], S[layout.S_V], S[layout.S_M1], S[layout.S_M2], S[layout.S_IA],
