@@ -1,4 +1,5 @@
-"""Convert policy files written before the safe format, in place:
+"""Convert policy files that hold pickles (as stable-baselines3 saves them) to the safe format,
+in place:
 
     python -m agents.convert_policy runs/ppo_seed0/final_model.zip [more.zip ...]
 

@@ -58,7 +58,7 @@ def vecnormalize_path(policy_path: Path) -> Path:
 
 
 def pickled_vecnormalize_path(policy_path: Path) -> Path:
-    """Where stable-baselines3 (and train.py before the JSON) put them as a pickle."""
+    """Where stable-baselines3 puts them, as a pickle."""
     return policy_path.with_name(policy_path.stem + "_vecnormalize.pkl")
 
 

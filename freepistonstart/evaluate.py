@@ -45,7 +45,7 @@ where the oracle found no start; per row the interquartile mean of s with a 95 %
 interval (``score_iqm``, ``score_ci95``) and the success rate's exact binomial 95 % interval
 (``success_ci95``), computed by scipy.stats (lg_env.optimal.scores). ``oracle_beaten`` counts
 episodes a starter started faster than the oracle (a miss of the oracle's search: it is a
-search, not a proof; once in the shipped default run). The oracle's
+search, not a proof). The oracle's
 solutions for the default seeds are shipped (lg_env/optimal/data/evaluate_default.json, with
 what they were computed from); an episode whose entry does not match the present code and
 episode, or does not replay, is solved afresh (a few s each).

@@ -9,8 +9,7 @@ with the full 34 A set point in the direction of motion. After a run-in of two e
 the mean force is the motor's work over exactly one electrical period (2 pole pitches, all six
 sectors) divided by its length; ripple is max - min of the force sampled every 2 us over it.
 
-Beside it, the averaged reference ("L -> 0"): the DC-equivalent circuit that the per-phase drive
-replaced, in which the current follows the set point instantly wherever the bus can drive it,
+Beside it, the averaged reference ("L -> 0"): a DC-equivalent circuit, in which the current follows the set point instantly wherever the bus can drive it,
 i(x) = min(i*, (V_bus - k(x) v) / R_eq), R_eq = 2R (six-step) or 1.5R (square wave).
 """
 
