@@ -211,7 +211,7 @@ def env_page(env_id: str) -> str:
     scenario = next((s for s in scenarios.SCENARIOS.values() if s.env_id == env_id), None)
     values = env.base_config.values
     units = {n: p.unit for n, p in env.base_config.parameters.items()}
-    out = [GENERATED_NOTE, "", f"# {env_id}", ""]
+    out = [f"# {env_id}", "", GENERATED_NOTE, ""]
     if scenario is not None:
         held = (" **Held out**: never trained, validated or tuned on; `train.py` refuses it."
                 if scenario.held_out else "")
@@ -301,7 +301,7 @@ def index_page() -> str:
     import lg_env
     from lg_env import scenarios
     by_id = {s.env_id: s for s in scenarios.SCENARIOS.values()}
-    out = [GENERATED_NOTE, "", "# Environments", "",
+    out = ["# Environments", "", GENERATED_NOTE, "",
            "Every registered id is `FreePistonStartEnv` with the keyword arguments of one "
            "scenario of `lg_env/scenarios.py`; each has the batched `vector_entry_point` "
            "(`gym.make_vec`). One page per id:", "",
@@ -327,9 +327,9 @@ def index_page() -> str:
 def parameters_page() -> str:
     from lg_env.config import load_plant_config, markdown_table
     return "\n".join([
+        "# Plant parameters", "",
         GENERATED_NOTE.replace("the env class docstring, lg_env/envs/fields.py and "
                                "lg_env/scenarios.py", "configs/plant/paper.yaml"), "",
-        "# Plant parameters", "",
         "Every parameter of `configs/plant/paper.yaml`, the shipped plant: its value in "
         "engineers' units, the valid range (an override outside it is an error that names the "
         "parameter and the range), whether it is an estimate (not stated in the paper), and "
