@@ -142,6 +142,9 @@ def test_a_slower_oracle_answer_is_reported_beaten(episode, searched, monkeypatc
     assert rec["summary"]["beaten"] == 1 and rec["summary"]["beaten_seeds"] == [seed]
     assert rec["command"].endswith("--quiet") and rec["versions"]["numpy"] == np.__version__
     assert len(rec["code"]["selfcheck_sha256"]) == 64
+    merged = tmp_path / "merged.json"
+    assert sc.main(["--merge", str(out), "--fail-if-beaten", "1", "--json", str(merged)]) == 1
+    assert json.loads(merged.read_text())["summary"] == {**rec["summary"], "wall_s": None}
     # Without --fail-if-beaten the command reports the same and exits 0.
     assert sc.main(SMALL + ["--quiet"]) == 0
 

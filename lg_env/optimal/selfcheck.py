@@ -80,7 +80,7 @@ _BIG_MS = 1e9                     # the switching time of a switch a plan does n
 _SALT = 0x5E1FC4EC                # the self-check's seed stream (the oracle's search has its own)
 
 
-# --- episodes --------------------------------------------------------------------------------------
+# --- episodes -------------------------------------------------------------------------------------
 def test_set_seeds() -> set[int]:
     """Every reset seed of evaluate.py's test episodes (base seeds 0, 1, 2; every scenario)."""
     return {s for base in TEST_BASE_SEEDS for name in scenarios.SCENARIOS
@@ -101,7 +101,7 @@ def scenario_env(name: str) -> tuple[str, dict[str, Any]]:
     return sc.env_id, dict(sc.oracle_env_kwargs)
 
 
-# --- plans -----------------------------------------------------------------------------------------
+# --- plans ----------------------------------------------------------------------------------------
 def plan_actions(first_sign: np.ndarray, switches_ms: np.ndarray, n_steps: int,
                  period_ms: float) -> np.ndarray:
     """Actions (n_steps x K, float32) of K bang-bang plans.
@@ -140,7 +140,7 @@ def sample_durations(rng: np.random.Generator, n_switches: int) -> np.ndarray:
     return d
 
 
-# --- batched rollouts ------------------------------------------------------------------------------
+# --- batched rollouts -----------------------------------------------------------------------------
 @dataclass
 class Outcome:
     """What a batch of plans did (arrays over the plans)."""
@@ -233,7 +233,7 @@ class BatchEvaluator:
         return Outcome(success[:k], end_step[:k], time_ms[:k], miss[:k], cost[:k])
 
 
-# --- the search ------------------------------------------------------------------------------------
+# --- the search -----------------------------------------------------------------------------------
 @dataclass
 class Candidate:
     sign: int
@@ -369,7 +369,7 @@ def search_episode(env_id: str, env_kwargs: Mapping[str, Any], seed: int, *,
                         cold_starts, restarts, history)
 
 
-# --- replay ----------------------------------------------------------------------------------------
+# --- replay ---------------------------------------------------------------------------------------
 def replay(env_id: str, env_kwargs: Mapping[str, Any], seed: int,
            actions: Sequence[float]) -> dict[str, Any]:
     """Actions through a fresh gym.make(id) after reset(seed): what the environment says."""
@@ -402,7 +402,7 @@ def plan_record(c: Candidate, period_ms: float, steps: int) -> dict[str, Any]:
             "actions": [float(a) for a in actions]}
 
 
-# --- one episode -----------------------------------------------------------------------------------
+# --- one episode ----------------------------------------------------------------------------------
 def check_episode(env_id: str, env_kwargs: Mapping[str, Any], seed: int, *,
                   budget: int = DEFAULT_BUDGET, batch: int = DEFAULT_BATCH, search_seed: int = 1,
                   horizon_ms: float = DEFAULT_HORIZON_MS, oracle: bool = True,
@@ -427,7 +427,8 @@ def check_episode(env_id: str, env_kwargs: Mapping[str, Any], seed: int, *,
                          search_seed=search_seed, horizon_ms=horizon_ms, say=say)
     wall = time.perf_counter() - t0
     ind: dict[str, Any] = {"t_ms": None, "evaluations": res.evaluations,
-                           "evaluations_per_s": round(res.evaluations / max(res.rollout_s, 1e-9), 1),
+                           "evaluations_per_s": round(
+                               res.evaluations / max(res.rollout_s, 1e-9), 1),
                            "evaluations_per_cpu_s": round(
                                res.evaluations / max(res.rollout_cpu_s, 1e-9), 1),
                            "wall_s": round(wall, 2), "setup_s": round(res.setup_s, 2),
@@ -458,7 +459,7 @@ def check_episode(env_id: str, env_kwargs: Mapping[str, Any], seed: int, *,
     return rec
 
 
-# --- summary and command line ----------------------------------------------------------------------
+# --- summary and command line ---------------------------------------------------------------------
 def summarise(records: list[dict[str, Any]], threshold_ms: float = 1.0) -> dict[str, Any]:
     margins = [r["margin_ms"] for r in records if r.get("margin_ms") is not None]
     beaten = [r["seed"] for r in records
@@ -562,6 +563,9 @@ def parser() -> argparse.ArgumentParser:
                    help="an episode counts as beaten by more than this (default 1 ms)")
     p.add_argument("--fail-if-beaten", type=_nonneg_float("--fail-if-beaten"), metavar="MS",
                    help="exit 1 if any episode is beaten by more than MS ms")
+    p.add_argument("--merge", nargs="+", metavar="FILE",
+                   help="summarise the episodes of earlier --json files (runs split by "
+                   "--offset) instead of searching")
     p.add_argument("--json", metavar="FILE", help="write the records and the summary here")
     p.add_argument("--quiet", action="store_true", help="the verdict line only")
     return p
@@ -569,6 +573,8 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    if args.merge:
+        return merge(args, sys.argv[1:] if argv is None else list(argv))
     say = (lambda m: None) if args.quiet else (lambda m: print(m, flush=True))
     env_id, env_kwargs = scenario_env(args.scenario)
     seeds = (list(args.env_seeds) if args.env_seeds
@@ -615,6 +621,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                "verdict": line, "summary": summary, "episodes": records}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+    return _status(args, summary, records)
+
+
+def _status(args: argparse.Namespace, summary: dict[str, Any], records: list[dict]) -> int:
     if summary["replay_mismatches"]:
         print(f"selfcheck: error: {summary['replay_mismatches']} replay(s) did not confirm the "
               "batched search (the check is broken, not the oracle)", file=sys.stderr)
@@ -625,6 +635,33 @@ def main(argv: Sequence[str] | None = None) -> int:
                 r.get("oracle_without_start_beaten") for r in records):
             return 1
     return 0
+
+
+def merge(args: argparse.Namespace, argv: list[str]) -> int:
+    """--merge: one summary and verdict over the episodes of several --json files."""
+    records, sources = [], []
+    for name in args.merge:
+        try:
+            rec = json.loads(Path(name).read_text())
+            records += rec["episodes"]
+            sources.append({"file": name, "command": rec["command"], "code": rec["code"]})
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f"selfcheck: error: --merge {name}: not a selfcheck --json file ({e})",
+                  file=sys.stderr)
+            return 2
+    oracle = all("oracle" in r for r in records)
+    summary = summarise(records, args.threshold_ms)
+    summary["wall_s"] = None
+    if not args.quiet:
+        print(json.dumps(summary))
+    line = verdict(summary, oracle)
+    print(line)
+    if args.json:
+        out = {"command": "python -m lg_env.optimal.selfcheck " + shlex.join(argv),
+               "merged": sources, "verdict": line, "summary": summary, "episodes": records}
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+    return _status(args, summary, records)
 
 
 if __name__ == "__main__":
