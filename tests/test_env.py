@@ -331,9 +331,9 @@ def _peak_current(env, action_seed: int) -> float:
 
 
 def test_a_trip_just_before_a_turning_point_stops_at_34_a():
-    """Voltage drive: a trip whose linear guess fell after a turning point in the same RK4 step
-    once let the current run to 34.018 A before the trip was applied (action seed 57, found by
-    a fresh run of the test above while its action space was unseeded)."""
+    """Voltage drive: a trip whose linear guess falls after a turning point in the same RK4 step
+    must still stop the current at 34 A (an unrefined guess lets it run to 34.018 A; action
+    seed 57 of the test above)."""
     env = gym.make("FreePistonStart-v0", time_limit_s=0.5, drive="voltage")
     assert _peak_current(env, 57) <= 34.0 * (1 + 1e-9)
 

@@ -176,10 +176,10 @@ def test_deterministic(cfg):
 
 
 def test_port_event_then_turning_point_in_one_substep(cfg):
-    """Regression (found by the bench): a piston that has just covered its port (state snapped
-    1e-13 m inside) and turns back within the next substep. The old event search found the port
-    crossing *after* the turning point at s = 0, re-applied it forever, and simulated time stopped.
-    Now the turning point comes first, the port is uncovered after it, and time advances."""
+    """Regression: a piston that has just covered its port (state snapped 1e-13 m inside) and
+    turns back within the next substep. An event search past the turning point would find the
+    port crossing *after* it at s = 0 and re-apply it forever, so simulated time would stop;
+    the turning point must come first, the port be uncovered after it, and time advance."""
     from lg_env.plant.commutation import pattern, sector_index
     plant = Plant(cfg)
     plant.reset(0.0)

@@ -324,7 +324,7 @@ def test_scores_failed_zero_oracle_one_undefined_without_oracle():
 def test_score_interval_stays_within_the_sample():
     """A percentile interval of the IQM cannot leave the sample's range; scipy's rounding put
     4 of these 300 samples an ulp outside (a score interval up to 1.0000000000000002, above
-    the oracle's own score), found by the evaluate tests."""
+    the oracle's own score); the interval is clipped to the sample."""
     rng = np.random.default_rng(0)
     for _ in range(300):
         x = rng.uniform(0.5, 1.0, size=rng.integers(2, 6))

@@ -176,7 +176,7 @@ def _crossing(x0, v0, x1, v1, h, s_end, x_end, target, sgn):
     monotonic, so a sign change of x - target between the ends is the one crossing. Beyond a
     turning point x can come back across the target; looking only up to it finds the first
     crossing, never a later one, and never a crossing at s = 0 of the level a state was just
-    snapped off (which would repeat the event forever: the stall found by the bench). The root
+    snapped off (which would repeat the event forever and stall simulated time). The root
     is found by Newton on the cubic Hermite from the linear guess, kept inside [0, s_end].
     """
     if (sgn * (x0 - target) > 0.0) == (sgn * (x_end - target) > 0.0):
