@@ -14,7 +14,8 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    evaluate.py's: 0.4-0.6 over-compress some off-nominal plants) is the authority kept for what
    the model gets wrong. Re-planning every period closes the loop on blow-by, the 0.5 ms current
    lag, one period of delay and a randomised plant. ``push_first=False`` meters with u* all
-   the way (no push phase): 1-3 ms slower, 9-10 % less bus energy (docs/guide/starters.md, ablations).
+   the way (no push phase): 1-3 ms slower, 9-10 % less bus energy (docs/guide/starters.md,
+   ablations).
 4. Identify online what the data sheet knows worst: the translator mass and the Coulomb friction
    (least squares on Newton's law between observations, :mod:`agents.identification`), used from
    the first turning point on; the gas springs' clearance and polytropic index (least squares

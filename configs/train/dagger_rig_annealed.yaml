@@ -1,6 +1,6 @@
-# learned_rig's config (dagger_rig.yaml) with two changes that target the round-to-round noise
-# of dagger_rig.yaml (seed 0, DAgger rounds 10-19: 74-98 % validation success; the kept round's 98 %
-# on 50 plants was 87 % on 200 independent ones): the learning rate decays by 0.9 a round
+# learned_rig's config: dagger_rig.yaml with two changes that target its round-to-round noise
+# (seed 0, DAgger rounds 10-19: 74-98 % validation success; the kept round's 98 % on 50 plants
+# was 87 % on 200 independent ones): the learning rate decays by 0.9 a round
 # (1e-3 in round 0, 1.35e-4 in round 19), and the kept round is chosen on 200 validation plants
 # (reset seeds 10000-10199) instead of 50. Developed on the independent validation seeds
 # 20000-20199 (docs/experiments/validation_seeds.py --rig) after learned_rig seed 0's test
