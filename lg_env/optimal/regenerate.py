@@ -43,7 +43,7 @@ def _solve(job):
 
 
 def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path,
-                         scenarios: list[str] | None = None) -> None:
+                         scenarios: list[str] | None = None, base_seed: int = 0) -> None:
     # evaluate.py's scenarios and episode seeds are lg_env.scenarios' (one definition)
     from lg_env.scenarios import SCENARIOS, episode_seeds
     unknown = sorted(set(scenarios or ()) - set(SCENARIOS))
@@ -57,7 +57,7 @@ def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path,
         if scenarios and scenario not in scenarios:
             continue
         env_id, kwargs = spec.env_id, spec.oracle_env_kwargs
-        for seed in episode_seeds(0, scenario, episodes):
+        for seed in episode_seeds(base_seed, scenario, episodes):
             entry = data["scenarios"].get(scenario, {}).get(str(seed))
             if force or not entry_is_current(entry, env_id, seed, env_kwargs=kwargs):
                 todo.append((scenario, env_id, kwargs, seed))
@@ -65,9 +65,12 @@ def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path,
     t0 = time.perf_counter()
 
     def save() -> None:
-        data.update({"what": "oracle solutions of evaluate.py's default episodes (--seed 0)",
+        data.update({"what": "oracle solutions of evaluate.py's episodes of "
+                             f"--seed {base_seed}",
                      "command": "python -m lg_env.optimal.regenerate --only solutions"
+                                + (f" --base-seed {base_seed}" if base_seed else "")
                                 + (f" --scenarios {' '.join(scenarios)}" if scenarios else ""),
+                     "base_seed": base_seed,
                      "episodes": episodes, "code": code_hash(), "versions": versions()})
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(data, separators=(",", ":")))
@@ -93,12 +96,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--force", action="store_true")
     p.add_argument("--out", type=Path, default=DATA_FILE)
+    p.add_argument("--base-seed", type=int, default=0,
+                   help="evaluate.py's --seed whose episodes to solve (default 0: the shipped "
+                   "file; another base seed needs --out)")
     p.add_argument("--scenarios", nargs="+", metavar="NAME",
                    help="solve only these scenarios' episodes (default: all)")
     args = p.parse_args(argv)
+    if args.base_seed != 0 and args.out == DATA_FILE:
+        p.error("--base-seed other than 0: give --out (the shipped file holds --seed 0's episodes)")
+    if args.base_seed < 0:
+        p.error(f"--base-seed must be >= 0, got {args.base_seed}")
     if args.only in (None, "solutions"):
         try:
-            regenerate_solutions(args.episodes, args.jobs, args.force, args.out, args.scenarios)
+            regenerate_solutions(args.episodes, args.jobs, args.force, args.out, args.scenarios,
+                                 args.base_seed)
         except ValueError as err:
             p.error(str(err))
     if args.only in (None, "curves"):
