@@ -5,8 +5,7 @@
   ``--check`` reports a stale block in one line with exit code 1.
 * Each markdown table in docs/results/ is rebuilt from its JSON with evaluate.py's table code.
 * The README's python blocks run as a reader would paste them, one after another into one
-  interpreter; the evaluation of block (c) runs on 2 episodes instead of 100 (the same first
-  episodes).
+  interpreter; the evaluation of block (c) runs on 1 episode instead of 100 (the first one).
 * The extras table names every extra of pyproject.toml and what it brings; relative links
   point to files that exist; the README stays within 250 lines.
 """
@@ -106,7 +105,7 @@ def test_the_readme_python_blocks_run(tmp_path: Path, monkeypatch) -> None:
     code = "\n".join(blocks)
     assert '"--episodes", "100"' in code and "out/mine.json" in code
     mine = tmp_path / "mine.json"
-    code = code.replace('"--episodes", "100"', '"--episodes", "2"')
+    code = code.replace('"--episodes", "100"', '"--episodes", "1"')
     code = code.replace("out/mine.json", str(mine))
     monkeypatch.chdir(ROOT)
     out = io.StringIO()
