@@ -154,3 +154,22 @@ def test_list_scenarios_prints_every_scenario_with_its_id_and_description(capsys
     for line, (name, sc) in zip(lines, scenarios.SCENARIOS.items()):
         assert line.split()[1] == sc.env_id
         assert " ".join(line.split()[2:]) == " ".join(sc.description.split()), name
+
+
+def test_the_citation_and_the_licence_name_this_release():
+    """CITATION.cff cites this version under the declared licence, with the seed paper (its
+    schema, CFF 1.2.0, is checked by ``pip install cffconvert; cffconvert --validate``)."""
+    import yaml
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    required = {"cff-version", "message", "title", "authors"}
+    assert required <= set(cff), required - set(cff)
+    assert cff["cff-version"] == "1.2.0"
+    assert cff["version"] == PYPROJECT["project"]["version"]
+    assert cff["license"] == PYPROJECT["project"]["license"] == "MIT"
+    paper = cff["references"][0]
+    assert paper["title"].startswith("Starting of a Free-Piston Linear Engine-Generator")
+    assert [a["family-names"] for a in paper["authors"]] == ["Zulkifli", "Karsiti", "Aziz"]
+    assert paper["year"] == 2008
+    licence = (ROOT / "LICENSE").read_text()
+    assert licence.startswith("MIT License") and "The FreePistonStart developers" in licence
+    assert PYPROJECT["project"]["license-files"] == ["LICENSE"]
