@@ -40,6 +40,11 @@ def test_validation_episodes_lie_outside_every_test_set():
         assert sc.validation_seeds(name, 3, offset=2) == val[2:5]
 
 
+def test_default_budget_is_several_times_the_oracles():
+    from lg_env.optimal.solve import DEFAULT_BUDGET
+    assert sc.DEFAULT_BUDGET >= 5 * DEFAULT_BUDGET
+
+
 def test_plan_actions_are_time_weighted_means_of_the_bang_bang_signal():
     a = sc.plan_actions(np.array([1, -1]), np.array([[2.25, 4.75, sc._BIG_MS],
                                                      [1.0, 3.25, 3.5]]), 6, 1.0)
@@ -139,6 +144,7 @@ def test_a_slower_oracle_answer_is_reported_beaten(episode, searched, monkeypatc
     assert ep["independent"]["t_ms"] == pytest.approx(t_ind)
     assert ep["independent"]["replay"]["success"]
     assert ep["margin_ms"] == pytest.approx(-5.0)
+    assert ep["evaluations_ratio"] is None             # the planted answer counts none
     assert rec["summary"]["beaten"] == 1 and rec["summary"]["beaten_seeds"] == [seed]
     assert rec["command"].endswith("--quiet") and rec["versions"]["numpy"] == np.__version__
     assert len(rec["code"]["selfcheck_sha256"]) == 64

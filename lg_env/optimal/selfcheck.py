@@ -22,8 +22,9 @@ it checks). Its search, per episode:
 * ranking: a start by its time (ties: the plan whose last turning point came earliest in the
   control period, read from the speed at the end); a plan with no start by how far its best pair
   of consecutive turning points is from the TDC window;
-* its own seed stream (``--seed`` with the episode's seed) and, by default, five times the
-  oracle's default budget of plan evaluations; every batch rolls all its plans through one
+* its own seed stream (``--seed`` with the episode's seed) and, by default, 100 000 plan
+  evaluations per episode, about five times what the oracle spends (each record has both
+  counts and their ratio); every batch rolls all its plans through one
   ``gym.make_vec`` env whose sub-envs are all reset with the episode's seed, one compiled call per
   control period.
 
@@ -61,8 +62,7 @@ from lg_env import scenarios
 DEFAULT_BASE_SEED = 1000          # validation episodes; evaluate.py's test sets use 0, 1, 2
 TEST_BASE_SEEDS = (0, 1, 2)
 TEST_EPISODES = 100               # evaluate.py's default episodes per scenario
-ORACLE_DEFAULT_BUDGET = 12_000    # solve_episode's default plan evaluations (lg_env.optimal.solve)
-DEFAULT_BUDGET = 5 * ORACLE_DEFAULT_BUDGET
+DEFAULT_BUDGET = 100_000          # plan evaluations per episode (the oracle spends about 20 000)
 DEFAULT_BATCH = 1024
 BATCH_RANGE = (16, 4096)
 DEFAULT_HORIZON_MS = 250.0
@@ -260,7 +260,7 @@ class SearchResult:
     setup_s: float
     cold_starts: int              # random plans that started the engine
     restarts: int
-    history: list[tuple[int, float]] = field(default_factory=list)   # (evaluations, best ms)
+    history: list[tuple[int, float]] = field(default_factory=list)   # (evaluations, new best ms)
 
 
 def _distinct(pool: list[Candidate], limit: int, min_dist_ms: float = 2.0) -> list[Candidate]:
@@ -303,8 +303,9 @@ def search_episode(env_id: str, env_kwargs: Mapping[str, Any], seed: int, *,
                  for s, d, c, t, ok in zip(signs, durations, out.cost, out.time_ms, out.success)]
         for c in cands:
             if c.time_ms is not None and (best is None or c.cost < best.cost):
+                if best is None or c.time_ms < best.time_ms - 1e-9:
+                    history.append((ev.evaluations, c.time_ms))
                 best = c
-                history.append((ev.evaluations, c.time_ms))
         return cands
 
     # Cold start: random plans.
@@ -434,6 +435,7 @@ def check_episode(env_id: str, env_kwargs: Mapping[str, Any], seed: int, *,
                            "wall_s": round(wall, 2), "setup_s": round(res.setup_s, 2),
                            "random_plans_that_start": res.cold_starts,
                            "cma_restarts": res.restarts,
+                           # each faster start: (evaluations when found, its time in ms)
                            "best_by_evaluations": [[e, round(t, 6)] for e, t in res.history],
                            "plan": None, "replay": None}
     rec["replay_mismatch"] = False
@@ -455,6 +457,8 @@ def check_episode(env_id: str, env_kwargs: Mapping[str, Any], seed: int, *,
     o = rec.get("oracle", {}).get("t_ms") if oracle else None
     t = ind["t_ms"]
     rec["margin_ms"] = None if (o is None or t is None) else round(t - o, 6)
+    oe = rec.get("oracle", {}).get("evaluations")
+    rec["evaluations_ratio"] = round(res.evaluations / oe, 2) if oe else None
     rec["oracle_without_start_beaten"] = bool(oracle and o is None and t is not None)
     return rec
 
@@ -593,6 +597,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         say(f"  independent: {'no start' if ind['t_ms'] is None else '%.0f ms' % ind['t_ms']}"
             + ("" if plan is None else f" (first sign {plan['first_sign']:+d}, switches "
                f"{[round(t, 2) for t in plan['switches_ms']]} ms)")
+            + ("" if not ind["best_by_evaluations"] else
+               f", reached after {ind['best_by_evaluations'][-1][0]}")
             + f"; {ind['evaluations']} evaluations in {ind['wall_s']:.1f} s, "
             f"{ind['evaluations_per_s']:.0f}/s ({ind['evaluations_per_cpu_s']:.0f} per CPU second)"
             + ("" if rec["margin_ms"] is None else f"; margin {rec['margin_ms']:+.0f} ms"))
