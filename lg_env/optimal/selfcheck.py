@@ -172,6 +172,7 @@ class BatchEvaluator:
         if not np.array_equal(obs, np.broadcast_to(obs1, obs.shape)):
             raise RuntimeError("selfcheck: the batched env's sub-envs do not start as "
                                f"gym.make({env_id!r}).reset(seed={seed}) does")
+        self.envs.step(np.zeros(self.batch))    # compiles the batched step (setup, not search)
         self.setup_s = time.perf_counter() - t0
         self.evaluations = 0
         self.rollout_s = 0.0
