@@ -3,6 +3,8 @@
     python -m lg_env.optimal.selfcheck --episodes 10                 # randomised plants
     python -m lg_env.optimal.selfcheck --episodes 5 --scenario nominal --budget 100000 --json f.json
     python -m lg_env.optimal.selfcheck --env-seeds 2208802069 --no-oracle   # the search alone
+    python -m lg_env.optimal.selfcheck --episodes 2 --offset 2 --json b.json   # episodes 2, 3
+    python -m lg_env.optimal.selfcheck --merge a.json b.json       # one summary over both runs
 
 Every score is T_opt / T_agent, so the reference start must be the fastest there is. This command
 looks for faster ones with code of its own: it uses only the public environment API
