@@ -33,7 +33,8 @@ from pathlib import Path
 wheel, src = Path(sys.argv[1]), Path(sys.argv[2])
 names = set(zipfile.ZipFile(wheel).namelist())
 needed = set()
-for folder, inside in (("lg_env", "lg_env"), ("agents", "agents"), ("configs", "lg_env/_configs"),
+for folder, inside in (("lg_env", "lg_env"), ("agents", "freepistonstart/agents"),
+                       ("configs", "lg_env/_configs"),
                        ("freepistonstart", "freepistonstart")):
     needed |= {f"{inside}/{p.relative_to(src / folder).as_posix()}"
                for p in (src / folder).rglob("*") if p.is_file()}
@@ -57,11 +58,11 @@ from pathlib import Path
 import gymnasium as gym
 
 import lg_env
-from agents.catalogue import DriveSettings, make_starter
+from freepistonstart.agents.catalogue import DriveSettings, make_starter
 from lg_env.config import load_plant_config
 
 checkout = Path(sys.argv[1]).resolve()
-for module in (lg_env, sys.modules["agents"]):
+for module in (lg_env, sys.modules["freepistonstart.agents"]):
     where = Path(module.__file__).resolve()
     assert checkout not in where.parents, f"{module.__name__} imported from the checkout: {where}"
 assert importlib.util.find_spec("torch") is None, "the base install must not need torch"

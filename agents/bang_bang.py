@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import ObservationDecoder, current_action
+from freepistonstart.agents.base import ObservationDecoder, current_action
 from lg_env.config import PlantConfig, load_plant_config
 
 

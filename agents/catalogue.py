@@ -14,12 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from agents.bang_bang import BangBangStarter
-from agents.base import Starter
-from agents.encoder_observer import EncoderObserver, PositionOnly, RigObserver
-from agents.energy_shaping import EnergyShapingStarter
-from agents.policy_file import read_policy
-from agents.ppo import DEFAULT_POLICY, PPOStarter
+from freepistonstart.agents.bang_bang import BangBangStarter
+from freepistonstart.agents.base import Starter
+from freepistonstart.agents.encoder_observer import EncoderObserver, PositionOnly, RigObserver
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter
+from freepistonstart.agents.policy_file import read_policy
+from freepistonstart.agents.ppo import DEFAULT_POLICY, PPOStarter
 from lg_env.config import PlantConfig
 
 

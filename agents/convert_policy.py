@@ -4,7 +4,7 @@ in place:
     python -m agents.convert_policy runs/ppo_seed0/final_model.zip [more.zip ...]
 
 Each zip's pickled ``data`` entries are replaced by plain descriptions
-(:func:`agents.policy_file.strip_pickles`; the weights and every other member stay byte for
+(:func:`freepistonstart.agents.policy_file.strip_pickles`; the weights and every other member stay byte for
 byte), and a ``<stem>_vecnormalize.pkl`` next to it is written as ``<stem>_vecnormalize.json``
 (the pickle is left for you to delete). Both steps unpickle the old files: run this only on files
 you trust, e.g. your own. Before anything is replaced, the converted policy is checked against
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.policy_file import (ObsNormalizer, PolicyLoadError, pickled_vecnormalize_path,
+from freepistonstart.agents.policy_file import (ObsNormalizer, PolicyLoadError, pickled_vecnormalize_path,
                                 read_policy, strip_pickles, vecnormalize_path)
 
 ACTION_ATOL = 1e-5     # torch's and numpy's float32 matrix products round differently

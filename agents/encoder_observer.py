@@ -53,8 +53,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import Starter
-from agents.stroke_model import StrokeModel
+from freepistonstart.agents.base import Starter
+from freepistonstart.agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig
 from lg_env.envs import fields
 

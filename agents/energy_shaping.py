@@ -3,7 +3,7 @@
 What an engine-control engineer would write with the plant's data sheet. Every control period:
 
 1. Read x, v, i and both cylinder pressures from the observation; infer the trapped gas masses
-   (polytropic law) and evaluate the stroke's energy balance (:mod:`agents.stroke_model`).
+   (polytropic law) and evaluate the stroke's energy balance (:mod:`freepistonstart.agents.stroke_model`).
 2. Ask the balance which constant current u* along the motion puts the *next* turning point on
    the aim point x* (the centre of the TDC window, 34.75 mm). The balance is linear in the
    current: one closed-form evaluation, no search.
@@ -17,7 +17,7 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    the way (no push phase): 1-3 ms slower, 9-10 % less bus energy (docs/guide/starters.md,
    ablations).
 4. Identify online what the data sheet knows worst: the translator mass and the Coulomb friction
-   (least squares on Newton's law between observations, :mod:`agents.identification`), used from
+   (least squares on Newton's law between observations, :mod:`freepistonstart.agents.identification`), used from
    the first turning point on; the gas springs' clearance and polytropic index (least squares
    on log p against log V over each compression that reached 4 bar), used from the first such
    compression on; and move x* by half of each metered stroke's miss (one aim for both
@@ -57,9 +57,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import ObservationDecoder, current_action
-from agents.identification import GasSpringEstimator, MassFrictionEstimator
-from agents.stroke_model import StrokeModel
+from freepistonstart.agents.base import ObservationDecoder, current_action
+from freepistonstart.agents.identification import GasSpringEstimator, MassFrictionEstimator
+from freepistonstart.agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig, load_plant_config
 from lg_env.force_speed import force_map
 

@@ -11,7 +11,7 @@ from typing import Any, Callable
 
 import gymnasium as gym
 
-from agents.base import Starter
+from freepistonstart.agents.base import Starter
 
 
 def play_episode(env: gym.Env, starter: Starter, seed: int | None,

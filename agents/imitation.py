@@ -38,10 +38,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents.base import Starter
-from agents.episode import play_episode
-from agents.frame_stack import FrameStack
-from agents.stroke_features import FEATURES, StrokeFeatures, feature_count
+from freepistonstart.agents.base import Starter
+from freepistonstart.agents.episode import play_episode
+from freepistonstart.agents.frame_stack import FrameStack
+from freepistonstart.agents.stroke_features import FEATURES, StrokeFeatures, feature_count
 
 FeatureFunction = Callable[[Any, np.ndarray], np.ndarray]   # (observer after act(obs), obs)
 
@@ -227,7 +227,7 @@ def train_from_config(cfg: dict[str, Any], log: Callable[[str], None] = print):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecFrameStack
 
-    from agents.catalogue import DriveSettings, make_starter
+    from freepistonstart.agents.catalogue import DriveSettings, make_starter
     from lg_env.envs.sb3_vec import make_sb3_vec_env
 
     seed, k = cfg["seed"], cfg["frame_stack"]

@@ -33,7 +33,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from agents.stroke_features import feature_count
+from freepistonstart.agents.stroke_features import feature_count
 
 NORMALIZER_FORMAT = "freepistonstart-vecnormalize/1"
 REMOVED = ":removed:"          # marks a data entry whose pickled object save_policy dropped

@@ -4,7 +4,7 @@
 
 reads the policy zip written by ``train.py`` and, if a file ``<stem>_vecnormalize.json`` lies next
 to it, the observation-normalisation statistics it was trained with (frozen). Reading runs
-nothing from the files (:mod:`agents.policy_file`: the weights as tensors only, no unpickling), so
+nothing from the files (:mod:`freepistonstart.agents.policy_file`: the weights as tensors only, no unpickling), so
 a policy from anyone can be evaluated. It acts deterministically (the mean of the Gaussian
 policy, clipped to [-1, 1]) with a numpy copy of the actor MLP (stable-baselines3's ``predict``
 costs ~0.6 ms per call, more than the plant). A policy trained on the discrete action space
@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.frame_stack import FrameStack
-from agents.policy_file import PolicyLoadError, read_policy, vecnormalize_path
-from agents.stroke_features import StrokeFeatures
+from freepistonstart.agents.frame_stack import FrameStack
+from freepistonstart.agents.policy_file import PolicyLoadError, read_policy, vecnormalize_path
+from freepistonstart.agents.stroke_features import StrokeFeatures
 
 __all__ = ["DEFAULT_POLICY", "PPOStarter", "PolicyLoadError", "vecnormalize_path"]
 
@@ -102,7 +102,7 @@ class PPOStarter:
             if self.feature_source is None:
                 raise RuntimeError(
                     f"PPO policy {self.path} takes energy shaping's {self.features} as inputs: "
-                    "build its starter with agents.catalogue.make_starter(name, config, drive) "
+                    "build its starter with freepistonstart.agents.catalogue.make_starter(name, config, drive) "
                     "or PPOStarter(...).for_plant(config, drive)")
             o = np.concatenate([o.reshape(-1), self.feature_source(obs, info)])
         action = _forward(self.layers, o)

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 import numpy as np
 
 if TYPE_CHECKING:   # imported where an observer is built: reading a policy file stays light
-    from agents.energy_shaping import EnergyShapingStarter
+    from freepistonstart.agents.energy_shaping import EnergyShapingStarter
     from lg_env.config import PlantConfig
 
 
@@ -89,7 +89,7 @@ class StrokeFeatures:
                   control_period_s: float, window_mm: tuple[float, float]) -> "StrokeFeatures":
         """The observer as evaluate.py builds energy shaping: the nominal data, the drive's
         commutation and control period, the TDC window."""
-        from agents.energy_shaping import EnergyShapingStarter
+        from freepistonstart.agents.energy_shaping import EnergyShapingStarter
         feature_count(name)
         return cls(name, EnergyShapingStarter(config, commutation=commutation,
                                               control_period_s=control_period_s,

@@ -21,7 +21,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize
 
-from agents.stroke_features import FEATURES
+from freepistonstart.agents.stroke_features import FEATURES
 from lg_env import scenarios
 from lg_env.config import read_yaml
 from lg_env.envs.sb3_vec import make_sb3_vec_env

@@ -31,8 +31,8 @@ import yaml
 from stable_baselines3.common.callbacks import CheckpointCallback
 
 import lg_env  # noqa: F401  (registers FreePistonStart-v0 and its variants)
-from agents.policy_file import save_policy as save_safe_policy
-from agents.training import (ConfigError, SuccessEval, make_eval_env, make_model,
+from freepistonstart.agents.policy_file import save_policy as save_safe_policy
+from freepistonstart.agents.training import (ConfigError, SuccessEval, make_eval_env, make_model,
                              make_training_env)
 from lg_env.run_record import git_commit, package_versions
 
@@ -134,7 +134,7 @@ def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
                cpu_launch: float = 0.0) -> dict[str, Any]:
     """algo: dagger: agents/imitation.py's DAgger from the config's expert; the best round's
     student is final_model.zip (and best_model.zip, the same weights), validated like PPO's."""
-    from agents.imitation import train_from_config
+    from freepistonstart.agents.imitation import train_from_config
     t_learn, cpu_learn = time.perf_counter(), time.process_time()
     try:
         model, history = train_from_config(cfg, log=lambda line: print(line, flush=True))

@@ -73,10 +73,10 @@ import lg_env  # noqa: F401  (registers the FreePistonStart environments)
 from lg_env import __version__
 from lg_env import scenarios as scenario_registry
 from lg_env.run_record import package_versions
-from agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
+from freepistonstart.agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
                               make_model_starter, make_starter)
-from agents.episode import play_episode
-from agents.ppo import PolicyLoadError
+from freepistonstart.agents.episode import play_episode
+from freepistonstart.agents.ppo import PolicyLoadError
 from lg_env.optimal.replay_starter import ReplayStarter
 from lg_env.optimal.scores import TIE_TOLERANCE, episode_score, iqm_ci95, success_ci95
 from lg_env.optimal.search import MissingOptimiser

@@ -37,12 +37,12 @@ from lg_env.config import configs_dir  # noqa: E402
 # They need torch and stable-baselines3 (the train extra) and take seconds to import, so they
 # are imported on first use (a training run, or ``train.load_config`` & co. as the tests use
 # them): --help and --version answer at once, also without the train extra.
-_TRAINING = {"ConfigError": "agents.training", "load_config": "agents.training",
-             "default_run_name": "agents.training_run", "train_run": "agents.training_run"}
+_TRAINING = {"ConfigError": "freepistonstart.agents.training", "load_config": "freepistonstart.agents.training",
+             "default_run_name": "freepistonstart.agents.training_run", "train_run": "freepistonstart.agents.training_run"}
 
 if TYPE_CHECKING:   # bound at run time by _import_training
-    from agents.training import ConfigError, load_config
-    from agents.training_run import default_run_name, train_run
+    from freepistonstart.agents.training import ConfigError, load_config
+    from freepistonstart.agents.training_run import default_run_name, train_run
 
 
 def missing_training_packages() -> str | None:

@@ -181,7 +181,7 @@ def training_module():
     """The training library (agents.training): the PPO runs are built by the load_config,
     make_training_env and make_model that train.py's runs use, and the success rate is their
     validation loop, so the benchmark measures exactly what training runs."""
-    from agents import training
+    from freepistonstart.agents import training
     return training
 
 

@@ -151,7 +151,7 @@ def process_age_s() -> float | None:
 def _warm() -> dict[str, Any]:
     """Runs in a worker: warm the compiled core; what it cost, and the worker's age after it
     (for a fresh worker: its whole start-up, interpreter, Ray, imports and numba)."""
-    from agents import identification, stroke_model
+    from freepistonstart.agents import identification, stroke_model
     from lg_env import compiled_cache
     warmed = compiled_cache.warm()
     t0 = time.perf_counter()
@@ -264,7 +264,7 @@ _SCRIPTS: dict[str, ModuleType] = {}
 
 
 def load_script(path: str | Path) -> ModuleType:
-    """For a dotted name without ".py" (``freepistonstart.evaluate``, ``agents.training_run``),
+    """For a dotted name without ".py" (``freepistonstart.evaluate``, ``freepistonstart.agents.training_run``),
     that module of the installed package, the same on every node that has the package; for a
     file path ending in ".py" (a test's or an experiment's script, which names the same checkout
     on every node), the module of that file."""

@@ -39,12 +39,12 @@ from typing import Any, Callable
 import numpy as np
 
 from lg_env.distributed import RayUnavailable, TaskOutcome, call_script, run_tasks, start
-from agents.training import ConfigError, load_config
+from freepistonstart.agents.training import ConfigError, load_config
 from lg_env.optimal.scores import iqm_ci95
 from lg_env.run_record import run_record
 
 PROG = "train.py"
-RUNNER = "agents.training_run"   # the module whose sweep_run(cfg, run_dir, name) a worker runs
+RUNNER = "freepistonstart.agents.training_run"   # the module whose sweep_run(cfg, run_dir, name) a worker runs
 # Final-validation numbers aggregated across seeds: summary key -> record key.
 AGGREGATED = {"final_success_rate": "success_rate", "final_median_start_s": "median_start_s",
               "final_mean_task_return": "mean_task_return"}

@@ -114,8 +114,8 @@ def run_trial(values: dict[str, Any], base: dict[str, Any], runs_dir: str) -> No
     """A Ray Tune function trainable: one training run with these values; reports once."""
     from ray import tune
 
-    from agents.training import SCHEMA, check_section
-    from agents.training_run import sweep_run
+    from freepistonstart.agents.training import SCHEMA, check_section
+    from freepistonstart.agents.training_run import sweep_run
     cfg = with_values(base, values)
     check_section(cfg, SCHEMA, "")
     trial_id = tune.get_context().get_trial_id()
@@ -127,7 +127,7 @@ def run_trial(values: dict[str, Any], base: dict[str, Any], runs_dir: str) -> No
 
 
 def search(args: argparse.Namespace) -> dict[str, Any]:
-    from agents.training import SCHEMA, ConfigError, load_config
+    from freepistonstart.agents.training import SCHEMA, ConfigError, load_config
     space = read_space(args.space)
     try:
         base = load_config(args.config, {"total_steps": args.total_steps, "seed": args.seed})

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import lg_env  # noqa: F401  (registers the environments)
-from agents.bang_bang import BangBangStarter
-from agents.base import ObservationDecoder, Starter
-from agents.catalogue import HAND_DESIGNED, DriveSettings, make_starter
-from agents.energy_shaping import EnergyShapingStarter
-from agents.ppo import PolicyLoadError, PPOStarter
-from agents.stroke_model import StrokeModel
+from freepistonstart.agents.bang_bang import BangBangStarter
+from freepistonstart.agents.base import ObservationDecoder, Starter
+from freepistonstart.agents.catalogue import HAND_DESIGNED, DriveSettings, make_starter
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter
+from freepistonstart.agents.ppo import PolicyLoadError, PPOStarter
+from freepistonstart.agents.stroke_model import StrokeModel
 from lg_env.config import load_plant_config
 from lg_env.plant import layout
 from lg_env.plant.model import Plant
@@ -189,7 +189,7 @@ def test_starter_starts_the_nominal_plant_deterministically(name, nominal):
 def test_encoder_starters_see_only_the_position(nominal):
     """The _encoder starters act on x alone: on the full observation and on the encoder-only one
     they give the same actions, to the bit (same seed)."""
-    from agents.catalogue import ENCODER_POLICY
+    from freepistonstart.agents.catalogue import ENCODER_POLICY
     full, enc = gym.make("FreePistonStart-v0"), gym.make("FreePistonStart-v0", observation="encoder")
     assert ENCODER_POLICY.is_file()     # shipped with the package
     starters = [lambda: make_starter("energy_shaping_encoder", nominal, DriveSettings()),
@@ -361,7 +361,7 @@ def test_force_map_is_the_drive_force_at_speed_and_the_model_plans_with_it(nomin
 def test_gas_spring_estimator_recovers_clearance_and_index_from_exact_compressions():
     """p V^k = const samples of two compressions (one per cylinder, different trapped masses):
     the fit returns the clearance and index they were made with; nominal values until then."""
-    from agents.identification import GasSpringEstimator
+    from freepistonstart.agents.identification import GasSpringEstimator
     x_tdc, c, k, pa = 0.0345, 0.0091, 1.31, 1.01325e5
     est = GasSpringEstimator(0.0068, 1.38, x_tdc, pa, (0.0034, 0.0136), (1.05, 1.67))
     assert est.estimate() == (0.0068, 1.38)
@@ -379,7 +379,7 @@ def test_the_compiled_sums_are_numpys():
     (so the compiled fit keeps the numpy version's numbers); its residual and the mass
     estimator's 2 x 2 solve and condition number agree with numpy (the solve and the dots go
     through BLAS, which may order its sums otherwise on another machine: to rounding there)."""
-    from agents.identification import _condition_number, _pairwise_sum, _residual, _solve_2x2
+    from freepistonstart.agents.identification import _condition_number, _pairwise_sum, _residual, _solve_2x2
     rng = np.random.default_rng(7)
     for n in list(range(1, 140)) + [255, 300, 1000]:
         a = rng.normal(size=n + 5) * 10.0 ** rng.uniform(-3, 3)

@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT))     # evaluate.py and train.py are shims at the re
 import evaluate  # noqa: E402
 import train  # noqa: E402
 import lg_env  # noqa: E402
-from agents.catalogue import ALL_NAMES, HAND_DESIGNED, LEARNED  # noqa: E402
+from freepistonstart.agents.catalogue import ALL_NAMES, HAND_DESIGNED, LEARNED  # noqa: E402
 from lg_env import scenarios  # noqa: E402
 
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())

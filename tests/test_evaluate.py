@@ -175,7 +175,7 @@ def test_every_named_agent_runs_and_is_recorded(tmp_path):
     command, JSON record included: on the nominal scenario every starter but the rig's (it
     observes the rig's sensors only), on the rig scenario every starter that can observe it;
     learned starters name their policy file and its hash."""
-    from agents.catalogue import ALL_NAMES, LEARNED
+    from freepistonstart.agents.catalogue import ALL_NAMES, LEARNED
     out = tmp_path / "all.json"
     assert evaluate.main(["--agents", *ALL_NAMES, "--scenarios", "nominal", "rig", "--episodes",
                           "1", "--no-plots", "--json", str(out)]) == 0

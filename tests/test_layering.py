@@ -17,6 +17,13 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def layer(module: str) -> str:
+    """The layer a module belongs to: the starters are imported as freepistonstart.agents."""
+    if module == "freepistonstart.agents" or module.startswith("freepistonstart.agents."):
+        return "agents"
+    return module.split(".")[0]
+
+
 def imported_modules(path: Path) -> set[str]:
     """Every module a file imports at run time (``if TYPE_CHECKING:`` blocks are annotations)."""
     out: set[str] = set()
@@ -43,7 +50,7 @@ def test_the_plant_imports_nothing_above_it(path):
     mods = imported_modules(path)
     above = {m for m in mods
              if (m == "lg_env" or m.startswith("lg_env.")) and not m.startswith("lg_env.plant")}
-    above |= {m for m in mods if m.split(".")[0] in ("agents", "gymnasium")}
+    above |= {m for m in mods if layer(m) in ("agents", "gymnasium")}
     assert not above, f"{path.name} imports {sorted(above)}"
 
 
@@ -57,7 +64,7 @@ def test_the_package_does_not_import_the_agents_or_the_scripts(path):
     rel = path.relative_to(ROOT / "lg_env")
     if rel.parts[0] in allowed:
         return
-    bad = {m for m in imported_modules(path) if m.split(".")[0] in ("agents", "train", "evaluate")}
+    bad = {m for m in imported_modules(path) if layer(m) in ("agents", "train", "evaluate")}
     assert not bad, f"lg_env/{rel} imports {sorted(bad)}"
 
 
@@ -71,7 +78,7 @@ def test_the_benchmark_and_the_starters_do_not_import_the_programs(path):
     """freepistonstart is the layer above lg_env and agents: it may import both, neither of them
     imports it (nor the shims), not even the tools that compare starters. A worker that runs a
     program's function imports it by name at run time (lg_env.distributed.load_script)."""
-    bad = {m for m in imported_modules(path) if m.split(".")[0] in SCRIPTS}
+    bad = {m for m in imported_modules(path) if layer(m) in SCRIPTS}
     assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
 
 
@@ -79,7 +86,7 @@ def test_the_benchmark_and_the_starters_do_not_import_the_programs(path):
                          ids=lambda p: p.name)
 def test_the_programs_do_not_import_the_shims(path):
     """The package must work from a wheel, where no evaluate.py or train.py exists."""
-    bad = {m for m in imported_modules(path) if m.split(".")[0] in ("train", "evaluate")}
+    bad = {m for m in imported_modules(path) if layer(m) in ("train", "evaluate")}
     assert not bad, f"freepistonstart/{path.name} imports {sorted(bad)}"
 
 

@@ -205,7 +205,7 @@ def test_leak_allowance_holds_on_fast_and_slow_starts(nominal_solution):
     mass. Checked over the closed life of every charge of the oracle's start, energy
     shaping's and the slow 350 N bang-bang's (the most blow-by per charge: the slowest starter
     that still starts on the per-phase drive), nominal seed 0."""
-    from agents.catalogue import DriveSettings, make_starter
+    from freepistonstart.agents.catalogue import DriveSettings, make_starter
     allowance = nominal_solution["lower_bound"]["leak_allowance"]
     ep = make_episode("FreePistonStart-v0", 0)
     env, u = ep.env, ep.env.unwrapped

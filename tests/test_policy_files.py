@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 import lg_env  # noqa: F401  (registers the environments)
-from agents.convert_policy import main as convert_main
-from agents.policy_file import (pickled_vecnormalize_path, read_policy, read_state_dict,
+from freepistonstart.agents.convert_policy import main as convert_main
+from freepistonstart.agents.policy_file import (pickled_vecnormalize_path, read_policy, read_state_dict,
                                 save_policy, vecnormalize_path)
-from agents.ppo import PolicyLoadError, PPOStarter
+from freepistonstart.agents.ppo import PolicyLoadError, PPOStarter
 
 pytest.importorskip("stable_baselines3")
 ROOT = Path(__file__).resolve().parents[1]

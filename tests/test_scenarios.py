@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import evaluate  # noqa: E402
 import train  # noqa: E402
-from agents import training  # noqa: E402
+from freepistonstart.agents import training  # noqa: E402
 
 
 def test_published_scenarios_keep_their_seed_indices_and_seeds():

@@ -7,9 +7,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from agents.catalogue import HAND_DESIGNED, DriveSettings, make_starter
-from agents.encoder_observer import RigObserver
-from agents.episode import play_episode
+from freepistonstart.agents.catalogue import HAND_DESIGNED, DriveSettings, make_starter
+from freepistonstart.agents.encoder_observer import RigObserver
+from freepistonstart.agents.episode import play_episode
 from lg_env.scenarios import RIG_SENSING
 
 X_TDC, I_MAX = 34.5e-3, 34.0

@@ -21,11 +21,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import train  # noqa: E402
-from agents.catalogue import DriveSettings, make_model_starter, make_starter  # noqa: E402
-from agents.energy_shaping import EnergyShapingStarter  # noqa: E402
-from agents.imitation import StudentStarter  # noqa: E402
-from agents.policy_file import PolicyLoadError, read_policy, read_state_dict  # noqa: E402
-from agents.stroke_features import (StrokeFeatures, turning_point_direction_features,  # noqa: E402
+from freepistonstart.agents.catalogue import DriveSettings, make_model_starter, make_starter  # noqa: E402
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter  # noqa: E402
+from freepistonstart.agents.imitation import StudentStarter  # noqa: E402
+from freepistonstart.agents.policy_file import PolicyLoadError, read_policy, read_state_dict  # noqa: E402
+from freepistonstart.agents.stroke_features import (StrokeFeatures, turning_point_direction_features,  # noqa: E402
                                     turning_point_features)
 from tiny_configs import TINY_DAGGER  # noqa: E402
 
@@ -175,7 +175,7 @@ def test_the_catalogue_binds_a_featured_policy_only_with_a_plant(tiny_run: Path,
                                                                   monkeypatch) -> None:
     """make_starter(name, None, None) loads (a bad file fails early); with the plant it is
     ready to act."""
-    from agents import catalogue
+    from freepistonstart.agents import catalogue
     monkeypatch.setitem(catalogue.LEARNED, "tiny_tp", ("a test policy", tiny_run, "full"))
     assert make_starter("tiny_tp", None, None).feature_source is None
     config = gym.make("FreePistonStart-v0").unwrapped.base_config

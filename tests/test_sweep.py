@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 import evaluate  # noqa: E402
 import train  # noqa: E402
-from agents.policy_file import read_state_dict  # noqa: E402
+from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
 from lg_env import compiled_cache, distributed, tune as lg_tune  # noqa: E402
 from tiny_configs import TINY_DAGGER  # noqa: E402  (tests/, on the path under pytest)
 
@@ -125,7 +125,7 @@ def test_existing_sweep_is_refused_and_resume_keeps_finished_runs(sweep: Path, t
 FLAKY_TRAIN = """
 import os, sys
 sys.path.insert(0, {root!r})
-from agents.training_run import sweep_run as real_run
+from freepistonstart.agents.training_run import sweep_run as real_run
 
 def sweep_run(cfg, run_dir, name):
     if cfg["seed"] == 5:

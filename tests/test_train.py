@@ -22,9 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import train  # noqa: E402
-from agents.episode import play_episode  # noqa: E402
-from agents.policy_file import read_state_dict  # noqa: E402
-from agents.ppo import PolicyLoadError, PPOStarter, vecnormalize_path  # noqa: E402
+from freepistonstart.agents.episode import play_episode  # noqa: E402
+from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
+from freepistonstart.agents.ppo import PolicyLoadError, PPOStarter, vecnormalize_path  # noqa: E402
 from tiny_configs import TINY_DAGGER  # noqa: E402  (tests/, on the path under pytest)
 
 TINY = {
@@ -81,7 +81,7 @@ class _Zero:
 def test_validation_cuts_off_an_episode_that_never_ends() -> None:
     """The shared validation loop (train.py, lg_env.bench) stops at the time limit plus 10 %
     and counts what has not ended as stalled, instead of hanging."""
-    from agents.training import evaluate
+    from freepistonstart.agents.training import evaluate
     venv = _NeverEnds()
     result = evaluate(_Zero(), venv, [0, 1, 2])
     assert venv.steps == 11      # 1.1 x 10 control periods, for the last batch too
@@ -271,7 +271,7 @@ def test_rl_zoo_config_has_the_same_hyperparameters() -> None:
 def test_shipped_encoder_policy_comes_from_its_config() -> None:
     """agents/policies/ppo_encoder_stacked.zip (evaluate.py's ppo_encoder): a train.py run of
     configs/train/ppo_encoder_stacked.yaml that validated at >= 95 %."""
-    from agents.catalogue import ENCODER_POLICY
+    from freepistonstart.agents.catalogue import ENCODER_POLICY
     record = json.loads(ENCODER_POLICY.with_suffix(".json").read_text())
     cfg = train.load_config(ROOT / "configs" / "train" / "ppo_encoder_stacked.yaml", {})
     for key in ("env_id", "env_kwargs", "n_envs", "vec_env", "total_steps", "seed", "ppo", "eval",
@@ -284,7 +284,7 @@ def test_shipped_encoder_policy_comes_from_its_config() -> None:
 def test_shipped_policy_comes_from_the_default_config_and_starts_the_engine() -> None:
     """agents/policies/ppo_default.zip: its record is a train.py run of the shipped default
     config (only the run bookkeeping differs), and it starts the nominal plant, deterministically."""
-    from agents.ppo import DEFAULT_POLICY
+    from freepistonstart.agents.ppo import DEFAULT_POLICY
     record = json.loads(DEFAULT_POLICY.with_suffix(".json").read_text())
     cfg = train.load_config(train.DEFAULT_CONFIG, {})
     for key in ("env_id", "env_kwargs", "n_envs", "vec_env", "total_steps", "seed", "ppo", "eval",
@@ -318,7 +318,7 @@ def test_dagger_run_is_reproducible_and_loads_as_a_starter(tmp_path: Path) -> No
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
     record = json.loads((runs[0] / "record.json").read_text())
     assert record["algo"] == "DAgger" and [r["beta"] for r in record["rounds"]] == [1.0, 0.5]
-    from agents.catalogue import DriveSettings, make_starter
+    from freepistonstart.agents.catalogue import DriveSettings, make_starter
     env = gym.make("FreePistonStart-v0", time_limit_s=0.3)
     expert = make_starter("energy_shaping", env.unwrapped.base_config, DriveSettings())
     steps = 0
@@ -356,7 +356,7 @@ def test_shipped_learned_starters_come_from_their_configs(name: str, config: str
     """agents/policies/learned_robust.zip and learned_rig.zip: train.py runs (seed 0, chosen
     before any evaluation) of their configs, kept at a validation of >= 95 %, with the record's
     weights' frame stack."""
-    from agents.catalogue import LEARNED, make_starter
+    from freepistonstart.agents.catalogue import LEARNED, make_starter
     path = LEARNED[name][1]
     record = json.loads(path.with_suffix(".json").read_text())
     cfg = train.load_config(ROOT / "configs" / "train" / config, {})

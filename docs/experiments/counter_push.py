@@ -26,7 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 import lg_env  # noqa: F401  (registers the environments)
-from agents.catalogue import make_starter
+from freepistonstart.agents.catalogue import make_starter
 from freepistonstart.evaluate import drive_settings
 from lg_env.run_record import package_versions
 

@@ -51,11 +51,11 @@ import yaml
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 import lg_env  # noqa: F401  (registers the environments)
-from agents.catalogue import DriveSettings, make_starter
-from agents.episode import play_episode
-from agents.frame_stack import FrameStack
-from agents.imitation import DaggerSettings, fit, student_mean
-from agents.stroke_features import turning_point_features
+from freepistonstart.agents.catalogue import DriveSettings, make_starter
+from freepistonstart.agents.episode import play_episode
+from freepistonstart.agents.frame_stack import FrameStack
+from freepistonstart.agents.imitation import DaggerSettings, fit, student_mean
+from freepistonstart.agents.stroke_features import turning_point_features
 from lg_env import scenarios
 from lg_env.run_record import run_record
 

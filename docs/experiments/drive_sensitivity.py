@@ -21,7 +21,7 @@ from pathlib import Path
 import gymnasium as gym
 
 import lg_env  # noqa: F401  (registers the environments)
-from agents.catalogue import DriveSettings, make_starter
+from freepistonstart.agents.catalogue import DriveSettings, make_starter
 from lg_env.config import load_plant_config
 from lg_env.force_speed import force_at_speed
 from lg_env.run_record import run_record

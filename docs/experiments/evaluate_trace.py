@@ -24,7 +24,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-import agents
+import freepistonstart.agents as agents
 from lg_env import distributed
 
 CHECKOUT = Path(agents.__file__).resolve().parents[1]

@@ -58,10 +58,10 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
-from agents.catalogue import DriveSettings, make_starter  # noqa: E402
-from agents.frame_stack import FrameStack  # noqa: E402
-from agents.ppo import PPOStarter  # noqa: E402
-from agents.stroke_features import StrokeFeatures, feature_count  # noqa: E402
+from freepistonstart.agents.catalogue import DriveSettings, make_starter  # noqa: E402
+from freepistonstart.agents.frame_stack import FrameStack  # noqa: E402
+from freepistonstart.agents.ppo import PPOStarter  # noqa: E402
+from freepistonstart.agents.stroke_features import StrokeFeatures, feature_count  # noqa: E402
 from evaluate import run_episode  # noqa: E402
 from lg_env.run_record import run_record  # noqa: E402
 
@@ -104,7 +104,7 @@ def build(student: Path, seed: int, log_std: float, learning_rate: float, n_envs
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
-    from agents.policy_file import read_state_dict
+    from freepistonstart.agents.policy_file import read_state_dict
     torch.set_num_threads(1)
     env_kwargs = CONFIG["env_kwargs"]
     venv = VecMonitor(DummyVecEnv([lambda: StudentObservation(gym.make(CONFIG["env_id"],
@@ -181,7 +181,7 @@ def main() -> None:
     policy = ROOT / "docs/policies" / f"{name}.zip"
     scratch = policy if args.save_policy else ROOT / "out" / f"{name}.zip"
     scratch.parent.mkdir(parents=True, exist_ok=True)
-    from agents.policy_file import save_policy
+    from freepistonstart.agents.policy_file import save_policy
     save_policy(model, scratch)
     after = validate(scratch)
     print(f"after ({learn_s:.0f} s): {after}", flush=True)

@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
-from agents.energy_shaping import EnergyShapingStarter  # noqa: E402
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter  # noqa: E402
 from evaluate import Episode, drive_settings, run_episode, summarise  # noqa: E402
 from lg_env import scenarios  # noqa: E402
 from lg_env.run_record import run_record  # noqa: E402

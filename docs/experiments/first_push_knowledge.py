@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
-from agents.energy_shaping import EnergyShapingStarter, plan_first_push  # noqa: E402
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter, plan_first_push  # noqa: E402
 from evaluate import drive_settings, run_episode  # noqa: E402
 from lg_env.config import load_plant_config  # noqa: E402
 from lg_env.run_record import run_record  # noqa: E402

@@ -30,8 +30,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "docs" / "experiments"))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
-from agents.base import current_action  # noqa: E402
-from agents.energy_shaping import EnergyShapingStarter  # noqa: E402
+from freepistonstart.agents.base import current_action  # noqa: E402
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter  # noqa: E402
 from evaluate import run_episode  # noqa: E402
 from first_push_knowledge import ENV_ID, SEEDS, _env_and_starter, episodes, plans  # noqa: E402
 from lg_env.run_record import run_record  # noqa: E402

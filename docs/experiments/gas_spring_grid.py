@@ -20,7 +20,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
-from agents.catalogue import DriveSettings, make_starter  # noqa: E402
+from freepistonstart.agents.catalogue import DriveSettings, make_starter  # noqa: E402
 from evaluate import run_episode  # noqa: E402
 from lg_env.config import load_plant_config  # noqa: E402
 

@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 import lg_env  # noqa: F401  (registers the environments)
-from agents.catalogue import DriveSettings, make_starter
+from freepistonstart.agents.catalogue import DriveSettings, make_starter
 from lg_env import scenarios
 from lg_env.run_record import run_record
 

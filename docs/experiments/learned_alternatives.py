@@ -63,7 +63,7 @@ def build(algo: str, seed: int, log_std: float = -2.0, learning_rate: float = 1e
           env_kwargs: dict | None = None):
     torch.set_num_threads(1)
     if algo == "finetune_dagger":
-        from agents.policy_file import read_state_dict
+        from freepistonstart.agents.policy_file import read_state_dict
         model = student_ppo(seed, learning_rate, env_kwargs)
         state = {k: torch.as_tensor(v) for k, v in read_state_dict(STUDENT).items()}
         state["log_std"] = torch.full_like(state["log_std"], log_std)
@@ -86,8 +86,8 @@ def build(algo: str, seed: int, log_std: float = -2.0, learning_rate: float = 1e
 def validate_student(policy, env_id: str, episodes: int = 100, seed_start: int = 10_000) -> dict:
     """The deterministic (fine-tuned) student with its frame stack, as agents/imitation.py
     validates it."""
-    from agents.episode import play_episode
-    from agents.imitation import StudentStarter
+    from freepistonstart.agents.episode import play_episode
+    from freepistonstart.agents.imitation import StudentStarter
     env = gym.make(env_id)
     student = StudentStarter(policy, env.observation_space.shape[0], STUDENT_FRAMES)
     times, failures = [], {}
@@ -176,7 +176,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"{args.name or f'{args.algo}_seed{args.seed}'}.json"
     if args.save_policy and args.algo == "finetune_dagger":
-        from agents.policy_file import save_policy
+        from freepistonstart.agents.policy_file import save_policy
         model.frame_stack, model.vecnormalize = STUDENT_FRAMES, False   # what agents/ppo.py reads
         policy = ROOT / "docs/policies" / f"{path.stem}.zip"
         save_policy(model, policy)

@@ -88,7 +88,7 @@ def solve(jobs: int, plants: int, path: Path) -> None:
 
 def dataset(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
     """(stacked observations, oracle actions, episodes used) from the replayed solutions."""
-    from agents.frame_stack import FrameStack
+    from freepistonstart.agents.frame_stack import FrameStack
     data = json.loads(path.read_text())
     env = gym.make(data["env_id"], **data["env_kwargs"])
     size = env.observation_space.shape[0]
@@ -131,8 +131,8 @@ def main() -> None:
         raise SystemExit(f"{args.solutions} not found: run this script with --solve first")
     from stable_baselines3.common.policies import ActorCriticPolicy
 
-    from agents.imitation import DaggerSettings, fit
-    from agents.policy_file import save_policy
+    from freepistonstart.agents.imitation import DaggerSettings, fit
+    from freepistonstart.agents.policy_file import save_policy
 
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)

@@ -42,7 +42,7 @@ import torch
 import yaml
 
 import lg_env  # noqa: F401  (registers the environments)
-from agents.catalogue import make_starter
+from freepistonstart.agents.catalogue import make_starter
 from lg_env import scenarios
 from lg_env.optimal.solutions import References
 from lg_env.run_record import run_record

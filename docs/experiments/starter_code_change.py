@@ -32,9 +32,9 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 import evaluate  # noqa: E402
-import agents.encoder_observer as observer_module  # noqa: E402
-import agents.energy_shaping as starter_module  # noqa: E402
-from agents.catalogue import make_starter  # noqa: E402
+import freepistonstart.agents.encoder_observer as observer_module  # noqa: E402
+import freepistonstart.agents.energy_shaping as starter_module  # noqa: E402
+from freepistonstart.agents.catalogue import make_starter  # noqa: E402
 
 FILES = ("stroke_model", "identification")
 
@@ -81,8 +81,8 @@ def main() -> int:
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         old = load_revision(args.rev, Path(tmp))
-    new = {"stroke_model": sys.modules["agents.stroke_model"],
-           "identification": sys.modules["agents.identification"]}
+    new = {"stroke_model": sys.modules["freepistonstart.agents.stroke_model"],
+           "identification": sys.modules["freepistonstart.agents.identification"]}
     differing_total = 0
     for sc in args.scenarios:
         env = gym.make(evaluate.scenario_registry.get(sc).env_id)

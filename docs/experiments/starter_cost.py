@@ -22,10 +22,10 @@ from pathlib import Path
 
 import gymnasium as gym
 
-import agents
+import freepistonstart.agents as agents
 import lg_env  # noqa: F401  (registers the environments)
-from agents.catalogue import make_starter
-from agents.episode import play_episode
+from freepistonstart.agents.catalogue import make_starter
+from freepistonstart.agents.episode import play_episode
 from lg_env import scenarios
 
 sys.path.insert(0, str(Path(agents.__file__).resolve().parents[1]))   # that checkout's script

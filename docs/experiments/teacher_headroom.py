@@ -27,8 +27,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
-from agents.catalogue import DriveSettings, make_starter  # noqa: E402
-from agents.energy_shaping import EnergyShapingStarter  # noqa: E402
+from freepistonstart.agents.catalogue import DriveSettings, make_starter  # noqa: E402
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter  # noqa: E402
 from evaluate import run_episode  # noqa: E402
 from lg_env.run_record import run_record  # noqa: E402
 

@@ -30,9 +30,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import lg_env  # noqa: E402,F401  (registers the environments)
-from agents.catalogue import DriveSettings, make_starter  # noqa: E402
-from agents.policy_file import PolicyLoadError  # noqa: E402
-from agents.ppo import PPOStarter  # noqa: E402
+from freepistonstart.agents.catalogue import DriveSettings, make_starter  # noqa: E402
+from freepistonstart.agents.policy_file import PolicyLoadError  # noqa: E402
+from freepistonstart.agents.ppo import PPOStarter  # noqa: E402
 from evaluate import run_episode  # noqa: E402
 
 

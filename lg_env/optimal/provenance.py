@@ -77,12 +77,20 @@ def code_hash() -> str:
     """The code files, and the shipped plant config's *values* (the starter's nominal plant;
     its units, ranges and source notes do not move a result, so editing them keeps the
     shipped solutions)."""
+    import importlib.util
     from lg_env.config import load_plant_config
+    # Each folder where its package is (checkout, editable or wheel install: the starters are
+    # freepistonstart.agents, whose folder is the checkout's agents/), hashed under its
+    # checkout name; the import name of the starters is not behaviour.
+    folders = {"lg_env": Path(__file__).resolve().parents[1],
+               "agents": Path(importlib.util.find_spec("freepistonstart.agents")
+                              .submodule_search_locations[0]).resolve()}
     h = hashlib.sha256()
     for pattern in CODE_FILES:
-        for path in sorted(ROOT.glob(pattern)):
-            h.update(str(path.relative_to(ROOT)).encode())
-            text = path.read_text()
+        top, rest = pattern.split("/", 1)
+        for path in sorted(folders[top].glob(rest)):
+            h.update(f"{top}/{path.relative_to(folders[top]).as_posix()}".encode())
+            text = path.read_text().replace("freepistonstart.agents", "agents")
             h.update((behaviour_source(text) if path.suffix == ".py" else text).encode())
     h.update(np.ascontiguousarray(load_plant_config().pack(), dtype=np.float64).tobytes())
     return h.hexdigest()

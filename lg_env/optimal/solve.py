@@ -34,7 +34,7 @@ def energy_shaping_actions(ep: Episode, first_push: str = "planned"
     """The energy-shaping starter's episode: (actions float32, success, end time s)."""
     # Built as agents/catalogue.py builds "energy_shaping" (not through it: the catalogue also
     # lists the learned starters, which have nothing to do with the oracle's provenance).
-    from agents.energy_shaping import EnergyShapingStarter
+    from freepistonstart.agents.energy_shaping import EnergyShapingStarter
     u = ep.env.unwrapped
     starter = EnergyShapingStarter(u.base_config, commutation=u.commutation,
                                    control_period_s=u.control_period_s, window_mm=ep.window_mm,
