@@ -127,9 +127,17 @@ def resolve_matches(scenario: str, seed: int, entry: dict[str, Any]) -> list[str
         ["re-solved actions differ"] if fresh["actions"] != entry["actions"] else [])
 
 
+def _check(job: tuple[str, int, dict[str, Any], int]) -> tuple[list[str], float | None, str]:
+    """check_entry for a worker process: also returns the entry's (possibly updated) episode
+    hash, since the worker's copy of the entry is not the caller's."""
+    scenario, seed, entry, added_state = job
+    problems, t_lb = check_entry(scenario, seed, entry, added_state)
+    return problems, t_lb, entry["fingerprint"]["episode"]
+
+
 def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
             say=lambda m: print(m, file=sys.stderr, flush=True), rebound: bool = False,
-            added_state: int = 0) -> bool:
+            added_state: int = 0, jobs: int = 1) -> bool:
     """Check every entry of the solutions file at path; if all hold, write the new code hash
     (with ``rebound``: and the recomputed lower bounds)."""
     data = load_file(path)
@@ -137,8 +145,15 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
     failures = 0
     checked = 0
     moved: dict[str, int] = {}
-    for scenario, seed, entry in _entries(data):
-        problems, t_lb = check_entry(scenario, int(seed), entry, added_state)
+    todo = [(scenario, int(seed), entry, added_state) for scenario, seed, entry in _entries(data)]
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(jobs) as pool:
+            results = list(pool.map(_check, todo, chunksize=8))
+    else:
+        results = map(_check, todo)
+    for (scenario, seed, entry, _), (problems, t_lb, episode) in zip(todo, results):
+        entry["fingerprint"]["episode"] = episode     # check_entry may update it (--added-state)
         checked += 1
         if t_lb is not None and rebound:      # the entry gets the recomputed bound and gap
             moved[scenario] = moved.get(scenario, 0) + 1
@@ -195,13 +210,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--added-state", type=int, default=0, metavar="K",
                    help="the plant state gained K slots at its end (zero at reset)")
     p.add_argument("--file", type=Path, default=DATA_FILE)
+    p.add_argument("--jobs", type=int, default=1, help="processes for the checks")
     args = p.parse_args(argv)
+    if args.jobs < 1:
+        p.error(f"--jobs must be >= 1, got {args.jobs}")
     if args.resolve < 0:
         p.error(f"--resolve must be >= 0, got {args.resolve}")
     if not 0 <= args.added_state < layout.N_STATE:
         p.error(f"--added-state must be in [0, {layout.N_STATE - 1}], got {args.added_state}")
     return 0 if restamp(args.file, args.resolve, write=not args.check,
-                        rebound=args.rebound, added_state=args.added_state) else 1
+                        rebound=args.rebound, added_state=args.added_state,
+                        jobs=args.jobs) else 1
 
 
 if __name__ == "__main__":
