@@ -3,7 +3,8 @@
 numba's on-disk cache checks only the timestamp of the file that defines a function, so a
 caller compiled against an edited callee in another module (the integrator calls the drive,
 the task calls the integrator) would be served stale. Naming the cache folder by a hash of every
-``lg_env`` source file makes any edit start a fresh cache. A user's own NUMBA_CACHE_DIR wins.
+source file compiled into it (``lg_env``'s and the starters') makes any edit start a fresh
+cache. A user's own NUMBA_CACHE_DIR wins.
 
 The folder is lg_env/__pycache__/numba-<hash>, or $FREEPISTONSTART_NUMBA_CACHE_ROOT/numba-<hash>
 if that is set: lg_env.distributed sets it to a local temporary folder for the workers of a
@@ -22,11 +23,21 @@ import numba
 PACKAGE = Path(__file__).resolve().parent
 
 
+# The starters compile into the same cache (their stroke model and fits); their folder is the
+# checkout's agents/ or, in a wheel, freepistonstart/agents/. Found by path, not imported: this
+# runs while lg_env itself is being imported.
+STARTER_FOLDERS = (PACKAGE.parent / "agents", PACKAGE.parent / "freepistonstart" / "agents")
+
+
 def source_hash() -> str:
+    """A hash of every source file compiled into the cache. numba's cache entries also name the
+    module they were compiled in, so a module that is renamed or moves package must start a
+    fresh cache too: the starters' sources are hashed with their folder."""
     h = hashlib.sha256()
-    for path in sorted(PACKAGE.rglob("*.py")):
-        h.update(path.relative_to(PACKAGE).as_posix().encode())
-        h.update(path.read_bytes())
+    for root in (PACKAGE, *(f for f in STARTER_FOLDERS if f.is_dir())):
+        for path in sorted(root.rglob("*.py")):
+            h.update(f"{root.name}/{path.relative_to(root).as_posix()}".encode())
+            h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
 
