@@ -95,6 +95,7 @@ nav:
       - research/energy_shaping.md
       - research/learned.md
       - research/plant.md
+      - research/optimal_reference.md
   - API reference:
       - reference/index.md
       - reference/plant.md

@@ -1,9 +1,9 @@
 """Where the best starters are far from the optimum: the episodes whose reference the global
 stage made faster, against the rest.
 
-    python docs/experiments/headroom.py --before REV --json docs/results/headroom.json
+    python docs/experiments/headroom.py --rev REV --json docs/results/headroom.json
 
-``--before``: a git revision whose ``lg_env/optimal/data/evaluate_default.json`` holds the
+``--rev``: a git revision whose ``lg_env/optimal/data/evaluate_default.json`` holds the
 references of the local searches alone. Per scenario: how many episodes' reference moved by at
 least ``--moved-ms``, and for each starter the mean per-episode score on those episodes and on
 the rest, and how many episodes score below 0.9 (from ``docs/results/evaluate.json``).
@@ -30,15 +30,15 @@ def mean(values: list[float]) -> float | None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--before", required=True, help="git revision of the earlier references")
+    ap.add_argument("--rev", required=True, help="git revision whose references to compare with")
     ap.add_argument("--moved-ms", type=float, default=4.5)
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     try:
-        old = json.loads(subprocess.check_output(["git", "show", f"{args.before}:{SOLUTIONS}"],
+        old = json.loads(subprocess.check_output(["git", "show", f"{args.rev}:{SOLUTIONS}"],
                                                  cwd=ROOT, stderr=subprocess.DEVNULL))
     except subprocess.CalledProcessError:
-        print(f"headroom: error: no {SOLUTIONS} at revision {args.before!r}", file=sys.stderr)
+        print(f"headroom: error: no {SOLUTIONS} at revision {args.rev!r}", file=sys.stderr)
         return 2
     new = json.loads((ROOT / SOLUTIONS).read_text())
     record = json.loads((ROOT / "docs/results/evaluate.json").read_text())
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{v['below_0_9']} episodes below 0.9")
     if args.json:
         Path(args.json).write_text(json.dumps(
-            {"what": __doc__.splitlines()[0], "before": args.before, "moved_ms": args.moved_ms,
+            {"what": __doc__.splitlines()[0], "rev": args.rev, "moved_ms": args.moved_ms,
              "scenarios": out, "command": ["python", "docs/experiments/headroom.py",
                                            *(sys.argv[1:] if argv is None else argv)]},
             indent=1) + "\n")
