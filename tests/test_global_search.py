@@ -109,7 +109,7 @@ def test_a_record_rescored_against_its_own_references_is_unchanged(tmp_path):
 
     out = tmp_path / "r.json"
     assert E.main(["--workers", "1", "--episodes", "2", "--scenarios", "nominal",
-                   "--agents", "bang_bang", "--no-plots", "--json", str(out)]) == 0
+                   "--agents", "bang_bang_400n", "--no-plots", "--json", str(out)]) == 0
     record = json.loads(out.read_text())
     solutions = tmp_path / "solutions.json"
     refs = {"scenarios": {"nominal": {}}}
@@ -126,8 +126,8 @@ def test_a_record_rescored_against_its_own_references_is_unchanged(tmp_path):
     # a slower reference moves every score down; the episodes themselves are kept
     slower = json.loads(solutions.read_text())
     record2 = json.loads(out.read_text())
-    row = next(r for r in record2["results"] if r["agent"] == "bang_bang")
+    row = next(r for r in record2["results"] if r["agent"] == "bang_bang_400n")
     row["per_episode"][0]["time_s"] += 0.001         # not what this code's episode did
-    with pytest.raises(RS.RescoreError, match="bang_bang on nominal"):
+    with pytest.raises(RS.RescoreError, match="bang_bang_400n on nominal"):
         RS.rescore(record2, RS.references_for(record2, slower))
     assert RS.main([str(out), "--references", str(tmp_path / "nope.json")]) == 2
