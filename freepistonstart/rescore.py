@@ -150,10 +150,9 @@ def main(argv: list[str] | None = None) -> int:
                 _write_atomic(path, json.dumps(record, indent=1) + "\n")
                 md = path.with_suffix(".md")
                 if md.is_file():
-                    text = md.read_text()
-                    table = E.markdown_table(json.loads(json.dumps(rows)))
-                    head, sep, tail = text.partition("\n\n")
-                    _write_atomic(md, table + ("\n\n" + tail if sep else "\n"))
+                    # the table, then the note evaluate.py prints under it (kept)
+                    _, sep, note = md.read_text().partition("\n\n")
+                    _write_atomic(md, E.markdown_table(rows) + ("\n\n" + note if sep else "\n"))
     except RescoreError as err:
         print(f"rescore: error: {err}", file=sys.stderr)
         return 2
