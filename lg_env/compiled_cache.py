@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import stat
 from pathlib import Path
 
 import numba
@@ -44,16 +45,69 @@ def source_hash() -> str:
 CACHE_ROOT_VARIABLE = "FREEPISTONSTART_NUMBA_CACHE_ROOT"
 
 
+# Written into every cache folder this project creates: only such folders are ever removed.
+MARKER = ".freepistonstart-cache"
+# A cache of an earlier source state is removed only when unused this long: a process of that
+# state may still be running (a long re-solve reads its cache for an hour without writing).
+STALE_AFTER_S = 24 * 3600
+
+
+class CacheFolderError(RuntimeError):
+    """A cache folder that is not this user's alone: numba unpickles its index files, so a
+    folder another user can write into could run their code in this process."""
+
+
+def private_folder(path: Path) -> Path:
+    """Create path with mode 0700, or check an existing one: a real directory (not a link),
+    owned by this user, with no access for anyone else."""
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    st = os.lstat(path)
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
+        raise CacheFolderError(
+            f"{path}: owned by uid {st.st_uid} with mode {stat.S_IMODE(st.st_mode):o}, not this "
+            f"user's (uid {os.getuid()}) alone; numba loads code from its cache, so it is not "
+            "used. Remove it, or set NUMBA_CACHE_DIR to a folder of your own")
+    return path
+
+
 def configure() -> None:
+    """Point numba's cache at this source state's folder. Under the package (a user's own
+    install) the folder is created as usual; under FREEPISTONSTART_NUMBA_CACHE_ROOT (a
+    cluster worker's temporary folder, shared by every user of the node) it must be this
+    user's alone (private_folder)."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    root = Path(os.environ.get(CACHE_ROOT_VARIABLE) or PACKAGE / "__pycache__")
+    shared_root = os.environ.get(CACHE_ROOT_VARIABLE)
+    root = Path(shared_root or PACKAGE / "__pycache__")
     folder = root / f"numba-{source_hash()}"
+    try:
+        if shared_root:
+            private_folder(root)
+            private_folder(folder)
+        else:
+            folder.mkdir(parents=True, exist_ok=True)
+        (folder / MARKER).touch()
+    except OSError:
+        pass             # a read-only install: numba then compiles in memory and says so
     numba.config.CACHE_DIR = str(folder)
-    for old in folder.parent.glob("numba-*"):       # caches of earlier source states
-        if old != folder:
-            shutil.rmtree(old, ignore_errors=True)
+    remove_stale_caches(folder)
     announce_first_compile(folder)
+
+
+def remove_stale_caches(folder: Path, now: float | None = None) -> list[Path]:
+    """Remove the caches of earlier source states beside folder: only folders this project
+    made (they hold MARKER) and unused for STALE_AFTER_S. Returns what it removed."""
+    import time
+    now = time.time() if now is None else now
+    removed = []
+    for old in folder.parent.glob("numba-*"):
+        marker = old / MARKER
+        if old == folder or old.is_symlink() or not marker.is_file():
+            continue
+        if now - max(marker.stat().st_mtime, old.stat().st_mtime) > STALE_AFTER_S:
+            shutil.rmtree(old, ignore_errors=True)
+            removed.append(old)
+    return removed
 
 
 def announce_first_compile(folder: Path) -> None:

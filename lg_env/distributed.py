@@ -12,7 +12,7 @@ cluster.
 
 numba: the compiled core's cache is a folder per source hash (lg_env.compiled_cache). In the
 embedded local cluster the workers share the driver's (lg_env/__pycache__/numba-<hash>); on a
-cluster every node's workers use a node-local one, $TMPDIR/freepistonstart-numba/numba-<hash>
+cluster every node's workers use a node-local one, $TMPDIR/freepistonstart-numba-USER/numba-<hash>
 (set through the job's runtime_env, FREEPISTONSTART_NUMBA_CACHE_ROOT), so that a checkout on a
 shared filesystem does not share a cache between machines. :func:`start` connects and has the
 core compiled before any work is submitted: each machine compiles once, and no two workers race
@@ -60,9 +60,11 @@ class Cluster:
 
 def node_local_cache_root() -> str:
     """Where a cluster's workers keep the compiled core: a local temporary folder (the same path
-    on every node, each its own disk)."""
-    return os.environ.get(CACHE_ROOT_VARIABLE) or str(Path(tempfile.gettempdir())
-                                                      / "freepistonstart-numba")
+    on every node, each its own disk), one per user (compiled_cache.private_folder checks that
+    it is that user's alone before numba reads anything from it)."""
+    import getpass
+    return os.environ.get(CACHE_ROOT_VARIABLE) or str(
+        Path(tempfile.gettempdir()) / f"freepistonstart-numba-{getpass.getuser()}")
 
 
 def import_ray() -> ModuleType:
