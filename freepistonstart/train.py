@@ -131,6 +131,13 @@ def main(argv: list[str] | None = None) -> int:
               'pip install torch==2.13.0 "freepistonstart[train]" (in a checkout: '
               'pip install torch==2.13.0 -e ".[train]"; see README, "Install")', file=sys.stderr)
         return 2
+    if args.run_name is not None:
+        from lg_env.run_record import check_run_name
+        try:
+            check_run_name(args.run_name)
+        except ValueError as err:
+            print(f"train.py: error: {err}", file=sys.stderr)
+            return 2
     _import_training()
     if args.seeds is not None:
         from lg_env.sweep import main as sweep_main   # Ray is imported only for a sweep

@@ -14,6 +14,18 @@ PACKAGES = ("freepistonstart", "numpy", "scipy", "numba", "gymnasium", "pyyaml",
             "torch", "stable_baselines3", "cma", "ray", "optuna")
 
 
+def check_run_name(name: str) -> str:
+    """A run's name is one plain folder name inside the output folder: no path separator, not
+    absolute, not '.' or '..' (a name like '../x' would put, and with --overwrite delete, a
+    folder outside it). Raises ValueError naming the rule; returns the name."""
+    bad = (not name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name
+           or (os.altsep is not None and os.altsep in name) or Path(name).is_absolute())
+    if bad:
+        raise ValueError(f"--run-name must be one plain folder name (no '/' or '\\', not '.' "
+                         f"or '..', not absolute), got {name!r}")
+    return name
+
+
 def package_versions() -> dict[str, str]:
     out = {"python": sys.version.split()[0]}
     for pkg in PACKAGES:

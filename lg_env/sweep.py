@@ -41,7 +41,7 @@ import numpy as np
 from lg_env.distributed import RayUnavailable, TaskOutcome, call_script, run_tasks, start
 from freepistonstart.agents.training import ConfigError, load_config
 from lg_env.optimal.scores import iqm_ci95
-from lg_env.run_record import run_record
+from lg_env.run_record import check_run_name, run_record
 
 PROG = "train.py"
 RUNNER = "freepistonstart.agents.training_run"   # the module whose sweep_run(cfg, run_dir, name) a worker runs
@@ -79,9 +79,14 @@ def check_folder(sweep_dir: Path, resume: bool, overwrite: bool) -> None:
                               "another --run-name")
 
 
-def prepare_folder(sweep_dir: Path, overwrite: bool) -> None:
-    """After check_folder and once Ray is up: --overwrite deletes the old folder."""
+def prepare_folder(sweep_dir: Path, overwrite: bool, out: Path | None = None) -> None:
+    """After check_folder and once Ray is up: --overwrite deletes the old folder, only if it is
+    a real folder directly inside ``out`` (never a link, never anything outside)."""
     if overwrite and sweep_dir.exists():
+        if out is not None and (sweep_dir.is_symlink()
+                                or sweep_dir.resolve().parent != out.resolve()):
+            raise SweepUsageError(f"--overwrite: {sweep_dir} is not a folder directly inside "
+                                  f"{out}; nothing deleted")
         shutil.rmtree(sweep_dir)
     sweep_dir.mkdir(parents=True, exist_ok=True)
 
@@ -286,6 +291,11 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
     """The sweep of args.config x args.seeds; returns the summary (also written to OUT/NAME/).
     ``runner``: the module (or a script's path) whose ``sweep_run`` each task calls."""
     check_arguments(args)
+    if args.run_name is not None:
+        try:
+            check_run_name(args.run_name)
+        except ValueError as err:
+            raise SweepUsageError(str(err)) from None
     name = args.run_name or ("ppo_sweep_" + datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S"))
     sweep_dir = args.out / name
     jobs = make_jobs(args, sweep_dir)
@@ -295,7 +305,7 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
 
     t0 = time.perf_counter()
     cluster, warm = start(args.address, args.workers)
-    prepare_folder(sweep_dir, args.overwrite)
+    prepare_folder(sweep_dir, args.overwrite, args.out)
     kept = [kept_record(job.run_dir) for job in jobs]
     warm_s = ", ".join(f"{w['seconds']:.1f} s" for w in warm)
     configs = [str(p) for p in args.config]

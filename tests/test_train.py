@@ -365,3 +365,32 @@ def test_shipped_learned_starters_come_from_their_configs(name: str, config: str
     assert record["seed"] == 0
     assert record["final_validation"]["success_rate"] >= 0.95
     assert make_starter(name, None, None).frame_stack == cfg["frame_stack"]
+
+
+@pytest.mark.parametrize("name", ["../victim", "/tmp/abs", "a/b", "..", ".", "", "a\\b"])
+def test_a_run_name_that_is_not_one_plain_folder_name_is_refused(name, tmp_path, capsys):
+    """A run name like ../victim put (and with --overwrite deleted) a folder outside --out."""
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    (victim / "keep.txt").write_text("mine")
+    out = tmp_path / "out"
+    code = train.main(["--config", str(write_config(tmp_path, TINY)), "--out", str(out),
+                       "--run-name", name,
+                       "--seeds", "0", "--workers", "1", "--overwrite"])
+    assert code == 2
+    assert "--run-name must be one plain folder name" in capsys.readouterr().err
+    assert (victim / "keep.txt").read_text() == "mine" and not out.exists()
+
+
+def test_overwrite_deletes_only_a_real_folder_inside_out(tmp_path):
+    from lg_env.sweep import SweepUsageError, prepare_folder
+    out = tmp_path / "out"
+    out.mkdir()
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "keep.txt").write_text("mine")
+    link = out / "run"
+    link.symlink_to(elsewhere)
+    with pytest.raises(SweepUsageError, match="nothing deleted"):
+        prepare_folder(link, True, out)
+    assert (elsewhere / "keep.txt").read_text() == "mine"
