@@ -59,16 +59,16 @@ def _write_atomic(path: Path, text: str) -> None:
 def references_for(record: dict[str, Any], solutions: dict[str, Any]
                    ) -> dict[str, dict[int, dict[str, Any]]]:
     """scenario -> seed -> the current reference of every episode the record holds."""
-    out: dict[str, dict[int, dict[str, Any]]] = {}
+    seeds: dict[str, set[int]] = {}
     for row in record["results"]:
-        sc = row["scenario"]
+        seeds.setdefault(row["scenario"], set()).update(int(e["seed"]) for e in row["per_episode"])
+    out: dict[str, dict[int, dict[str, Any]]] = {}
+    for sc, wanted in seeds.items():
         spec = scenario_registry.get(sc)
         kwargs = dict(spec.oracle_env_kwargs or {})
         env = gym.make(spec.env_id, **kwargs)
-        for e in row["per_episode"]:
-            seed = int(e["seed"])
-            if seed in out.setdefault(sc, {}):
-                continue
+        out[sc] = {}
+        for seed in sorted(wanted):
             entry = solutions.get("scenarios", {}).get(sc, {}).get(str(seed))
             if not entry_is_current(entry, spec.env_id, seed, env, kwargs):
                 raise RescoreError(f"no current reference for {sc} seed {seed} in the solutions "
