@@ -16,15 +16,14 @@ that, so loading someone else's files runs their code. Here:
 * ``data`` may name extra inputs after the stack (``student_features``, agents/stroke_features.py);
   :class:`PolicyFile` carries the name and their count, and an unknown name is refused.
 
-Files written before: ``python -m agents.convert_policy FILE.zip`` (it unpickles: trusted files
-only).
+Files written before: ``python -m agents.convert_policy --trust FILE.zip`` (it unpickles: trusted
+files only).
 """
 
 from __future__ import annotations
 
 import io
 import json
-import os
 import re
 import zipfile
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from freepistonstart.agents.stroke_features import feature_count
+from lg_env import atomic_files
 
 NORMALIZER_FORMAT = "freepistonstart-vecnormalize/1"
 REMOVED = ":removed:"          # marks a data entry whose pickled object save_policy dropped
@@ -44,6 +44,9 @@ _PARAMETER_PREFIXES = ("mlp_extractor.policy_net.", "mlp_extractor.value_net.", 
                        "value_net.", "log_std")
 _ACTOR_LAYER = re.compile(r"mlp_extractor\.policy_net\.(\d+)\.weight$")
 _MLP_POLICY = "stable_baselines3.common.policies.ActorCriticPolicy"
+# The most read of each file (bytes), far above what any MlpPolicy here needs (data ~6 kB,
+# policy.pth ~0.25 MB) and far below what exhausts memory: a small zip can inflate to gigabytes.
+MAX_READ_BYTES = {"data": 1 << 20, "policy.pth": 64 << 20, "statistics": 1 << 20}
 
 Layer = tuple[np.ndarray, np.ndarray, str]      # (weight, bias, activation after it)
 
@@ -88,12 +91,12 @@ class ObsNormalizer:
         record = {"format": NORMALIZER_FORMAT, "norm_obs": self.norm_obs,
                   "obs_mean": self.mean.tolist(), "obs_var": self.var.tolist(),
                   "epsilon": self.epsilon, "clip_obs": self.clip_obs}
-        path.write_text(json.dumps(record, indent=1))
+        atomic_files.write_json(path, record)
 
     @classmethod
     def read(cls, path: Path) -> "ObsNormalizer":
         try:
-            raw = json.loads(path.read_text())
+            raw = json.loads(_read_capped(path, "statistics"))
             if raw.get("format") != NORMALIZER_FORMAT:
                 raise ValueError(f"format is {raw.get('format')!r}, not {NORMALIZER_FORMAT!r}")
             mean = np.array(raw["obs_mean"], dtype=np.float64)
@@ -163,10 +166,14 @@ def read_policy(path: str | Path) -> PolicyFile:
 
 def save_policy(model, path: Path) -> None:
     """``model.save(path)`` with no pickled object left in the zip, and the VecNormalize
-    statistics of the model's environment (if any) as ``<stem>_vecnormalize.json``."""
-    model.save(path)
-    strip_pickles(path, {"observation_space": model.observation_space,
-                         "action_space": model.action_space, "policy_class": model.policy_class})
+    statistics of the model's environment (if any) as ``<stem>_vecnormalize.json``; each file
+    appears whole or not at all (lg_env.atomic_files)."""
+    path = Path(path)
+    with atomic_files.replaced(path) as tmp:
+        model.save(tmp)
+        strip_pickles(tmp, {"observation_space": model.observation_space,
+                            "action_space": model.action_space,
+                            "policy_class": model.policy_class})
     vn = model.get_vec_normalize_env()
     if vn is not None:
         ObsNormalizer.from_vecnormalize(vn).write(vecnormalize_path(path))
@@ -182,11 +189,11 @@ def strip_pickles(path: Path, known: Mapping[str, Any]) -> list[str]:
     replaced = [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
     for key in replaced:
         data[key] = _describe(known.get(key), data[key][":type:"])
-    tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w") as out:
-        for info, content in members:
-            out.writestr(info, json.dumps(data, indent=4) if info.filename == "data" else content)
-    os.replace(tmp, path)
+    with atomic_files.replaced(path) as tmp:
+        with zipfile.ZipFile(tmp, "w") as out:
+            for info, content in members:
+                out.writestr(info, json.dumps(data, indent=4) if info.filename == "data"
+                             else content)
     return replaced
 
 
@@ -199,9 +206,34 @@ def _open_zip(path: Path) -> zipfile.ZipFile:
                               f"({type(err).__name__}: {err})") from None
 
 
+def _read_member(z: zipfile.ZipFile, name: str, path: Path) -> bytes:
+    """One member, refused before reading if its header says it is larger than MAX_READ_BYTES,
+    and read with that cap (the header may lie). KeyError if it is missing."""
+    limit, declared = MAX_READ_BYTES[name], z.getinfo(name).file_size
+    blob = b""
+    if declared <= limit:
+        with z.open(name) as f:
+            blob = f.read(limit + 1)
+    if declared > limit or len(blob) > limit:
+        raise PolicyLoadError(f"cannot load PPO policy {path}: its {name} is larger than "
+                              f"{limit >> 20} MiB uncompressed, the most read; not read")
+    return blob
+
+
+def _read_capped(path: Path, what: str) -> bytes:
+    limit = MAX_READ_BYTES[what]
+    with path.open("rb") as f:
+        blob = f.read(limit + 1)
+    if len(blob) > limit:
+        raise ValueError(f"larger than {limit >> 20} MiB, the most read; not read")
+    return blob
+
+
 def _read_data(z: zipfile.ZipFile, path: Path) -> dict[str, Any]:
     try:
-        data = json.loads(z.read("data").decode("utf-8"))
+        data = json.loads(_read_member(z, "data", path).decode("utf-8"))
+    except PolicyLoadError:
+        raise
     except (KeyError, UnicodeDecodeError, ValueError, zipfile.BadZipFile) as err:
         raise PolicyLoadError(f"cannot load PPO policy {path}: not a stable-baselines3 PPO zip "
                               f"({type(err).__name__}: {err})") from None
@@ -217,7 +249,7 @@ def _read_weights(z: zipfile.ZipFile, path: Path) -> dict[str, np.ndarray]:
         raise PolicyLoadError("loading a PPO policy needs torch: "
                               'pip install torch==2.13.0 -e ".[train]"') from None
     try:
-        blob = z.read("policy.pth")
+        blob = _read_member(z, "policy.pth", path)
     except (KeyError, zipfile.BadZipFile) as err:
         raise PolicyLoadError(f"cannot load PPO policy {path}: no policy.pth in it "
                               f"({type(err).__name__}: {err})") from None
@@ -288,7 +320,7 @@ def _read_normalizer(path: Path, data: Mapping[str, Any]) -> ObsNormalizer | Non
     if pickled.is_file():
         raise PolicyLoadError(
             f"{pickled} is a pickle and is not loaded (unpickling a file can run any code); "
-            f"if you trust it, convert it: python -m agents.convert_policy {path}")
+            f"if you trust it, convert it: python -m agents.convert_policy --trust {path}")
     if data.get("vecnormalize") is True:
         raise PolicyLoadError(f"{path} was trained with VecNormalize but {stats.name} is missing "
                               "next to it")

@@ -115,11 +115,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     sweep.add_argument("--address", metavar="HOST:PORT",
                        help="a running Ray cluster (default: $RAY_ADDRESS, else an embedded "
                        "local one)")
-    sweep.add_argument("--resume", action="store_true",
-                       help="keep the finished runs of an existing sweep, rerun the others "
-                       "(default: off)")
-    sweep.add_argument("--overwrite", action="store_true",
-                       help="delete an existing OUT/NAME/ first (default: off)")
+    folder = parser.add_argument_group("an existing run or sweep folder OUT/NAME/")
+    folder.add_argument("--resume", action="store_true",
+                        help="continue an unfinished run from its last checkpoint; in a sweep, "
+                        "keep the finished runs and continue the others (default: off, an "
+                        "unfinished folder is refused)")
+    folder.add_argument("--overwrite", action="store_true",
+                        help="remove what train.py wrote in OUT/NAME/ first (the files its "
+                        "manifest.txt lists, nothing else) (default: off)")
     return parser.parse_args(argv)
 
 
@@ -138,11 +141,20 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as err:
             print(f"train.py: error: {err}", file=sys.stderr)
             return 2
+    if args.resume and args.overwrite:
+        print("train.py: error: --resume and --overwrite exclude each other", file=sys.stderr)
+        return 2
+    from lg_env.atomic_files import NotWritable, check_writable
+    try:       # before any work: a run of hours must not fail at its first write
+        check_writable(args.out, "--out", folder=True)
+    except NotWritable as err:
+        print(f"train.py: error: {err}", file=sys.stderr)
+        return 2
     _import_training()
     if args.seeds is not None:
         from lg_env.sweep import main as sweep_main   # Ray is imported only for a sweep
         return sweep_main(args)
-    for flag in ("workers", "address", "resume", "overwrite"):
+    for flag in ("workers", "address"):
         if getattr(args, flag) not in (None, False):
             print(f"train.py: error: --{flag} needs --seeds (a sweep)", file=sys.stderr)
             return 2
@@ -151,16 +163,31 @@ def main(argv: list[str] | None = None) -> int:
               "and seeds)", file=sys.stderr)
         return 2
     # 1. Config, environments and model: any error here is the config's, reported in one line.
+    # A SIGINT / SIGTERM ends training between two steps with the run so far saved.
+    from lg_env.interruption import StopRequest, exit_code, signal_name
+    from freepistonstart.agents.training_run import RunInterrupted
+    name = args.run_name
     try:
-        cfg = load_config(args.config[0], {"seed": args.seed, "total_steps": args.total_steps,
-                                        "n_envs": args.n_envs})
-        if args.no_progress_bar:
-            cfg["progress_bar"] = False
-        name = args.run_name or default_run_name(cfg["seed"])
-        train_run(cfg, args.out / name, name, T_LAUNCH)
+        with StopRequest() as stop:
+            cfg = load_config(args.config[0], {"seed": args.seed, "total_steps": args.total_steps,
+                                            "n_envs": args.n_envs})
+            if args.no_progress_bar:
+                cfg["progress_bar"] = False
+            name = args.run_name or default_run_name(cfg["seed"])
+            train_run(cfg, args.out / name, name, T_LAUNCH, resume=args.resume,
+                      overwrite=args.overwrite, stop=stop)
     except ConfigError as err:
         print(f"train.py: error: {err}", file=sys.stderr)
         return 2
+    except RunInterrupted as stopped:
+        print(f"train.py: interrupted by {stopped.name} at step {stopped.step}: the model so "
+              f"far is {stopped.run_dir}/interrupted_model.zip (record.json marked "
+              f"interrupted); continue with --resume", file=sys.stderr)
+        return stopped.exit_code
+    except KeyboardInterrupt as err:   # a second signal, or one outside training
+        where = "" if name is None else f"; {args.out / name} keeps its last checkpoint"
+        print(f"train.py: interrupted by {signal_name(err)}{where}", file=sys.stderr)
+        return exit_code(err)
     return 0
 
 
