@@ -70,8 +70,9 @@ class FreePistonStartEnv(gym.Env):
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: the phase-current set point as a fraction of the 34 A limit;
     the sign is the force direction, the drive commutates by encoder position. Values outside
-    [-1, 1] are clipped; NaN or inf raise ValueError. Options: ``action_type="discrete"``
-    (``Discrete(3)``: -I_max, 0, +I_max); ``drive="voltage"`` (the action is the bridge duty,
+    [-1, 1] are clipped; NaN, inf, None and any other shape than (1,) (a scalar is taken) raise
+    ValueError. Options: ``action_type="discrete"`` (``Discrete(3)``: -I_max, 0, +I_max; a
+    scalar); ``drive="voltage"`` (the action is the bridge duty,
     the drive trips at 34 A); ``drive="force"`` (ideal force source, action x 823 N, as the
     paper's Fig. 13 simulation); ``commutation="square_wave"`` (180-degree instead of six-step).
 
@@ -291,12 +292,14 @@ class FreePistonStartEnv(gym.Env):
         return self._obs.copy(), self._info(task.RUNNING)
 
     def step(self, action):
-        # Fast path for the common case (a float32 array of shape (1,)); the rest is validated.
-        if self._continuous and type(action) is np.ndarray and action.size == 1:
+        # Fast path for the common case (a finite float array of shape (1,)); everything else,
+        # including every error, goes through _action_value, the one place of the rule.
+        if self._continuous and type(action) is np.ndarray and action.shape == (1,):
             a = action.item()
-            if not -math.inf < a < math.inf:          # NaN fails every comparison
-                raise ValueError(f"action must be finite, got {a}")
-            a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+            if type(a) is float and -math.inf < a < math.inf:   # NaN fails every comparison
+                a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+            else:
+                a = self._action_value(action)
         else:
             a = self._action_value(action)
         outcome = _env_step(self.S, self.P, self.T, a, self.n_substeps, self._raw, self._info_m)
@@ -313,8 +316,16 @@ class FreePistonStartEnv(gym.Env):
                                      (self.np_random,), self._rows)
 
     def _action_value(self, action) -> float:
-        """Action -> clipped command fraction in [-1, 1]; NaN/inf and bad shapes raise."""
+        """Action -> clipped command fraction in [-1, 1]; None, NaN/inf and bad shapes raise.
+
+        The shape must be the action space's: (1,) for the Box, () for Discrete; a scalar is
+        also taken for the Box, as Gymnasium's own continuous envs take one."""
         if self.action_type == "discrete":
+            if action is None:
+                raise ValueError("discrete action is None; expected 0, 1 or 2 (a scalar)")
+            shape = np.shape(action)
+            if shape != ():
+                raise ValueError(f"discrete action must be a scalar (shape ()), got shape {shape}")
             try:
                 k = int(action)
             except (TypeError, ValueError):
@@ -322,12 +333,14 @@ class FreePistonStartEnv(gym.Env):
             if k not in (0, 1, 2) or float(np.asarray(action, dtype=np.float64)) != k:
                 raise ValueError(f"discrete action must be 0, 1 or 2, got {action!r}")
             return float(k - 1)
+        if action is None:
+            raise ValueError("action is None; expected a number or an array of shape (1,)")
         try:
             arr = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(f"action must be a number or an array of shape (1,), got {action!r}") from None
-        if arr.size != 1:
-            raise ValueError(f"action must have shape (1,), got shape {arr.shape}")
+        if arr.shape != (1,) and arr.shape != ():
+            raise ValueError(f"action must have shape (1,) or be a scalar, got shape {arr.shape}")
         a = float(arr.reshape(-1)[0])
         if not math.isfinite(a):
             raise ValueError(f"action must be finite, got {a}")

@@ -78,6 +78,7 @@ class FreePistonStartSB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        self.venv._raw_actions(actions)   # the vector env's check, raised here at the call
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:

@@ -335,15 +335,18 @@ class FreePistonStartVectorEnv(VectorEnv):
         write_info_rows(self.S, self.P, self._outcome, rows, M)
 
     def _raw_actions(self, actions: Any) -> np.ndarray:
-        """Batched actions -> float64 array of N (checked and clipped in step_batch)."""
-        n = self.num_envs
+        """Batched actions -> float64 array of N (values checked and clipped in step_batch).
+        The shape must be the action space's: (N, 1) for the Box, (N,) for MultiDiscrete."""
+        n, shape = self.num_envs, self.action_space.shape
+        if actions is None:
+            raise ValueError(f"actions is None; expected an array of shape {shape}")
         try:
             arr = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"actions must be a numeric array of shape {self.action_space.shape}, "
+            raise ValueError(f"actions must be a numeric array of shape {shape}, "
                              f"got {actions!r}") from None
-        if arr.shape != (n,) and arr.shape != (n, 1):
-            raise ValueError(f"actions must have shape {self.action_space.shape}, got {arr.shape}")
+        if arr.shape != shape:
+            raise ValueError(f"actions must have shape {shape}, got shape {arr.shape}")
         return np.ascontiguousarray(arr.reshape(n))
 
     @staticmethod

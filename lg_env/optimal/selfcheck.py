@@ -174,7 +174,7 @@ class BatchEvaluator:
         if not np.array_equal(obs, np.broadcast_to(obs1, obs.shape)):
             raise RuntimeError("selfcheck: the batched env's sub-envs do not start as "
                                f"gym.make({env_id!r}).reset(seed={seed}) does")
-        self.envs.step(np.zeros(self.batch))    # compiles the batched step (setup, not search)
+        self.envs.step(np.zeros((self.batch, 1)))   # compiles the batched step (setup, not search)
         self.setup_s = time.perf_counter() - t0
         self.evaluations = 0
         self.rollout_s = 0.0
@@ -205,7 +205,7 @@ class BatchEvaluator:
         miss = np.full(n, 2.0 * lo)
         self.envs.reset(seed=[self.seed] * n)
         for step in range(steps):
-            _, _, terminated, truncated, info = self.envs.step(actions[step])
+            _, _, terminated, truncated, info = self.envs.step(actions[step, :, None])
             tp = info["turning_points"]
             turned = alive & (tp > n_tp)
             if turned.any():
