@@ -1,13 +1,14 @@
 """Convert policy files that hold pickles (as stable-baselines3 saves them) to the safe format,
 in place:
 
-    python -m agents.convert_policy runs/ppo_seed0/final_model.zip [more.zip ...]
+    python -m agents.convert_policy --trust runs/ppo_seed0/final_model.zip [more.zip ...]
 
 Each zip's pickled ``data`` entries are replaced by plain descriptions
 (:func:`freepistonstart.agents.policy_file.strip_pickles`; the weights and every other member stay byte for
 byte), and a ``<stem>_vecnormalize.pkl`` next to it is written as ``<stem>_vecnormalize.json``
-(the pickle is left for you to delete). Both steps unpickle the old files: run this only on files
-you trust, e.g. your own. Before anything is replaced, the converted policy is checked against
+(the pickle is left for you to delete). Both steps unpickle the old files, which runs any code
+in them: run this only on files you trust, e.g. your own; it refuses to start without
+``--trust`` (exit 2). Before anything is replaced, the converted policy is checked against
 stable-baselines3's loading of the old file: identical weights, the same deterministic actions on
 random observations, and identical normalised observations; any difference aborts that file.
 """
@@ -104,9 +105,17 @@ def _actor_names(n_layers: int) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m agents.convert_policy",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="+", type=Path, metavar="FILE.zip")
+    parser.add_argument("--trust", action="store_true",
+                        help="confirm that the files are trusted: converting unpickles them")
     args = parser.parse_args(argv)
+    if not args.trust:
+        print("convert_policy: error: converting unpickles each file (and its _vecnormalize.pkl), "
+              "which runs any code they hold; pass --trust if they are your own or you trust "
+              "them", file=sys.stderr)
+        return 2
     failed = 0
     for path in args.paths:
         try:

@@ -161,8 +161,8 @@ def test_conversion_keeps_the_policy(tmp_path):
     venv.save(str(pickled_vecnormalize_path(path)))
     weights = read_state_dict(path)
 
-    assert convert_main([str(path)]) == 0
-    assert convert_main([str(path)]) == 0                          # again: nothing to do
+    assert convert_main(["--trust", str(path)]) == 0
+    assert convert_main(["--trust", str(path)]) == 0               # again: nothing to do
     converted = read_state_dict(path)
     assert converted.keys() == weights.keys()
     assert all(np.array_equal(converted[k], weights[k]) for k in weights)
@@ -174,7 +174,7 @@ def test_a_converted_zip_keeps_its_other_members(tmp_path):
     path = sb3_zip(tmp_path)
     original = tmp_path / "original.zip"
     shutil.copyfile(path, original)
-    assert convert_main([str(path)]) == 0
+    assert convert_main(["--trust", str(path)]) == 0
     with zipfile.ZipFile(original) as a, zipfile.ZipFile(path) as b:
         assert a.namelist() == b.namelist()
         for name in a.namelist():
