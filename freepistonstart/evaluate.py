@@ -56,7 +56,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib.util
-import json
 import math
 import os
 import sys
@@ -72,6 +71,8 @@ import numpy as np
 import lg_env  # noqa: F401  (registers the FreePistonStart environments)
 from lg_env import __version__
 from lg_env import scenarios as scenario_registry
+from lg_env.atomic_files import NotWritable, check_writable, write_json
+from lg_env.interruption import exit_code, raising, signal_name
 from lg_env.run_record import package_versions
 from freepistonstart.agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
                               make_model_starter, make_starter)
@@ -212,13 +213,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "--no-plots")
     try:
         if not args.no_plots:
-            args.plots.mkdir(parents=True, exist_ok=True)
+            check_writable(args.plots, "--plots", folder=True)
         if args.json:
-            if args.json.is_dir():
-                raise UsageError(f"--json {args.json} is a directory; give a file name")
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise UsageError(f"cannot create output location: {err}") from None
+            check_writable(args.json, "--json")
+    except NotWritable as err:
+        raise UsageError(str(err)) from None
     return args
 
 
@@ -627,67 +626,72 @@ def main(argv: list[str] | None = None) -> int:
     rows, traces, policies, window, scenario_info = [], {}, {}, (34.0, 35.5), {}
     references = References()
     plots: list[Path] = []
+    interrupted = None    # a SIGINT / SIGTERM: the cells finished are kept, marked partial
     try:
-        for sc in scenarios:
-            spec = scenario_registry.get(sc)
-            env = gym.make(spec.env_id)
-            u = env.unwrapped
-            drive = drive_settings(u)
-            window = drive.window_mm
-            # Hand-designed starters get the scenario's nominal data (before randomisation) and
-            # what the engineer knows of its sensors (the observation and its delay). On workers
-            # they are built there: here only their names are needed (energy shaping's force
-            # map would cost this process a second of the workers' two cores).
-            starters = [make_starter(n, u.base_config, drive) if on_workers is None
-                        else SimpleNamespace(name=n) for n in agent_names if n in HAND_DESIGNED]
-            for agent in learned:
-                if runs_on(agent, u.observation):
-                    # a policy on energy shaping's stroke predictions gets its observer here
-                    starters.append(agent.for_plant(u.base_config, drive)
-                                    if hasattr(agent, "for_plant") else agent)
-                else:
-                    print(f"note: {agent.name} acts on the full observation; scenario {sc} "
-                          f"observes {u.observation!r}: skipped", file=sys.stderr)
-            scenario_info[sc] = scenario_record(sc, env)
-            if on_workers is not None:
-                adopt_worker_references(on_workers, sc, seeds[sc], references)
-            refs = {seed: references.get(sc, spec.env_id, seed, spec.oracle_env_kwargs)
-                    for seed in seeds[sc]}
-            t_opt = {seed: ref["t_opt_s"] for seed, ref in refs.items()}
-            rows.append(optimal_row(env, sc, seeds[sc], refs, t_opt, args.seed))
-            for agent in starters:
-                if hasattr(agent, "path"):   # a learned starter: record which file it was
-                    policies[agent.name] = {"path": str(agent.path), "sha256": hashlib.sha256(
-                        agent.path.read_bytes()).hexdigest()}
-                t0 = time.perf_counter()
-                cell = (None if on_workers is None else
-                        on_workers.results(("episodes", sc, agent.name)))
-                episodes = []
-                for k, seed in enumerate(seeds[sc]):
-                    trace = [] if (sc == "nominal" and k == 0) else None
-                    if cell is None:
-                        episodes.append(run_episode(env, agent, seed, trace))
+        with raising():
+            for sc in scenarios:
+                spec = scenario_registry.get(sc)
+                env = gym.make(spec.env_id)
+                u = env.unwrapped
+                drive = drive_settings(u)
+                window = drive.window_mm
+                # Hand-designed starters get the scenario's nominal data (before randomisation) and
+                # what the engineer knows of its sensors (the observation and its delay). On workers
+                # they are built there: here only their names are needed (energy shaping's force
+                # map would cost this process a second of the workers' two cores).
+                starters = [make_starter(n, u.base_config, drive) if on_workers is None
+                            else SimpleNamespace(name=n) for n in agent_names if n in HAND_DESIGNED]
+                for agent in learned:
+                    if runs_on(agent, u.observation):
+                        # a policy on energy shaping's stroke predictions gets its observer here
+                        starters.append(agent.for_plant(u.base_config, drive)
+                                        if hasattr(agent, "for_plant") else agent)
                     else:
-                        fields, trace = cell[k]
-                        episodes.append(Episode(**fields))
-                    if trace is not None:
-                        traces[agent.name] = np.array(trace)
-                rows.append(summarise(agent.name, sc, episodes, t_opt, seed=args.seed))
-                print(f"  {agent.name:22s} {sc:12s} {rows[-1]['successes']:4d}/{len(episodes)} "
-                      f"started  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
-            env.close()
-            if sc == "nominal" and traces and not args.no_plots:
-                # drawn now, while workers (if any) run the other scenarios, not after them
-                plots += plot_traces(traces, window, args.plots)
+                        print(f"note: {agent.name} acts on the full observation; scenario {sc} "
+                              f"observes {u.observation!r}: skipped", file=sys.stderr)
+                scenario_info[sc] = scenario_record(sc, env)
+                if on_workers is not None:
+                    adopt_worker_references(on_workers, sc, seeds[sc], references)
+                refs = {seed: references.get(sc, spec.env_id, seed, spec.oracle_env_kwargs)
+                        for seed in seeds[sc]}
+                t_opt = {seed: ref["t_opt_s"] for seed, ref in refs.items()}
+                rows.append(optimal_row(env, sc, seeds[sc], refs, t_opt, args.seed))
+                for agent in starters:
+                    if hasattr(agent, "path"):   # a learned starter: record which file it was
+                        policies[agent.name] = {"path": str(agent.path), "sha256": hashlib.sha256(
+                            agent.path.read_bytes()).hexdigest()}
+                    t0 = time.perf_counter()
+                    cell = (None if on_workers is None else
+                            on_workers.results(("episodes", sc, agent.name)))
+                    episodes = []
+                    for k, seed in enumerate(seeds[sc]):
+                        trace = [] if (sc == "nominal" and k == 0) else None
+                        if cell is None:
+                            episodes.append(run_episode(env, agent, seed, trace))
+                        else:
+                            fields, trace = cell[k]
+                            episodes.append(Episode(**fields))
+                        if trace is not None:
+                            traces[agent.name] = np.array(trace)
+                    rows.append(summarise(agent.name, sc, episodes, t_opt, seed=args.seed))
+                    print(f"  {agent.name:22s} {sc:12s} {rows[-1]['successes']:4d}/{len(episodes)} "
+                          f"started  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+                env.close()
+                if sc == "nominal" and traces and not args.no_plots:
+                    # drawn now, while workers (if any) run the other scenarios, not after them
+                    plots += plot_traces(traces, window, args.plots)
     except (PolicyLoadError, ValueError, MissingOptimiser, RuntimeError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as err:
+        interrupted = err
 
-    print(markdown_table(rows))
-    print(f"\n{args.episodes} episodes per cell, --seed {args.seed}. Time to start, strokes "
-          "(turning points) and bus energy: over the successful episodes; peak current and "
-          "pressure: maximum over all episodes; RMS current: median of the episodes' RMS.")
-    if not args.no_plots:
+    if rows:
+        print(markdown_table(rows))
+        print(f"\n{args.episodes} episodes per cell, --seed {args.seed}. Time to start, strokes "
+              "(turning points) and bus energy: over the successful episodes; peak current and "
+              "pressure: maximum over all episodes; RMS current: median of the episodes' RMS.")
+    if not args.no_plots and interrupted is None:
         plots.append(plot_time_to_start(rows, args.plots))
     if args.json:
         record = {
@@ -708,7 +712,15 @@ def main(argv: list[str] | None = None) -> int:
             "versions": package_versions(),
             "results": rows,
         }
-        args.json.write_text(json.dumps(record, indent=1))
+        if interrupted is not None:
+            record["partial"] = {"interrupted_by": signal_name(interrupted),
+                                 "cells_finished": len(rows)}
+        write_json(args.json, record)
+    if interrupted is not None:
+        wrote = f"; written to {args.json}, marked partial" if args.json else ""
+        print(f"evaluate.py: interrupted by {signal_name(interrupted)}: {len(rows)} agent x "
+              f"scenario cells finished{wrote}", file=sys.stderr)
+        return exit_code(interrupted)
     print(f"evaluate.py: {len(rows)} agent x scenario cells, {args.episodes} episodes each, "
           f"wall {time.perf_counter() - wall0:.0f} s"
           + (f"; plots in {args.plots}/" if plots else ""), file=sys.stderr)

@@ -23,15 +23,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 
 from lg_env import scenarios as scenario_registry
+from lg_env.atomic_files import CorruptFile, NotWritable, check_writable, read_json, write_text
 from lg_env.optimal.provenance import code_hash
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, load_file
 
@@ -41,19 +40,6 @@ SCORE_FIELDS = ("score_iqm", "score_ci95", "scored_episodes", "oracle_beaten", "
 
 class RescoreError(RuntimeError):
     """The record cannot be rescored (one line, shown without a traceback)."""
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def references_for(record: dict[str, Any], solutions: dict[str, Any]
@@ -130,11 +116,17 @@ def main(argv: list[str] | None = None) -> int:
         if not args.references.is_file():
             raise RescoreError(f"--references {args.references}: no such file")
         solutions = load_file(args.references)
+        if args.write:     # every record's folder, before any is rescored
+            for path in [p for p in args.records if p.is_file()]:
+                try:
+                    check_writable(path, "--write")
+                except NotWritable as err:
+                    raise RescoreError(str(err)) from None
         for path in args.records:
             try:
-                record = json.loads(path.read_text())
-            except (OSError, json.JSONDecodeError) as err:
-                raise RescoreError(f"{path}: not a readable evaluate.py record ({err})") from None
+                record = read_json(path, "evaluate.py record")
+            except CorruptFile as err:
+                raise RescoreError(str(err)) from None
             if not isinstance(record, dict) or "results" not in record or "seed" not in record:
                 raise RescoreError(f"{path}: not an evaluate.py record (no results / seed)")
             rows, moved = rescore(record, references_for(record, solutions))
@@ -147,12 +139,12 @@ def main(argv: list[str] | None = None) -> int:
                     "command": ["python", "-m", "freepistonstart.rescore", str(path),
                                 "--references", str(args.references), "--write"],
                     "solutions_code": solutions.get("code"), "code": code_hash()}
-                _write_atomic(path, json.dumps(record, indent=1) + "\n")
+                write_text(path, json.dumps(record, indent=1) + "\n")
                 md = path.with_suffix(".md")
                 if md.is_file():
                     # the table, then the note evaluate.py prints under it (kept)
                     _, sep, note = md.read_text().partition("\n\n")
-                    _write_atomic(md, E.markdown_table(rows) + ("\n\n" + note if sep else "\n"))
+                    write_text(md, E.markdown_table(rows) + ("\n\n" + note if sep else "\n"))
     except RescoreError as err:
         print(f"rescore: error: {err}", file=sys.stderr)
         return 2
