@@ -46,6 +46,7 @@ import numpy as np
 import lg_env  # noqa: F401  (registers the environments)
 from lg_env.plant import layout
 from lg_env.run_record import machine_info
+from lg_env import atomic_files
 
 PARTS = ("single", "vector", "ppo", "oracle")
 # PPO runs read their hyperparameters from the training configs (default: the repository's).
@@ -477,7 +478,7 @@ def main(argv: list[str] | None = None) -> int:
             result["complete"] = part == [p for p in PARTS if p in parts][-1]
             if args.json:   # after every part, so that a long run never loses finished parts
                 args.json.parent.mkdir(parents=True, exist_ok=True)
-                args.json.write_text(json.dumps(result, indent=2))
+                atomic_files.write_text(args.json, json.dumps(result, indent=2))
     print_report(result)
     print_oracle(result)
     if args.json:

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from lg_env.run_record import run_record
+from lg_env import atomic_files
 
 ROOT = Path(__file__).resolve().parent.parent
 PARTS = ("startup", "evaluate", "sweep")
@@ -295,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
                           "load_average_end": os.getloadavg()}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(record, indent=1))
+        atomic_files.write_text(args.json, json.dumps(record, indent=1))
     if args.out is None:
         shutil.rmtree(scratch, ignore_errors=True)
     return 0

@@ -40,6 +40,7 @@ from lg_env.config import PlantConfig, configs_dir, load_plant_config, DEFAULT_P
 from lg_env.plant.cranking import cranked_peak_pressure, ideal_peak_pressure
 from lg_env.resonance import constant_force_run
 from lg_env.run_record import package_versions
+from lg_env import atomic_files
 
 FIG9_CPM = 440.0                    # cycles/min of the paper's cranking test
 FIG9_REDUCTION = 0.28               # leakage model vs ideal, peak pressure
@@ -187,7 +188,7 @@ def write_config(path: Path, values: dict[str, float]) -> None:
             lines[n] = f"    value: {values[current]}\n"
         elif current in values and line.startswith("    source:"):
             lines[n] = f"    source: {json.dumps(SOURCES[current])}\n"
-    path.write_text("".join(lines))
+    atomic_files.write_text(path, "".join(lines))
     reloaded = load_plant_config(path)            # the edit must leave a valid table
     for name, v in values.items():
         assert reloaded.values[name] == v, f"{name} not written"
@@ -210,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         record = {"fitted": result, "rules": __doc__, "seed": args.seed, "config": cfg.to_dict(),
                   "start_config_file": str(path), "versions": package_versions()}
-        (args.out / "calibration.json").write_text(json.dumps(record, indent=2))
+        atomic_files.write_text(args.out / "calibration.json", json.dumps(record, indent=2))
         print(f"wrote {args.out / 'calibration.json'}")
         if args.write_config:
             write_config(Path(path), result["values"])

@@ -37,6 +37,7 @@ from lg_env.optimal.ceiling import episode_ceiling
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import ROOT, code_hash, fingerprint, versions
 from lg_env.optimal.solve import DEFAULT_BUDGET, solve_episode
+from lg_env import atomic_files
 
 ENV_ID = "FreePistonStart-v0"
 SWEEPS: dict[str, tuple[str, list[float]]] = {
@@ -197,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": time.perf_counter() - t0,
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(record, indent=1))
+    atomic_files.write_text(args.json, json.dumps(record, indent=1))
     if not args.no_plots:
         args.plots.mkdir(parents=True, exist_ok=True)
         for path in plot(record, args.plots):

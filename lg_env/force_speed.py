@@ -28,6 +28,7 @@ from lg_env.plant import layout
 from lg_env.plant.commutation import force_constant, pattern_norm, phase_constants
 from lg_env.plant.integrator import advance, reset_state
 from lg_env.plant.model import pack
+from lg_env import atomic_files
 
 SPEEDS_M_S = tuple(np.round(np.arange(0.25, 6.0001, 0.25), 2))
 SAMPLE_S = 2e-6          # force sample spacing (and integrator substep) of the curve, s
@@ -197,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
                            command=" ".join(["python -m lg_env.force_speed", *(argv or sys.argv[1:])])),
               "rows": rows}
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(record, indent=1))
+    atomic_files.write_text(args.json, json.dumps(record, indent=1))
     png = args.png or args.json.with_suffix(".png")
     _plot(rows, png)
     low = {row["commutation"]: row["mean_force_n"] for row in rows[::-1]}   # the slowest row

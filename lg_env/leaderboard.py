@@ -29,6 +29,7 @@ import json
 import sys
 from pathlib import Path
 from typing import Any, Iterable, Sequence
+from lg_env import atomic_files
 
 ROOT = Path(__file__).resolve().parents[1]
 START = "<!-- leaderboard:start -->"
@@ -223,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         new = with_leaderboard(text, render(record, results_name=_name(args.results)),
                                args.readme.name)
         if new != text:
-            args.readme.write_text(new)
+            atomic_files.write_text(args.readme, new)
             print(f"{_name(args.readme)}: leaderboard rewritten from {_name(args.results)}",
                   file=sys.stderr)
         return 0

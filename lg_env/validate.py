@@ -39,6 +39,7 @@ from lg_env.config import PlantConfig, load_plant_config
 from lg_env.plant import layout
 from lg_env.plant.cranking import (cranked_pressures, ideal_peak_pressure,
                                    required_starting_force, single_stroke, sinusoid)
+from lg_env import atomic_files
 
 FIG12_CPM = (6.0, 60.0, 120.0, 240.0)
 FIG12_MIN_PEAK_N = 5000.0
@@ -291,7 +292,8 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
                   "fig13_constant_force.png"],
               "config": cfg.to_dict(), "config_file": cfg.path, "seed": args.seed,
               "versions": package_versions()}
-    (args.out / "validation.json").write_text(json.dumps(record, indent=2, allow_nan=False))
+    atomic_files.write_text(args.out / "validation.json",
+                            json.dumps(record, indent=2, allow_nan=False))
     for t in targets:
         print(f"[{'PASS' if t['pass'] else 'FAIL'}] {t['target']}: paper {t['paper']}, "
               f"model {t['model']} {t['unit']} (tolerance {t['tolerance']})")

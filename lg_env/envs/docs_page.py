@@ -26,6 +26,7 @@ import re
 import sys
 from pathlib import Path
 from typing import Any, Mapping
+from lg_env import atomic_files
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
@@ -386,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
     for path, text in generated.items():
         path.parent.mkdir(parents=True, exist_ok=True)
         if not path.exists() or path.read_text() != text:
-            path.write_text(text)
+            atomic_files.write_text(path, text)
             print(f"wrote {path.relative_to(ROOT)}")
     return 0
 

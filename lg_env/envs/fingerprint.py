@@ -46,6 +46,7 @@ import numpy as np
 
 import lg_env
 from lg_env.envs import fields
+from lg_env import atomic_files
 
 DATA_FILE = Path(__file__).resolve().parent / "data" / "fingerprints.json"
 
@@ -288,7 +289,7 @@ def write(ids: Sequence[str] | None = None, force_ids: Sequence[str] = (),
     data = {"rule": RULE_TEXT, "protocol": PROTOCOL,
             "fingerprints": {i: entries[i] for i in sorted(entries)}}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1) + "\n")
+    atomic_files.write_text(path, json.dumps(data, indent=1) + "\n")
     return report + [f"wrote {path}"]
 
 

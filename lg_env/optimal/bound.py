@@ -119,6 +119,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig
+from lg_env import atomic_files
 
 DEFAULT_LEAK_ALLOWANCE = 0.30
 GRID_M = 2e-5               # quadrature step of tau, m (the integrand is bounded: see _tau)
@@ -921,7 +922,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         cmd = ["python", "-m", "lg_env.optimal.bound"] + (argv if argv is not None
                                                            else sys.argv[1:])
-        args.json.write_text(json.dumps({"command": " ".join(cmd), **result}, indent=1) + "\n")
+        atomic_files.write_text(args.json,
+                                json.dumps({"command": " ".join(cmd), **result}, indent=1) + "\n")
     return 0
 
 

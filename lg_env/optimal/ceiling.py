@@ -43,6 +43,7 @@ import numpy as np
 
 from lg_env.optimal.bound import (DEFAULT_LEAK_ALLOWANCE, RelaxedPlant, _free_distance,
                                   power_cap_w)
+from lg_env import atomic_files
 
 GRID_M = 1e-6               # resolution of the turning-point ceiling, m
 
@@ -201,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
                                      *(sys.argv[1:] if argv is None else argv)],
                             seeds=None, results={str(a): r for a, r in result.items()})
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(record, indent=1))
+        atomic_files.write_text(args.json, json.dumps(record, indent=1))
     return 0
 
 

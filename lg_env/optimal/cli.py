@@ -18,6 +18,7 @@ from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE
 from lg_env.optimal.episode import OracleInputError, check_env_id, check_seed, parse_env_kwargs
 from lg_env.optimal.search import MissingOptimiser
 from lg_env.optimal.solve import DEFAULT_BUDGET
+from lg_env import atomic_files
 
 
 class _OneLine(argparse.ArgumentParser):
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
         return 2
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=1))
+        atomic_files.write_text(args.json, json.dumps(result, indent=1))
     if result["t_opt_s"] is not None:
         print(f"{args.env} seed {args.seed}: start at {result['t_opt_s']:.3f} s "
               f"({result['strokes']} turning points; replay {'ok' if result['replay_success'] else 'FAILED'}); "

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from lg_env.optimal.provenance import code_hash, versions
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, entry_of, load_file
+from lg_env import atomic_files
 
 DEFAULT_EPISODES = 100
 
@@ -73,7 +74,7 @@ def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path,
                      "base_seed": base_seed,
                      "episodes": episodes, "code": code_hash(), "versions": versions()})
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(data, separators=(",", ":")))
+        atomic_files.write_text(out, json.dumps(data, separators=(",", ":")))
 
     results = map(_solve, todo) if jobs == 1 else ProcessPoolExecutor(jobs).map(_solve, todo)
     for k, (scenario, seed, entry) in enumerate(results):

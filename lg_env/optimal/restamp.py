@@ -61,6 +61,7 @@ from lg_env.optimal.provenance import (code_hash, combined_hash, episode_hash, f
 from lg_env.optimal.solutions import DATA_FILE, ENTRY_KEYS, entry_of, load_file
 from lg_env.optimal.solve import energy_shaping_actions, replay_in_env, solve_episode
 from lg_env.plant import layout
+from lg_env import atomic_files
 
 SAME_REL = 1e-12    # rounding across CPUs, module docstring
 
@@ -194,7 +195,7 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
                                    "entries_checked": checked,
                                    "episodes_resolved": sum(per_scenario.values()),
                                    **({"lower_bounds_recomputed": moved} if rebound else {})}})
-        path.write_text(json.dumps(data, separators=(",", ":")))
+        atomic_files.write_text(path, json.dumps(data, separators=(",", ":")))
         say(f"re-stamped {path} with code {code[:12]}")
     return True
 

@@ -60,6 +60,7 @@ from gymnasium.vector import AutoresetMode
 
 import lg_env  # noqa: F401  (registers the environments)
 from lg_env import scenarios
+from lg_env import atomic_files
 
 DEFAULT_BASE_SEED = 1000          # validation episodes; evaluate.py's test sets use 0, 1, 2
 TEST_BASE_SEEDS = (0, 1, 2)
@@ -629,7 +630,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "git_commit": git_commit()},
                "verdict": line, "summary": summary, "episodes": records}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+        atomic_files.write_text(args.json, json.dumps(out, indent=1) + "\n")
     return _status(args, summary, records)
 
 
@@ -669,7 +670,7 @@ def merge(args: argparse.Namespace, argv: list[str]) -> int:
         out = {"command": "python -m lg_env.optimal.selfcheck " + shlex.join(argv),
                "merged": sources, "verdict": line, "summary": summary, "episodes": records}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+        atomic_files.write_text(args.json, json.dumps(out, indent=1) + "\n")
     return _status(args, summary, records)
 
 
