@@ -9,7 +9,9 @@ config key -> distribution), into OUT/NAME/runs/<trial id>/. Its objective is th
 validation's ``objective`` = success rate - 0.1 x median start in seconds (among equal success
 rates the faster starter wins; 0 % success scores 0 - 0.1 x the 2 s limit). Ray Tune keeps the
 experiment in OUT/NAME/; ``--resume --run-name NAME`` continues it (``Tuner.restore``: finished
-trials kept, the search's own trial count). The search loop is Ray Tune's and the sampler
+trials kept, the search's own trial count); Ray Tune's state there is pickled, so resuming
+unpickles it, and only a folder that this tool created (it holds freepistonstart_tune.json) and
+that belongs to you is resumed. The search loop is Ray Tune's and the sampler
 Optuna's, nothing of ours. OUT/NAME/trials.json lists every trial (values, objective,
 run folder, error) and the best; on a cluster OUT must be a path every node sees (NFS).
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -26,13 +29,17 @@ from typing import Any
 
 from lg_env.config import read_yaml
 from lg_env.distributed import RayUnavailable, import_ray, start
-from lg_env.run_record import run_record
+from lg_env.run_record import check_run_name, run_record
+from lg_env import atomic_files
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SPACE = ROOT / "configs" / "tune" / "ppo_space.yaml"
 DEFAULT_CONFIG = ROOT / "configs" / "train" / "ppo.yaml"
 DISTRIBUTIONS = ("loguniform", "uniform", "randint", "choice")
 START_PENALTY_PER_S = 0.1
+# Written into OUT/NAME when a search starts; --resume unpickles only a folder holding it.
+MARKER = "freepistonstart_tune.json"
+MARKER_FORMAT = "freepistonstart-tune/1"
 
 
 class TuneUsageError(ValueError):
@@ -142,13 +149,18 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
     base["progress_bar"] = False
     if args.resume and not args.run_name:
         raise TuneUsageError("--resume needs the --run-name of the search to continue")
+    if args.run_name is not None:
+        try:
+            check_run_name(args.run_name)
+        except ValueError as err:
+            raise TuneUsageError(str(err)) from None
     name = args.run_name or "tune_" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     out = args.out.resolve()
     if (out / name).exists() and not args.resume:
         raise TuneUsageError(f"{out / name} already exists; pass --resume to continue it, or "
                              "pick another --run-name")
-    if args.resume and not (out / name / "tuner.pkl").is_file():
-        raise TuneUsageError(f"no search to resume in {out / name}")
+    if args.resume:
+        check_resumable(out / name)
     runs_dir = out / name / "runs"
 
     import_ray()
@@ -164,8 +176,12 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
     trainable = tune.with_resources(
         tune.with_parameters(run_trial, base=base, runs_dir=str(runs_dir)), {"cpu": 1})
     if args.resume:
+        print(f"lg_env.tune: resuming {out / name}: Ray Tune unpickles its saved state "
+              "(tuner.pkl and the trials'), which runs any code in it", file=sys.stderr)
         tuner = tune.Tuner.restore(str(out / name), trainable=trainable, resume_errored=True)
     else:
+        (out / name).mkdir(parents=True)
+        atomic_files.write_text((out / name / MARKER), json.dumps({"format": MARKER_FORMAT}) + "\n")
         tuner = tune.Tuner(
             trainable, param_space=tune_space(space),
             tune_config=tune.TuneConfig(
@@ -190,8 +206,28 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
                          trials_requested=args.trials, workers=cluster.workers,
                          nodes=cluster.nodes, numba_warm=warm,
                          wall_s=round(time.perf_counter() - t0, 1), trials=trials, best=best)
-    (out / name / "trials.json").write_text(json.dumps(summary, indent=1))
+    atomic_files.write_text((out / name / "trials.json"), json.dumps(summary, indent=1))
     return summary
+
+
+def check_resumable(folder: Path) -> None:
+    """Refuse a folder to resume unless this tool created it and it is yours: resuming
+    unpickles Ray Tune's state in it, so a folder from anyone else could run their code."""
+    if not (folder / "tuner.pkl").is_file():
+        raise TuneUsageError(f"no search to resume in {folder}")
+    marker = folder / MARKER
+    try:
+        ok = json.loads(marker.read_text(encoding="utf-8")).get("format") == MARKER_FORMAT
+    except (OSError, ValueError, AttributeError):
+        ok = False
+    if not ok:
+        raise TuneUsageError(f"{folder} was not created by lg_env.tune (no {MARKER}); resuming "
+                             "unpickles its tuner state, which could run any code, so only "
+                             "folders this tool wrote are resumed")
+    for path in (folder, folder / "tuner.pkl", marker):
+        if path.is_symlink() or (hasattr(os, "getuid") and path.lstat().st_uid != os.getuid()):
+            raise TuneUsageError(f"{path} is a link or another user's; resuming unpickles the "
+                                 "tuner state, so only your own folders are resumed")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -161,3 +161,42 @@ def test_convert_policy_needs_trust(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "unpickles" in err and "--trust" in err
     assert path.read_bytes() == before
+
+
+# --- tune --resume -----------------------------------------------------------------------------------
+class _CreatesFile:
+    """Unpickling this creates the file ``path``: the stand-in for a payload that runs code."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = str(path)
+
+    def __reduce__(self):
+        import builtins
+        return builtins.open, (self.path, "w")
+
+
+def test_tune_resumes_only_folders_it_wrote(tmp_path, capsys):
+    import pickle
+
+    from lg_env import tune
+    planted = tmp_path / "ran"
+    foreign = tmp_path / "theirs"
+    foreign.mkdir()
+    (foreign / "tuner.pkl").write_bytes(pickle.dumps(_CreatesFile(planted)))
+    assert tune.main(["--out", str(tmp_path), "--run-name", "theirs", "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"no {tune.MARKER}" in err and "unpickles" in err
+    assert not planted.exists()
+    (foreign / tune.MARKER).symlink_to(tmp_path / "elsewhere.json")
+    (tmp_path / "elsewhere.json").write_text(json.dumps({"format": tune.MARKER_FORMAT}))
+    assert tune.main(["--out", str(tmp_path), "--run-name", "theirs", "--resume"]) == 2
+    assert "a link" in capsys.readouterr().err
+    assert not planted.exists()
+
+
+@pytest.mark.parametrize("name", ["../x", "/tmp/x", ".."])
+def test_tune_run_name_is_one_folder_name(tmp_path, capsys, name):
+    from lg_env import tune
+    assert tune.main(["--out", str(tmp_path), "--run-name", name]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--run-name must be one plain folder name" in err
