@@ -88,6 +88,7 @@ nav:
       - guide/sweeps.md
       - guide/performance.md
       - guide/extending.md
+      - guide/security.md
       - guide/limitations.md
   - Research notes:
       - research/index.md

@@ -200,3 +200,23 @@ def test_tune_run_name_is_one_folder_name(tmp_path, capsys, name):
     assert tune.main(["--out", str(tmp_path), "--run-name", name]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--run-name must be one plain folder name" in err
+
+
+def test_the_docs_bad_input_table_says_what_the_envs_raise():
+    """The action rows of docs/guide/security.md's table, run: each message is the one raised."""
+    import re
+    vec = FreePistonStartVectorEnv(4)
+    envs = {"env": gym.make("FreePistonStart-v0").unwrapped,
+            "discrete env": gym.make("FreePistonStart-v0", action_type="discrete").unwrapped,
+            "vector env": vec, "vector env, N = 4": vec}
+    for env in envs.values():
+        env.reset(seed=0)
+    page = (ROOT / "docs" / "guide" / "security.md").read_text()
+    rows = re.findall(r"^\| (?:(discrete env|vector env(?:, N = 4)?): )?`((?:env\.)?step\((.*)\))` "
+                      r"\| `ValueError: (.*)` \|$", page, flags=re.M)
+    assert len(rows) >= 14
+    for which, _, arg, message in rows:
+        env = envs[which or "env"]
+        with pytest.raises(ValueError) as err:
+            env.step(eval(arg, {"np": np}))
+        assert str(err.value) == message
