@@ -1,5 +1,6 @@
 """Fanning work out over Ray: a local embedded cluster or a running one, the compiled core
-warmed on every node first, tasks run at most ``workers`` at a time, failures kept per task.
+warmed on every node first, tasks run at most ``workers`` at a time, a task whose worker died
+under it run again (:data:`RETRIES`), other failures kept per task.
 
 Used by ``train.py --seeds`` (lg_env.sweep), ``evaluate.py --workers`` and ``lg_env.tune``.
 Ray is an optional dependency (the ``sweep`` extra); without it :func:`connect` raises
@@ -7,8 +8,8 @@ Ray is an optional dependency (the ``sweep`` extra); without it :func:`connect` 
 
 Connecting: ``address`` (``--address HOST:PORT``), else ``$RAY_ADDRESS``, else an embedded
 local cluster of ``workers`` CPUs (default: every core) started in this process and stopped
-with it. A process that already called ``ray.init`` (a test module, a notebook) keeps its
-cluster.
+with it, every port of it on 127.0.0.1 (:func:`init_on_loopback`). A process that already
+called ``ray.init`` (a test module, a notebook) keeps its cluster.
 
 numba: the compiled core's cache is a folder per source hash (lg_env.compiled_cache). In the
 embedded local cluster the workers share the driver's (lg_env/__pycache__/numba-<hash>); on a
@@ -90,6 +91,38 @@ def check_reachable(address: str, timeout_s: float = 5.0) -> None:
                              "one") from None
 
 
+LOOPBACK = "127.0.0.1"
+
+
+def init_on_loopback(ray: ModuleType, **kwargs: Any) -> None:
+    """``ray.init`` of an embedded local cluster whose every port (GCS, raylet, object manager,
+    workers, this driver, the runtime-env agent) listens on 127.0.0.1 only: nothing but this
+    machine's processes needs to reach them.
+
+    Ray's servers bind to every interface unless the node's address is the loopback one, and
+    ``ray.init(_node_ip_address="127.0.0.1")`` alone is turned back into the machine's outward
+    address unless Ray thinks it cannot form clusters here (RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0,
+    read once, into ``ray_constants.ENABLE_RAY_CLUSTER``, when Ray is imported). That switch is
+    off for the length of the call only: afterwards the node's address is held by the started
+    node, and a later join of a real cluster in this process is left as Ray would have it. If
+    this Ray has no such switch, the cluster still starts, and a warning says it is not
+    confined."""
+    constants = getattr(getattr(ray, "_private", None), "ray_constants", None)
+    switch = constants is not None and hasattr(constants, "ENABLE_RAY_CLUSTER")
+    before = constants.ENABLE_RAY_CLUSTER if switch else None
+    try:
+        if switch:
+            constants.ENABLE_RAY_CLUSTER = False
+        ray.init(_node_ip_address=LOOPBACK, **kwargs)
+    finally:
+        if switch:
+            constants.ENABLE_RAY_CLUSTER = before
+    node_ip = ray.util.get_node_ip_address()
+    if node_ip != LOOPBACK:
+        print(f"warning: the local Ray cluster took address {node_ip}, not {LOOPBACK}: its "
+              "ports may be reachable from other machines", file=sys.stderr)
+
+
 def connect(address: str | None = None, workers: int | None = None) -> Cluster:
     """Start or join a Ray cluster; ``workers`` defaults to its CPU count."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")   # no reports home unless asked
@@ -105,8 +138,8 @@ def connect(address: str | None = None, workers: int | None = None) -> Cluster:
                 ray.init(address=address, log_to_driver=True,
                          runtime_env={"env_vars": node_local})
             else:
-                ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False,
-                         log_to_driver=True)
+                init_on_loopback(ray, num_cpus=workers or os.cpu_count(),
+                                 include_dashboard=False, log_to_driver=True)
         except (ConnectionError, RuntimeError, ValueError) as err:
             where = address or "a local cluster"
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
@@ -169,7 +202,7 @@ def warm_every_node() -> list[dict[str, Any]]:
     ray = import_ray()
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-    task = ray.remote(num_cpus=1, max_retries=0)(_warm)
+    task = ray.remote(num_cpus=1, max_retries=RETRIES)(_warm)     # (it only fills a cache)
     pending = [task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(
         n["NodeID"], soft=False)).remote() for n in worker_nodes(ray)]
     return ray.get(pending)
@@ -188,6 +221,18 @@ class TaskOutcome:
     value: Any = None          # the function's return value, if it returned
     error: str | None = None   # one line: what went wrong, if it did not
     wall_s: float = 0.0        # from submission to result (queueing included)
+    attempts: int = 1          # runs of the task: more than one where a worker died under it
+
+
+# A task whose worker died under it (killed, out of memory, its node lost) is run again, at
+# most this many times more: a chunk lost with its worker costs a rerun, not the whole table.
+RETRIES = 2
+
+
+def worker_died(err: BaseException) -> bool:
+    """Whether a task failed because its worker or node went away, not by its own error."""
+    ex = import_ray().exceptions
+    return isinstance(err, (ex.WorkerCrashedError, ex.NodeDiedError, ex.OutOfMemoryError))
 
 
 def describe_failure(err: BaseException) -> str:
@@ -213,17 +258,22 @@ def will_embed(address: str | None) -> bool:
 
 def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
               on_result: Callable[[TaskOutcome], None] | None = None,
-              cpus_per_task: int = 1, take: Callable[[], int | None] | None = None
+              cpus_per_task: int = 1, take: Callable[[], int | None] | None = None,
+              retries: int = RETRIES, again: Callable[[tuple], tuple] | None = None
               ) -> list[TaskOutcome]:
     """fn(*a) for each a in args as Ray tasks of ``cpus_per_task`` CPUs (at most the largest
     node's, or a task would wait for ever), at most ``workers`` running; results in the order
-    of ``args``. A task that raises or whose worker dies gets its error and the others go on;
-    no retries (a retried run would start over in a half-written folder). ``take``: the next
-    index of ``args`` to run, or None when none is left, from a queue shared with other
+    of ``args``. A task that raises gets its error and the others go on. A task whose worker
+    dies under it (:func:`worker_died`) is submitted again, up to ``retries`` times, with the
+    arguments ``again(a)`` (default: the same; a task that writes files gives one that first
+    clears what the lost attempt left), and fails with the worker's death after that. Ray's own
+    retries stay off: they would rerun the same call into a half-written folder. ``take``: the
+    next index of ``args`` to run, or None when none is left, from a queue shared with other
     consumers (:class:`ScriptChunks`' own thread); only the indices it gave are run."""
     ray = import_ray()
     largest = max((int(n["Resources"]["CPU"]) for n in worker_nodes(ray)), default=1)
     remote = ray.remote(num_cpus=min(cpus_per_task, largest), max_retries=0)(fn)
+    again = again or (lambda a: a)
     # Where the cluster has no more CPUs than ``workers`` tasks need, Ray itself runs no more
     # than that at once: a second round of tasks waits in Ray's queue, so that a worker starts
     # its next task at once instead of idling through a round trip to this thread. Not from a
@@ -235,7 +285,7 @@ def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
     outcomes: list[TaskOutcome | None] = [None] * len(args)
     pending = list(range(len(args)))
     take = take or (lambda: pending.pop(0) if pending else None)
-    in_flight: dict[Any, tuple[int, float]] = {}
+    in_flight: dict[Any, tuple[int, float, int]] = {}    # ref -> index, submitted, attempt
     exhausted = False
     while not exhausted or in_flight:
         while not exhausted and len(in_flight) < limit:
@@ -243,17 +293,23 @@ def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
             if index is None:
                 exhausted = True
             else:
-                in_flight[remote.remote(*args[index])] = (index, time.perf_counter())
+                in_flight[remote.remote(*args[index])] = (index, time.perf_counter(), 1)
         if not in_flight:
             break
         done, _ = ray.wait(list(in_flight), num_returns=1)
         for ref in done:
-            index, t_submit = in_flight.pop(ref)
-            outcome = TaskOutcome(index)
+            index, t_submit, attempt = in_flight.pop(ref)
+            outcome = TaskOutcome(index, attempts=attempt)
             try:
                 outcome.value = ray.get(ref)
             except Exception as err:  # noqa: BLE001  (every failure is the task's to report)
+                if worker_died(err) and attempt <= retries:
+                    in_flight[remote.remote(*again(tuple(args[index])))] = (
+                        index, t_submit, attempt + 1)
+                    continue
                 outcome.error = describe_failure(err)
+                if attempt > 1:
+                    outcome.error += f" ({attempt} attempts)"
             outcome.wall_s = round(time.perf_counter() - t_submit, 3)
             outcomes[index] = outcome
             if on_result is not None:
@@ -322,6 +378,7 @@ class ScriptChunks:
         self._plan = [(key, first, job.chunk or auto) for key, job in jobs.items()
                       for first in range(0, len(job.items), job.chunk or auto)]
         self._outcomes: dict[int, TaskOutcome] = {}
+        self.reruns = 0            # chunks run again because a worker died under them
         self._failure: BaseException | None = None
         self._ready = threading.Condition()
         self._args = [(str(script), jobs[key].function, *jobs[key].arguments,
@@ -359,6 +416,7 @@ class ScriptChunks:
     def _store(self, outcome: TaskOutcome) -> None:
         with self._ready:
             self._outcomes[outcome.index] = outcome
+            self.reruns += outcome.attempts - 1
             self._ready.notify_all()
 
     def results(self, key: Any) -> list:
