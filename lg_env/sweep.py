@@ -330,21 +330,36 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
         entry = (run_entry(job, "ok", outcome.value, task_wall_s=outcome.wall_s)
                  if outcome.error is None else
                  run_entry(job, "failed", None, outcome.error, outcome.wall_s))
+        if outcome.attempts > 1:
+            entry["attempts"] = outcome.attempts
         summary["runs"][k] = entry
         write_summary(sweep_dir, summary)
         what = f"{job.label} seed {job.seed}" if len(configs) > 1 else f"seed {job.seed}"
-        say(f"{PROG}: {what}: {entry['status']}"
+        again = (f" (run {outcome.attempts} times: a worker died under it)"
+                 if outcome.attempts > 1 and outcome.error is None else "")
+        say(f"{PROG}: {what}: {entry['status']}{again}"
             + (f" ({outcome.error})" if outcome.error else
                f", final validation success {entry['final_validation']['success_rate']:.0%}"))
 
     run_tasks(call_script, [(str(runner), "sweep_run", jobs[k].cfg, str(jobs[k].run_dir),
                              seed_dir_name(jobs[k].seed)) for k in todo],
               cluster.workers, finished,
-              cpus_per_task=max(job.cfg["torch_threads"] for job in jobs))
+              cpus_per_task=max(job.cfg["torch_threads"] for job in jobs),
+              again=lambda a: ("lg_env.sweep", "run_again", a[0], *a[2:]))
     summary["sweep"]["wall_s"] = round(time.perf_counter() - t0, 1)
     write_summary(sweep_dir, summary)
     plot_learning_curves(summary["runs"], sweep_dir / "learning_curves.png")
     return summary
+
+
+def run_again(runner: str, cfg: dict[str, Any], run_dir: str, name: str) -> dict[str, Any]:
+    """In a worker: a sweep run whose worker died under it, from its start, as the serial run
+    is. The lost attempt's folder (a real folder the sweep gave that run, never a link) is
+    removed first: its checkpoints and policy files belong to no finished run."""
+    folder = Path(run_dir)
+    if folder.is_dir() and not folder.is_symlink():
+        shutil.rmtree(folder)
+    return call_script(runner, "sweep_run", cfg, run_dir, name)
 
 
 def main(args: argparse.Namespace, runner: str = RUNNER) -> int:
