@@ -25,7 +25,7 @@ Every file is written atomically (lg_env.atomic_files). A SIGINT or SIGTERM (``s
 training between two environment steps: a checkpoint, interrupted_model.zip and an interrupted
 record are written and :class:`RunInterrupted` is raised. A folder holding an unfinished run is
 refused unless ``resume`` (continue from its last checkpoint) or ``overwrite`` (remove what it
-wrote) is given; the docs (docs/guide/training.md, "Interrupted runs") say what a resumed run
+wrote) is given; docs/guide/sweeps.md ("Interrupted runs") says what a resumed run
 equals.
 """
 
@@ -182,10 +182,12 @@ class Checkpoints(BaseCallback):
     incomplete."""
 
     def __init__(self, folder: Path, every_steps: int, manifest: run_folder.Manifest,
-                 evaluator: SuccessEval, learn_so_far: tuple[float, float]) -> None:
+                 evaluator: SuccessEval, learn_so_far: tuple[float, float],
+                 total_wall: Any = None) -> None:
         super().__init__()
         self.folder, self.every_steps, self.manifest = folder, every_steps, manifest
         self.evaluator, self.learn_so_far = evaluator, learn_so_far
+        self.total_wall = total_wall or (lambda: 0.0)
         self.t_learn, self.cpu_learn = time.perf_counter(), time.process_time()
         self.saved_at: int | None = None
 
@@ -216,7 +218,7 @@ class Checkpoints(BaseCallback):
             "step": n, "random_states": random_states(),
             "evaluator": {"history": ev.history, "best": ev.best, "last": ev.last,
                           "next_eval": ev.next_eval},
-            "learn_s": {"wall": wall, "cpu": cpu}})
+            "learn_s": {"wall": wall, "cpu": cpu}, "total_wall_s": self.total_wall()})
         self.saved_at = n
         return path
 
@@ -302,9 +304,16 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
               flush=True)
     learn_so_far = (0.0, 0.0) if state is None else (state["learn_s"]["wall"],
                                                      state["learn_s"]["cpu"])
+    wall_before = 0.0 if state is None else state.get("total_wall_s", 0.0)
+
+    def total_wall() -> float:
+        """Wall time of the run: this process's and, resumed, the earlier ones' up to the
+        checkpoint."""
+        return wall_before + time.perf_counter() - t_launch
+
     every = max(cfg["checkpoint_every_steps"] // cfg["n_envs"], 1) * cfg["n_envs"]
     checkpoints = Checkpoints(manifest.add_folder(run_dir / "checkpoints"), every, manifest,
-                              evaluator, learn_so_far)
+                              evaluator, learn_so_far, total_wall)
     callbacks = [evaluator, checkpoints] + ([StopOnRequest(stop)] if stop is not None else [])
     if state is None:
         model.learn(cfg["total_steps"], callback=callbacks, progress_bar=cfg["progress_bar"],
@@ -316,20 +325,20 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
     learn_wall, learn_cpu = checkpoints.learn_time()
     if stop:
         return interrupted_run(cfg, run_dir, name, model, evaluator, checkpoints, manifest,
-                               t_launch, cpu_launch, stop.signum, save_policy)
+                               total_wall, cpu_launch, stop.signum, save_policy)
     save_policy("final_model")
 
     # 3. Validation of the final policy (unless the last periodic one was at this very step).
     if not evaluator.history or evaluator.history[-1]["step"] != model.num_timesteps:
         evaluator.run()
     final = evaluator.last
-    total_wall = time.perf_counter() - t_launch
+    total_wall_s = total_wall()
     best = {k: v for k, v in evaluator.best.items() if k != "key"}
     record = {
         "run_name": name, "algo": "PPO", "seed": cfg["seed"], "config": cfg,
         **code_provenance(),
         "timesteps": int(model.num_timesteps),
-        "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall, 1)},
+        "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall_s, 1)},
         "cpu_s": {"learn": round(learn_cpu, 1),
                   "total_process": round(time.process_time() - cpu_launch, 1)},
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
@@ -345,7 +354,7 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
         record["resumed_from_step"] = resumed_at
     return write_record(run_dir, record,
                         f"{name}: {model.num_timesteps} steps, learn {learn_wall:.0f} s, total "
-                        f"{total_wall:.0f} s wall; final validation success "
+                        f"{total_wall_s:.0f} s wall; final validation success "
                         f"{final['success_rate']:.0%}, median start {start_text(final)}; best "
                         f"{best['success_rate']:.0%} at step {best['step']} -> {run_dir}",
                         manifest)
@@ -365,7 +374,7 @@ def check_resumed_config(run_dir: Path, cfg: dict[str, Any]) -> None:
                           "--config and overrides (or pass --overwrite)")
 
 
-def interrupted_run(cfg, run_dir, name, model, evaluator, checkpoints, manifest, t_launch,
+def interrupted_run(cfg, run_dir, name, model, evaluator, checkpoints, manifest, total_wall,
                     cpu_launch, signum, save_policy) -> dict[str, Any]:
     """After a signal: a checkpoint at this step, interrupted_model.zip and a record marked
     interrupted; then RunInterrupted."""
@@ -378,8 +387,7 @@ def interrupted_run(cfg, run_dir, name, model, evaluator, checkpoints, manifest,
         "status": "interrupted", "signal": signal_name(signum),
         **code_provenance(),
         "timesteps": int(model.num_timesteps), "checkpoint": str(checkpoint.relative_to(run_dir)),
-        "wall_s": {"learn": round(learn_wall, 1),
-                   "total_process": round(time.perf_counter() - t_launch, 1)},
+        "wall_s": {"learn": round(learn_wall, 1), "total_process": round(total_wall(), 1)},
         "cpu_s": {"learn": round(learn_cpu, 1),
                   "total_process": round(time.process_time() - cpu_launch, 1)},
         "best_validation": best or None,

@@ -214,10 +214,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     try:
         if not args.no_plots:
             check_writable(args.plots, "--plots", folder=True)
+            args.plots.mkdir(parents=True, exist_ok=True)
         if args.json:
             check_writable(args.json, "--json")
+            args.json.parent.mkdir(parents=True, exist_ok=True)
     except NotWritable as err:
         raise UsageError(str(err)) from None
+    except OSError as err:
+        raise UsageError(f"cannot create output location: {err}") from None
     return args
 
 

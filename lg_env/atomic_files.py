@@ -136,17 +136,22 @@ def _reason(err: BaseException) -> str:
 
 
 def check_writable(path: str | os.PathLike, flag: str, folder: bool = False) -> Path:
-    """Makes sure ``path`` (a file, or with ``folder`` a folder) can be written: its folder is
-    created if missing and a temporary file is made and removed there. Raises NotWritable
-    naming the flag and the path."""
+    """Makes sure ``path`` (a file, or with ``folder`` a folder) can be written, creating
+    nothing: a temporary file is made and removed in it, or in the nearest folder above it
+    that exists (where the missing ones would be made). Raises NotWritable naming the flag
+    and the path."""
     path = Path(path)
-    target = path if folder else path.parent
     if not folder and path.is_dir():
         raise NotWritable(f"{flag} {path} is a folder; give a file name")
     if folder and path.exists() and not path.is_dir():
         raise NotWritable(f"{flag} {path} is a file, not a folder")
+    target = path if folder else path.parent
+    target = Path(os.path.abspath(target))
+    while not target.exists():
+        target = target.parent
+    if not target.is_dir():
+        raise NotWritable(f"{flag} {path}: {target} is a file, not a folder")
     try:
-        target.mkdir(parents=True, exist_ok=True)
         fd, name = tempfile.mkstemp(dir=target, prefix=".write-test.", suffix=TEMP_MARK)
         os.close(fd)
         os.unlink(name)

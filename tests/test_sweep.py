@@ -198,7 +198,7 @@ def test_a_dagger_sweep_summarises_its_runs(tmp_path) -> None:
     (["--seeds", "1", "--seed", "2"], "--seed and --seeds"),
     (["--seeds", "1", "--resume", "--overwrite"], "--resume and --overwrite"),
     (["--workers", "2"], "--workers needs --seeds"),
-    (["--overwrite"], "--overwrite needs --seeds"),
+    (["--address", "127.0.0.1:1"], "--address needs --seeds"),
     (["--config", "configs/train/ppo.yaml", "configs/train/ppo_wide.yaml"],
      "several --config files need --seeds"),
     (["--config", "configs/train/ppo.yaml", "configs/train/ppo.yaml", "--seeds", "1"],
