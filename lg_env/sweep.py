@@ -18,16 +18,16 @@ under OUT/NAME/<config file stem>/seed<N>/ (the stems must differ). The sweep ad
     learning_curves.png validation success and median start against steps: the median over
                         seeds, the interquartile band, each seed thin
 
-summary.json is rewritten after every finished run, so a sweep stopped half-way can be picked
-up with ``--resume`` (finished runs kept, unfinished ones started again from scratch).
-An existing OUT/NAME/ is refused without ``--resume`` or ``--overwrite``.
+summary.json is rewritten (atomically) after every finished run; a SIGINT or SIGTERM marks the
+runs not finished "interrupted" in it. A sweep stopped half-way is picked up with ``--resume``
+(finished runs kept, unfinished ones continued from their last checkpoints). An existing
+OUT/NAME/ is refused without ``--resume`` or ``--overwrite``; ``--overwrite`` removes only what
+the sweep and its runs wrote (their manifest.txt files, lg_env.run_folder).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import shutil
 import sys
 import time
 import warnings
@@ -41,6 +41,9 @@ import numpy as np
 from lg_env.distributed import RayUnavailable, TaskOutcome, call_script, run_tasks, start
 from freepistonstart.agents.training import ConfigError, load_config
 from lg_env.optimal.scores import iqm_ci95
+from lg_env import run_folder
+from lg_env.atomic_files import CorruptFile, read_json
+from lg_env.interruption import Interrupted, exit_code, raising, signal_name
 from lg_env.run_record import check_run_name, run_record
 
 PROG = "train.py"
@@ -72,23 +75,41 @@ def check_arguments(args: argparse.Namespace) -> None:
 
 
 def check_folder(sweep_dir: Path, resume: bool, overwrite: bool) -> None:
-    """Refuses an existing sweep folder unless --resume or --overwrite is given."""
-    if sweep_dir.exists() and any(sweep_dir.iterdir()) and not (resume or overwrite):
-        raise SweepUsageError(f"{sweep_dir} already exists; pass --resume (keep its finished "
-                              "runs, rerun the others) or --overwrite (delete it), or pick "
+    """Refuses an existing sweep folder unless --resume or --overwrite is given, and always one
+    this project did not write (it has no manifest: nothing in it is ours to replace)."""
+    if sweep_dir.is_symlink() or (sweep_dir.exists() and not sweep_dir.is_dir()):
+        raise SweepUsageError(f"{sweep_dir} is not a folder (a link is never followed); pick "
                               "another --run-name")
+    if not sweep_dir.exists() or not any(sweep_dir.iterdir()):
+        return
+    if not run_folder.has_manifest(sweep_dir):
+        raise SweepUsageError(f"{sweep_dir} exists and holds no {run_folder.MANIFEST}: it was "
+                              "not written by train.py, and is left alone; pick another "
+                              "--run-name")
+    if not (resume or overwrite):
+        raise SweepUsageError(f"{sweep_dir} already exists; pass --resume (keep its finished "
+                              "runs, continue the others from their last checkpoints) or "
+                              "--overwrite (remove what train.py wrote there), or pick another "
+                              "--run-name")
 
 
 def prepare_folder(sweep_dir: Path, overwrite: bool, out: Path | None = None) -> None:
-    """After check_folder and once Ray is up: --overwrite deletes the old folder, only if it is
-    a real folder directly inside ``out`` (never a link, never anything outside)."""
+    """After check_folder and once Ray is up: --overwrite removes what the sweep and its runs
+    wrote (their manifests, lg_env.run_folder), only in a real folder directly inside ``out``
+    (never a link, never anything outside); what else is there stays."""
     if overwrite and sweep_dir.exists():
         if out is not None and (sweep_dir.is_symlink()
                                 or sweep_dir.resolve().parent != out.resolve()):
             raise SweepUsageError(f"--overwrite: {sweep_dir} is not a folder directly inside "
                                   f"{out}; nothing deleted")
-        shutil.rmtree(sweep_dir)
-    sweep_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            left = run_folder.remove_written(sweep_dir)
+        except ValueError as err:
+            raise SweepUsageError(f"--overwrite: {err}") from None
+        if left:
+            print(f"note: {sweep_dir}: kept {len(left)} path(s) train.py did not write "
+                  f"(e.g. {left[0]})", file=sys.stderr)
+    run_folder.Manifest(sweep_dir).folder.mkdir(parents=True, exist_ok=True)
 
 
 def check_kept_configs(jobs: list["Job"]) -> None:
@@ -99,7 +120,7 @@ def check_kept_configs(jobs: list["Job"]) -> None:
         record_file = job.run_dir / "record.json"
         if not record_file.is_file():
             continue
-        kept_cfg = json.loads(record_file.read_text())["config"]
+        kept_cfg = read_record(record_file).get("config")
         if ({k: v for k, v in kept_cfg.items() if k not in ignore}
                 != {k: v for k, v in cfg.items() if k not in ignore}):
             raise SweepUsageError(f"{record_file.parent} was trained with another config; "
@@ -107,14 +128,25 @@ def check_kept_configs(jobs: list["Job"]) -> None:
                                   "--overwrite)")
 
 
+def read_record(path: Path) -> dict[str, Any]:
+    """A run's record.json; a corrupt or truncated one is one line naming it."""
+    try:
+        record = read_json(path, "run record")
+    except CorruptFile as err:
+        raise SweepUsageError(f"{err}; pass --overwrite to run the sweep again") from None
+    if not isinstance(record, dict):
+        raise SweepUsageError(f"{path}: not a run record (not a JSON object)")
+    return record
+
+
 def kept_record(run_dir: Path) -> dict[str, Any] | None:
-    """The record of a finished run to keep; an unfinished run's folder is removed (the run
-    starts again from scratch)."""
+    """The record of a finished run to keep, or None: an unfinished run (interrupted, or no
+    record) continues from its last checkpoint (agents/training_run.py, resume)."""
     record_file = run_dir / "record.json"
     if record_file.is_file():
-        return json.loads(record_file.read_text())
-    if run_dir.exists():
-        shutil.rmtree(run_dir)
+        record = read_record(record_file)
+        if record.get("status", "finished") == "finished":
+            return record
     return None
 
 
@@ -237,15 +269,18 @@ def plot_learning_curves(runs: list[dict[str, Any]], path: Path) -> Path | None:
         ax.grid(alpha=0.3)
     axes[0].set_ylim(-0.02, 1.02)
     axes[0].legend(fontsize=8, loc="lower right")
-    fig.savefig(path, dpi=110)
+    with run_folder.Manifest(path.parent).replaced(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return path
 
 
 def write_summary(sweep_dir: Path, summary: dict[str, Any]) -> None:
+    """summary.json and summary.md, each atomically and listed in the sweep's manifest."""
     summary["aggregates"] = aggregates_by_config(summary["runs"])
-    (sweep_dir / "summary.json").write_text(json.dumps(summary, indent=1))
-    (sweep_dir / "summary.md").write_text(markdown_summary(summary))
+    manifest = run_folder.Manifest(sweep_dir)
+    manifest.write_json(sweep_dir / "summary.json", summary)
+    manifest.write_text(sweep_dir / "summary.md", markdown_summary(summary))
 
 
 @dataclass(frozen=True)
@@ -321,8 +356,11 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
         "runs": [run_entry(job, "kept", record) if record is not None else
                  run_entry(job, "pending", None) for job, record in zip(jobs, kept)],
     }
-    write_summary(sweep_dir, summary)
+    manifest = run_folder.Manifest(sweep_dir)
     todo = [k for k, record in enumerate(kept) if record is None]
+    for k in todo:      # listed before a worker writes there: the run's own manifest follows
+        manifest.add_folder(jobs[k].run_dir)
+    write_summary(sweep_dir, summary)
 
     def finished(outcome: TaskOutcome) -> None:
         k = todo[outcome.index]
@@ -341,24 +379,48 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
             + (f" ({outcome.error})" if outcome.error else
                f", final validation success {entry['final_validation']['success_rate']:.0%}"))
 
-    run_tasks(call_script, [(str(runner), "sweep_run", jobs[k].cfg, str(jobs[k].run_dir),
-                             seed_dir_name(jobs[k].seed)) for k in todo],
-              cluster.workers, finished,
-              cpus_per_task=max(job.cfg["torch_threads"] for job in jobs),
-              again=lambda a: ("lg_env.sweep", "run_again", a[0], *a[2:]))
+    resume = (True,) if args.resume else ()     # an unfinished run continues (training_run)
+    try:
+        with raising():      # SIGINT / SIGTERM: the summary says which runs finished
+            run_tasks(call_script, [(str(runner), "sweep_run", jobs[k].cfg,
+                                     str(jobs[k].run_dir), seed_dir_name(jobs[k].seed), *resume)
+                                    for k in todo],
+                      cluster.workers, finished,
+                      cpus_per_task=max(job.cfg["torch_threads"] for job in jobs),
+                      again=lambda a: ("lg_env.sweep", "run_again", a[0], *a[2:]))
+    except Interrupted as err:
+        for k in todo:
+            if summary["runs"][k]["status"] == "pending":
+                summary["runs"][k]["status"] = "interrupted"
+        summary["sweep"] |= {"status": "interrupted", "signal": err.name,
+                             "wall_s": round(time.perf_counter() - t0, 1)}
+        write_summary(sweep_dir, summary)
+        raise SweepInterrupted(err.signum, summary) from None
+    summary["sweep"]["status"] = "finished"
     summary["sweep"]["wall_s"] = round(time.perf_counter() - t0, 1)
     write_summary(sweep_dir, summary)
     plot_learning_curves(summary["runs"], sweep_dir / "learning_curves.png")
     return summary
 
 
-def run_again(runner: str, cfg: dict[str, Any], run_dir: str, name: str) -> dict[str, Any]:
+class SweepInterrupted(Interrupted):
+    """A sweep stopped by a signal; ``summary`` (also in summary.json) marks the runs that did
+    not finish "interrupted"."""
+
+    def __init__(self, signum: int, summary: dict[str, Any]) -> None:
+        super().__init__(signum)
+        self.summary = summary
+
+
+def run_again(runner: str, cfg: dict[str, Any], run_dir: str, name: str,
+              resume: bool = False) -> dict[str, Any]:
     """In a worker: a sweep run whose worker died under it, from its start, as the serial run
     is. The lost attempt's folder (a real folder the sweep gave that run, never a link) is
-    removed first: its checkpoints and policy files belong to no finished run."""
+    removed first: its checkpoints and policy files belong to no finished run. Only what the
+    attempt wrote goes (its manifest, lg_env.run_folder)."""
     folder = Path(run_dir)
-    if folder.is_dir() and not folder.is_symlink():
-        shutil.rmtree(folder)
+    if run_folder.has_manifest(folder) and not folder.is_symlink():
+        run_folder.remove_written(folder)
     return call_script(runner, "sweep_run", cfg, run_dir, name)
 
 
@@ -370,6 +432,18 @@ def main(args: argparse.Namespace, runner: str = RUNNER) -> int:
     except (SweepUsageError, RayUnavailable) as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2
+    except SweepInterrupted as stopped:
+        runs = stopped.summary["runs"]
+        done = sum(r["status"] in ("ok", "kept", "failed") for r in runs)
+        print(f"{PROG}: sweep interrupted by {stopped.name}: {done} of {len(runs)} runs "
+              f"finished, the others marked interrupted in "
+              f"{args.out / stopped.summary['sweep']['name']}/summary.json; continue with "
+              "--resume", file=sys.stderr)
+        return stopped.exit_code
+    except KeyboardInterrupt as err:     # before the runs started (Ray starting, ...)
+        print(f"{PROG}: sweep interrupted by {signal_name(err)} before its runs started",
+              file=sys.stderr)
+        return exit_code(err)
     agg = summary["aggregates"]
     sweep_dir = args.out / summary["sweep"]["name"]
     rates = []
