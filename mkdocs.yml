@@ -74,6 +74,7 @@ nav:
       - envs/FreePistonStart60V-v0.md
       - envs/FreePistonStartGeneralization-v0.md
       - envs/FreePistonStartRig-v0.md
+      - envs/FreePistonStartGeneralizationRig-v0.md
   - Plant model:
       - plant/index.md
       - plant/parameters.md

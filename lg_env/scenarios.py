@@ -130,6 +130,10 @@ _ALL: tuple[Scenario, ...] = (
              "randomised plants seen through the rig's sensors: 5 um encoder, 1-period delay, "
              "phase current with 0.2 A noise and 0.1 A offset, plus the last command",
              {"randomize": DEFAULT_RANDOMIZATION, **RIG_SENSING}),
+    Scenario("generalization_rig", 6, "FreePistonStartGeneralizationRig-v0",
+             "held out: the generalisation test's plants seen through the rig's sensors (no "
+             "pressures; the starters know the data sheet only)",
+             {"randomize": GENERALIZATION_RANGES, **RIG_SENSING}, held_out=True),
 )
 
 SCENARIOS: Mapping[str, Scenario] = MappingProxyType({s.name: s for s in _ALL})

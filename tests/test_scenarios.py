@@ -93,17 +93,19 @@ def test_generalization_is_wider_than_training_and_varies_what_training_never_do
         assert np.isfinite(obs).all()
 
 
-def test_train_refuses_the_held_out_scenario(tmp_path):
-    assert scenarios.held_out_ids() == {"FreePistonStartGeneralization-v0"}
+@pytest.mark.parametrize("name, env_id", [
+    ("generalization", "FreePistonStartGeneralization-v0"),
+    ("generalization_rig", "FreePistonStartGeneralizationRig-v0")])
+def test_train_refuses_the_held_out_scenario(tmp_path, name, env_id):
+    assert scenarios.held_out_ids() == {"FreePistonStartGeneralization-v0",
+                                        "FreePistonStartGeneralizationRig-v0"}
     base = (ROOT / "configs" / "train" / "ppo.yaml").read_text()
-    for text in (base.replace("env_id: FreePistonStart-v0\n",
-                              "env_id: FreePistonStartGeneralization-v0\n", 1),
-                 base.replace("  env_id: FreePistonStart-v0   #",
-                              "  env_id: FreePistonStartGeneralization-v0   #", 1)):
+    for text in (base.replace("env_id: FreePistonStart-v0\n", f"env_id: {env_id}\n", 1),
+                 base.replace("  env_id: FreePistonStart-v0   #", f"  env_id: {env_id}   #", 1)):
         assert text != base
         path = tmp_path / "held_out.yaml"
         path.write_text(text)
-        with pytest.raises(train.ConfigError, match="held-out scenario 'generalization'"):
+        with pytest.raises(train.ConfigError, match=f"held-out scenario '{name}'"):
             train.load_config(path, {})
     cfg = train.load_config(ROOT / "configs" / "train" / "ppo.yaml", {})
     cfg["env_kwargs"] = {"randomize": {k: list(v) for k, v in GENERALIZATION_RANGES.items()}}
