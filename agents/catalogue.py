@@ -46,18 +46,33 @@ def _bang_bang(stop_rule: str, force_n: float | None = None) -> Factory:
     return make
 
 
+# On the rig's sensors energy shaping aims lower in the TDC window (0.3 of its width, not the
+# centre): the springs it plans with are fitted from the encoder, not measured, and a miss
+# past the window is an over-compression while a miss short of it costs one more stroke.
+# Chosen on validation plants (base seed 7, 100 generalisation-rig and 200 rig plants): 0.5,
+# 0.4, 0.3, 0.15 started 81, 93, 96, 97 of 100 and 184, 191, 199, 200 of 200.
+RIG_AIM_FRACTION = 0.3
+
+
 def _energy_shaping(config: PlantConfig, drive: DriveSettings, **options) -> Starter:
-    return EnergyShapingStarter(config, commutation=drive.commutation,
-                                control_period_s=drive.control_period_s,
-                                window_mm=drive.window_mm, **options)
+    if drive.observation == "rig":
+        options.setdefault("aim_fraction", RIG_AIM_FRACTION)
+    observer = options.pop("rig_observer", None)
+    starter = EnergyShapingStarter(config, commutation=drive.commutation,
+                                   control_period_s=drive.control_period_s,
+                                   window_mm=drive.window_mm, **options)
+    if observer is not None:      # read by _observed: an ablation of the rig observer
+        starter.rig_observer = observer
+    return starter
 
 
 def _energy_shaping_without(**options) -> Factory:
-    return lambda config, drive: _energy_shaping(config, drive, **options)
+    return lambda config, drive: _energy_shaping(config, drive, **dict(options))
 
 
 def _energy_shaping_encoder(config: PlantConfig, drive: DriveSettings) -> Starter:
-    return EncoderObserver(_energy_shaping(config, drive), config, drive.control_period_s)
+    return EncoderObserver(_energy_shaping(config, drive, aim_fraction=0.5), config,
+                           drive.control_period_s)
 
 
 # name -> (one-line description, factory). Forces are converted with the force constant
@@ -95,6 +110,31 @@ ABLATIONS: dict[str, tuple[str, Factory]] = {
     "energy_shaping_farther_first": ("energy shaping whose first push always goes toward the "
                                      "farther head, not the planned direction",
                                      _energy_shaping_without(first_push="farther")),
+    # On the rig's sensors (each also runs, unchanged, where pressures are observed):
+    "energy_shaping_rig_data_sheet": ("energy shaping on the rig's sensors with the data-sheet "
+                                      "springs, mass, friction and cogging, the window's "
+                                      "centre as aim and no reversal hold",
+                                      _energy_shaping_without(
+                                          aim_fraction=0.5,
+                                          rig_observer={"identify": None, "reversal_m": 0.0})),
+    "energy_shaping_rig_no_charge": ("energy shaping on the rig's sensors without the online "
+                                     "estimate of each compression's charge",
+                                     _energy_shaping_without(
+                                         rig_observer={"identify": ("mechanics", "gas")})),
+    "energy_shaping_rig_no_gas": ("energy shaping on the rig's sensors with the data-sheet "
+                                  "clearance and polytropic index",
+                                  _energy_shaping_without(
+                                      rig_observer={"identify": ("mechanics", "charge")})),
+    "energy_shaping_rig_no_mechanics": ("energy shaping on the rig's sensors with the "
+                                        "data-sheet mass, friction and cogging",
+                                        _energy_shaping_without(
+                                            rig_observer={"identify": ("gas", "charge")})),
+    "energy_shaping_rig_no_hold": ("energy shaping on the rig's sensors taking every sign "
+                                   "change of the estimated velocity as a reversal",
+                                   _energy_shaping_without(rig_observer={"reversal_m": 0.0})),
+    "energy_shaping_rig_centre_aim": ("energy shaping on the rig's sensors aiming at the "
+                                      "window's centre",
+                                      _energy_shaping_without(aim_fraction=0.5)),
 }
 HAND_DESIGNED.update(ABLATIONS)
 ENCODER_POLICY = DEFAULT_POLICY.with_name("ppo_encoder_stacked.zip")
@@ -152,7 +192,8 @@ def _observed(starter: Starter, config: PlantConfig, drive: DriveSettings) -> St
         return EncoderObserver(starter, config, drive.control_period_s, name=starter.name)
     if drive.observation == "rig":
         return RigObserver(starter, config, drive.control_period_s, drive.delay_periods,
-                           name=starter.name)
+                           name=starter.name, commutation=drive.commutation,
+                           **getattr(starter, "rig_observer", {}))
     raise ValueError(f"unknown observation {drive.observation!r}; valid: full, encoder, rig")
 
 

@@ -39,6 +39,16 @@ scenario (randomised plants, 5 um, 0.2 A noise) started 93/100 with it and 100/1
 one-period delay (63 and 86/100 at two periods); the starter is tuned on states that are
 consistent with each other, and the extrapolated x, v near a turning point are not.
 
+By default the rig observer identifies the plant from the encoder and the measured current
+instead of taking the data sheet (:mod:`freepistonstart.agents.rig_identification`; ``identify``
+names the parts: "mechanics" for mass, friction and cogging, "gas" for clearance and index,
+"charge" for each compression's trapped charge, ``None`` for none), rebuilds the pressures from
+the fit, and hands the fit to a starter with a plant model of its own (energy shaping) in place
+of that starter's own identification. It also holds the motion's direction until the position
+has come back ``reversal_m`` from its extreme (see ``_track``). On validation plants (base seed 7)
+energy shaping behind it started 97 of 100 generalisation-rig plants against 70 with the data
+sheet; the catalogue's ablations (``energy_shaping_rig_*``) measure each part on the test set.
+
 ``PositionOnly`` wraps a policy trained on the encoder-only observation so that it can run on
 the full one: it passes on the first value only.
 
@@ -54,6 +64,7 @@ from typing import Any
 import numpy as np
 
 from freepistonstart.agents.base import Starter
+from freepistonstart.agents.rig_identification import PARTS, RigIdentifier
 from freepistonstart.agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig
 from lg_env.envs import fields
@@ -61,6 +72,8 @@ from lg_env.envs import fields
 _X = fields.obs_index("encoder", "position")
 _RIG_X = fields.obs_index("rig", "position")
 _RIG_I = fields.obs_index("rig", "current")
+HELD_SPEED_M_S = 1e-3     # the speed shown while a slow motion keeps its direction
+REVERSAL_M = 5e-5         # how far back from its extreme a reversal is taken (10 counts of 5 um)
 
 
 class EncoderObserver:
@@ -154,17 +167,69 @@ class RigObserver(EncoderObserver):
 
     def __init__(self, starter: Starter, config: PlantConfig, control_period_s: float = 1e-3,
                  delay_periods: int = 0, name: str | None = None,
-                 predict: bool = False) -> None:
+                 predict: bool = False, identify: tuple[str, ...] | None = PARTS,
+                 commutation: str = "six_step", reversal_m: float = REVERSAL_M) -> None:
         if delay_periods not in (0, 1, 2):
             raise ValueError(f"delay_periods must be 0, 1 or 2 control periods, "
                              f"got {delay_periods!r}")
+        if not 0.0 <= reversal_m <= 1e-3:
+            raise ValueError(f"reversal_m must be in [0, 1e-3] m, got {reversal_m}")
         self.delay = int(delay_periods)
         self.predict = bool(predict)
+        self.reversal_m = float(reversal_m)
+        self.identifier = (RigIdentifier(StrokeModel(config, commutation), control_period_s,
+                                         parts=tuple(identify)) if identify else None)
+        # A starter with a plant model of its own (energy shaping) plans with what the
+        # identifier fits, in place of its own identification from the (estimated) pressures.
+        self._adopts = self.identifier is not None and hasattr(starter, "model")
+        if self._adopts:
+            starter.estimator = None
+            starter.gas_estimator = None
         super().__init__(starter, config, control_period_s, name or f"{starter.name}_rig")
 
     def reset(self) -> None:
         super().reset()
         self._sent: list[float] = []            # set points since the newest sample, A
+        self._held = 0                          # the motion's direction as held (0 at rest)
+        self._extreme = 0.0                     # farthest position along it, m
+        if self.identifier is not None:
+            self.identifier.reset()
+
+    def _track(self, x: float) -> float:
+        """As the encoder observer's, but a reversal is taken only once the position has come
+        back ``reversal_m`` from its extreme, and until then the velocity keeps the motion's
+        sign: a slow push from rest through a quantised, delayed encoder otherwise shows a
+        backward velocity now and then, the starter reverses its push, and the two lock into a
+        chatter that never starts the engine."""
+        if self.reversal_m == 0.0:
+            return super()._track(x)
+        self._x = (self._x + [x])[-3:]
+        v = self._velocity()
+        d = self._held
+        if d == 0:
+            if v != 0.0:
+                self._held, self._extreme = (1 if v > 0.0 else -1), x
+            return v
+        if d * x > d * self._extreme:
+            self._extreme = x
+        if d * (self._extreme - x) > self.reversal_m:      # it came back: a turning point
+            self._tp = self._extreme
+            self._held, self._extreme = -d, x
+            d = -d
+        return d * max(d * v, HELD_SPEED_M_S)
+
+    def _pressure(self, x: float, side: int, first: bool) -> float:
+        if self.identifier is None:
+            return super()._pressure(x, side, first)
+        return self.identifier.pressure(x, side)
+
+    def _act_on(self, x: float, v: float, i: float, first: bool) -> np.ndarray:
+        if self._adopts:
+            e, m = self.identifier.estimate, self.starter.model
+            m.mass, m.friction, m.cog_peak = e.mass, e.friction, e.cogging_peak
+            m.clearance, m.k = e.clearance, e.index
+            m.x_port = self.identifier.port_position()
+        return super()._act_on(x, v, i, first)
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float64).reshape(-1)
@@ -173,6 +238,8 @@ class RigObserver(EncoderObserver):
                              f"({fields.obs_size('rig')} values), got {o.size}")
         x_d, i_d = o[_RIG_X] * self.x_scale_m, o[_RIG_I] * self.i_max
         first = not self._x
+        if self.identifier is not None:
+            self.identifier.add(x_d, i_d)
         v_d = self._track(x_d)
         ahead = self.delay if self.predict else 0
         tau = ahead * self.dt
