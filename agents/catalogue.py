@@ -191,9 +191,12 @@ def _observed(starter: Starter, config: PlantConfig, drive: DriveSettings) -> St
     if drive.observation == "encoder":
         return EncoderObserver(starter, config, drive.control_period_s, name=starter.name)
     if drive.observation == "rig":
+        # The identification and the reversal hold serve a starter that plans with a plant
+        # model (energy shaping); the others keep the data-sheet observer they were tuned with.
+        options = {} if hasattr(starter, "model") else {"identify": None, "reversal_m": 0.0}
+        options.update(getattr(starter, "rig_observer", {}))
         return RigObserver(starter, config, drive.control_period_s, drive.delay_periods,
-                           name=starter.name, commutation=drive.commutation,
-                           **getattr(starter, "rig_observer", {}))
+                           name=starter.name, commutation=drive.commutation, **options)
     raise ValueError(f"unknown observation {drive.observation!r}; valid: full, encoder, rig")
 
 
