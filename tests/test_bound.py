@@ -33,7 +33,7 @@ def _play(ep, act):
     steps = []
     while True:
         x0, w0, n0 = u.S[layout.S_X], u.S[layout.S_WMOT], u.S[layout.S_TP_COUNT]
-        a = np.array([act(obs, info, u.S)], dtype=np.float32)
+        a = np.asarray(act(obs, info, u.S), dtype=np.float32).reshape(1)
         obs, _, terminated, truncated, info = env.step(a)
         steps.append((x0, u.S[layout.S_X], w0, u.S[layout.S_WMOT], n0, u.S[layout.S_TP_COUNT]))
         if terminated or truncated:

@@ -175,7 +175,9 @@ def test_evaluate_sigterm_writes_the_finished_cells_marked_partial(tmp_path):
     with open(err_log, "w") as stderr:
         proc = subprocess.Popen([sys.executable, str(ROOT / "evaluate.py"), "--agents",
                                  "bang_bang_350n", "energy_shaping", "--scenarios", "nominal",
-                                 "randomized", "--episodes", "2", "--no-plots", "--workers", "1",
+                                 "randomized", "square_wave", "generalization", "rig",
+                                 # enough cells that the signal lands before the last one
+                                 "--episodes", "50", "--no-plots", "--workers", "1",
                                  "--json", str(out)], stdout=subprocess.PIPE, stderr=stderr,
                                 text=True, cwd=tmp_path)
         wait_for(err_log, "started", proc, timeout=600)
@@ -190,7 +192,7 @@ def test_evaluate_sigterm_writes_the_finished_cells_marked_partial(tmp_path):
     assert record["partial"]["interrupted_by"] == "SIGTERM"
     cells = {(r["agent"], r["scenario"]) for r in record["results"]}
     assert ("optimal", "nominal") in cells and ("bang_bang_350n", "nominal") in cells
-    assert len(cells) < 6 and record["partial"]["cells_finished"] == len(cells)
+    assert len(cells) < 15 and record["partial"]["cells_finished"] == len(cells)
     assert "bang_bang_350n" in stdout    # the table of the finished cells
 
 
