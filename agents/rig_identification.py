@@ -288,6 +288,13 @@ class RigIdentifier:
                 spread = max(1.4826 * float(np.median(resid)), FORCE_NOISE_N / 5.0)
                 keep = (resid < 5.0 * spread).astype(np.float64)
         _, theta = solve(c_best, k_best)
+        # A sanity box, as for the full observation's estimator: outside it the data are not
+        # what the model thinks they are, and the last estimate stays.
+        if not (0.5 * nom.mass <= theta[0] <= 2.0 * nom.mass
+                and 0.0 <= theta[1] <= 3.0 * nom.friction + 100.0
+                and 0.0 <= theta[2] <= 3.0 * nom.cogging_peak + 100.0
+                and np.all(theta[3:] > 0.0)):
+            return
         e = self.estimate
         e.mass, e.friction, e.cogging_peak = (float(v) for v in theta[:3])
         e.clearance, e.index = float(c_best), float(k_best)
