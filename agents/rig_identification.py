@@ -65,6 +65,17 @@ def _positions(x3: np.ndarray) -> np.ndarray:
     """(rows, 9): the parabola through each row's three samples at the quadrature points."""
     x0, x1, x2 = x3[:, 0:1], x3[:, 1:2], x3[:, 2:3]
     return x1 + 0.5 * (x2 - x0) * _TAU + 0.5 * (x2 - 2.0 * x1 + x0) * _TAU ** 2
+
+
+def _charge_force(model: StrokeModel, xq: np.ndarray, side, x_ref, c: float,
+                  k: float) -> np.ndarray:
+    """Per row, s_j A p_a <(V_j(x_ref) / V_j(x))^k> over its quadrature points xq (rows, 9):
+    the force of a charge beta = 1, N (side and x_ref per row, or one for all rows)."""
+    side, x_ref = np.asarray(side, dtype=np.float64), np.asarray(x_ref, dtype=np.float64)
+    ratio = (model.x_tdc + c - side * x_ref)[..., None] / (model.x_tdc + c - side[..., None] * xq)
+    return side * model.area * model.p_a * (ratio ** k @ _WEIGHT)
+
+
 PARTS = ("mechanics", "gas", "charge")
 
 
@@ -176,7 +187,7 @@ class RigIdentifier:
                 self._acc.pop(self._closure[side], None)
             self._closure[side] = -1
             return
-        if self._closure[side] < 0 and (first or not self.open_for_sure(x, side)):
+        if self._closure[side] < 0:
             # A new charge: ambient at the start position at reset, else taken at the port.
             self._closure[side] = len(self.beta)
             self._x_ref.append(x if first else side * self.model.x_port)
@@ -210,12 +221,10 @@ class RigIdentifier:
     # --- the fit ----------------------------------------------------------------------------
     def _gas_columns(self, xs: np.ndarray, closures, c: float, k: float) -> np.ndarray:
         """(rows, len(closures)): s_j A p_a <(V_ref / V(x))^k> of each closure, N."""
-        m = self.model
+        xq = _positions(xs)
         out = np.empty((xs.shape[0], len(closures)))
         for q, cl in enumerate(closures):
-            side = self._side[cl]
-            ratio = self._volume(self._x_ref[cl], side, c) / self._volume(_positions(xs), side, c)
-            out[:, q] = side * m.area * m.p_a * (ratio ** k) @ _WEIGHT
+            out[:, q] = _charge_force(self.model, xq, self._side[cl], self._x_ref[cl], c, k)
         return out
 
     def _open_term(self, x: float, closures) -> float:
@@ -235,9 +244,8 @@ class RigIdentifier:
         e_cl = np.array([cl for _, cl in ent], dtype=np.int64)
         side = np.array(self._side, dtype=np.float64)[e_cl]
         x_ref = np.array(self._x_ref)[e_cl]
-        x3 = _positions(np.array([r[:3] for r in rows])[e_row])
+        xq = _positions(np.array([r[:3] for r in rows])[e_row])
         m, nom = self.model, self.nominal
-        scale = side * m.area * m.p_a
         theta0 = np.concatenate([[nom.mass, nom.friction, nom.cogging_peak],
                                  [1.0 if not p else self.estimate.port_charge
                                   for p in self._port]])
@@ -252,9 +260,8 @@ class RigIdentifier:
         a[:, :3] = base
 
         def solve(c: float, k: float) -> tuple[float, np.ndarray]:
-            ratio = (m.x_tdc + c - side * x_ref)[:, None] / (m.x_tdc + c - side[:, None] * x3)
             a[:, 3:] = 0.0
-            a[e_row, 3 + e_cl] = scale * (ratio ** k @ _WEIGHT)
+            a[e_row, 3 + e_cl] = _charge_force(m, xq, side, x_ref, c, k)
             w = a * keep[:, None]
             ata = w.T @ w + np.diag(lam)
             theta = np.linalg.solve(ata, w.T @ rhs + lam * theta0)
@@ -271,7 +278,7 @@ class RigIdentifier:
             if "gas" in self.parts:
                 c_lo, c_hi = self.c_range
                 # No clearance smaller than the travel seen beyond the nominal TDC allows.
-                c_lo = max(c_lo, float(np.max(side[:, None] * x3, initial=0.0)) - m.x_tdc + 1e-4)
+                c_lo = max(c_lo, float(np.max(side[:, None] * xq, initial=0.0)) - m.x_tdc + 1e-4)
                 if c_lo >= c_hi:
                     return
                 k_lo, k_hi = INDEX_RANGE

@@ -30,15 +30,9 @@ import train  # noqa: E402
 from freepistonstart import evaluate  # noqa: E402
 from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
 from lg_env import distributed  # noqa: E402
+from tiny_configs import TINY_PPO  # noqa: E402  (tests/, on the path under pytest)
 
-TINY = {
-    "env_id": "FreePistonStart-v0",
-    "env_kwargs": {"shaping": 1.0, "time_limit_s": 0.3},
-    "n_envs": 4, "total_steps": 1024, "seed": 0, "progress_bar": False,
-    "checkpoint_every_steps": 512,
-    "ppo": {"n_steps": 128, "batch_size": 256, "n_epochs": 2},
-    "eval": {"every_steps": 512, "n_episodes": 4, "seed_start": 500},
-}
+TINY = {**TINY_PPO, "checkpoint_every_steps": 512}
 
 
 @pytest.fixture(scope="module", autouse=True)
