@@ -13,6 +13,7 @@ from gymnasium.envs.registration import register, registry
 
 from lg_env import scenarios as _scenarios
 from lg_env.compiled_cache import configure as _configure_compiled_cache
+from lg_env.envs import training_env_ids as _training_env_ids
 
 _configure_compiled_cache()        # before any compiled module is imported
 
@@ -34,8 +35,9 @@ __version__: str = _installed_version()
 
 _ENTRY = "lg_env.envs.freepiston_start:FreePistonStartEnv"
 
-# id -> default kwargs, one per scenario of lg_env/scenarios.py (where each is described).
-ENV_IDS: dict[str, dict] = _scenarios.env_ids()
+# id -> default kwargs, one per scenario of lg_env/scenarios.py (where each is described), then
+# the training variants of lg_env/envs/__init__.py (ids to train on, not to report).
+ENV_IDS: dict[str, dict] = {**_scenarios.env_ids(), **_training_env_ids()}
 
 
 def _register() -> None:

@@ -63,7 +63,9 @@ def test_names_indices_and_ids_are_unique_and_a_duplicate_is_refused(monkeypatch
 
 
 def test_registration_and_evaluate_read_the_scenarios():
-    assert lg_env.ENV_IDS == scenarios.env_ids()
+    # every scenario's id, then the training variants (ids to train on, with no scenario)
+    assert lg_env.ENV_IDS == {**scenarios.env_ids(), **lg_env.envs.training_env_ids()}
+    assert not set(lg_env.envs.TRAINING_VARIANTS) & set(scenarios.env_ids())
     for name, sc in SCENARIOS.items():
         assert evaluate.SCENARIOS[name] == (sc.env_id, sc.description)
         assert gym.spec(sc.env_id).kwargs == scenarios.env_ids()[sc.env_id]
