@@ -1,10 +1,10 @@
 """The lower bound with and without its one assumption, on evaluate.py's default episodes.
 
-    python docs/experiments/bound_without_assumption.py [--json FILE]
+    python -m research.bound_without_assumption [--json FILE]
 
 For every scenario and every one of its 100 default episodes: the shipped T_lb (leak allowance
 0.30, lg_env/optimal/bound.py; recomputed here and checked equal to the shipped value to
-rounding, lg_env.optimal.restamp.same), T_lb with no assumption on blow-by (allowance 1: the gas
+rounding, freepistonstart.oracle.restamp.same), T_lb with no assumption on blow-by (allowance 1: the gas
 part of the potential floor dropped, a bound for every controller), and the shipped T_opt;
 prints per scenario the medians and the median gaps T_opt / T_lb.
 """
@@ -22,13 +22,11 @@ import lg_env  # noqa: F401  (registers the environments)
 from lg_env import scenarios
 from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE
 from lg_env.optimal.episode import make_episode
-from lg_env.optimal.restamp import same
-from lg_env.optimal.solutions import References
+from freepistonstart.oracle.restamp import same
+from freepistonstart.oracle.references import References
 from lg_env.run_record import run_record
+from freepistonstart.benchmark import SCENARIOS, episode_seeds
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
-from evaluate import SCENARIOS, episode_seeds  # noqa: E402
 
 
 def main() -> None:
@@ -64,7 +62,7 @@ def main() -> None:
               + ("-" if r["gap_median"] is None else
                  f"{r['gap_median']:.2f} -> {r['gap_no_assumption_median']:.2f}"))
     if args.json:
-        record = {**run_record(command=["python", "docs/experiments/bound_without_assumption.py",
+        record = {**run_record(command=["python", "-m", "research.bound_without_assumption",
                                         *sys.argv[1:]], seed=0,
                                config={"leak_allowance": [DEFAULT_LEAK_ALLOWANCE, 1.0]}),
                   "results": rows}

@@ -1,8 +1,9 @@
 """Where does the drive's right-hand side jump inside an RK4 step? A trace of the clip branches.
 
-    python docs/experiments/clip_jump_trace.py            # the 200-us miss and the shipped plant
+    python -m research.clip_jump_trace            # the 200-us miss and the shipped plant
 
-Runs the compiled core as plain Python (NUMBA_DISABLE_JIT=1, set before numba is imported) and
+Runs the compiled core as plain Python (NUMBA_DISABLE_JIT=1, in a child process
+that sets it before numba is imported) and
 wraps the two switched legs' voltage functions of lg_env/plant/drive.py, so that every RK4 step
 records which clip branch each of its four stages took: with the off leg clamped, neither leg
 clipped, one (the other then holds its phase voltage) or both; with it floating, clipped or
@@ -19,14 +20,17 @@ such a jump above 1 uV with their total. Writes nothing.
 
 from __future__ import annotations
 
+import argparse
 import collections
 import os
+import subprocess
+import sys
 
-os.environ["NUMBA_DISABLE_JIT"] = "1"      # before any compiled module is imported
+from lg_env.drive_checks import BOTH_LEGS_CLIP
 
-from energy_balance_search import BOTH_LEGS_CLIP, residual  # noqa: E402  (this folder)
-
-from lg_env.plant import drive, integrator  # noqa: E402
+# numba reads NUMBA_DISABLE_JIT once, when it is first imported: a process that has not set it
+# runs the study in a child that has (the wrappers below see only plain-Python calls).
+JIT_OFF = {"NUMBA_DISABLE_JIT": "1"}
 
 
 def _clip(u: float, rail: float) -> float:
@@ -34,6 +38,9 @@ def _clip(u: float, rail: float) -> float:
 
 
 def trace(values: dict[str, float]) -> tuple[collections.Counter, int, float]:
+    from lg_env.plant import drive, integrator
+    from research.energy_balance_search import residual
+
     branches: list[tuple] = []
     jumps: list[float] = []
     clamped, legs, rk4 = drive._legs_for_clamped, drive._legs, integrator._rk4
@@ -77,14 +84,19 @@ def trace(values: dict[str, float]) -> tuple[collections.Counter, int, float]:
     return pairs, jump_steps, jump_total
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args(argv)
+    if os.environ.get("NUMBA_DISABLE_JIT") != "1":
+        return subprocess.run([sys.executable, "-m", "research.clip_jump_trace"],
+                              env={**os.environ, **JIT_OFF}).returncode
     for name, values in (("200-us miss (BOTH_LEGS_CLIP)", BOTH_LEGS_CLIP), ("shipped plant", {})):
         pairs, steps, total = trace(values)
         print(f"{name}: RK4 steps where the pre-fix law jumps by > 1 uV: {steps} "
               f"(jumps summed {total:.0f} V)")
         for pair, n in pairs.most_common():
             print(f"  {n:4d} steps cross {pair}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -8,7 +8,7 @@ shaping's planned first push (the starter still sees every observation, so its o
 fits run as usual), then energy shaping acts. Validation plants only: randomised seeds
 20000-20199 (outside every training, validation and evaluate.py seed set).
 
-    python docs/experiments/counter_push.py --json docs/results/counter_push.json
+    python -m research.counter_push --json docs/results/counter_push.json
 
 Prints, per k: starts out of 200, median time, the mean of T_energy_shaping / T_k over the
 plants both start (> 1: the counter-push is faster), and how many plants it makes sooner / later,
@@ -27,7 +27,7 @@ import numpy as np
 
 import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.catalogue import make_starter
-from freepistonstart.evaluate import drive_settings
+from freepistonstart.benchmark import drive_settings
 from lg_env.run_record import package_versions
 
 ENV_ID = "FreePistonStartRandomized-v0"
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             json.dump({"what": __doc__.splitlines()[0], "env_id": ENV_ID, "seeds": seeds,
                        "push_ms": list(PUSH_MS), "weak_ms": args.weak_ms,
                        "times_s": {str(k): v for k, v in times.items()}, "summary": summary,
-                       "command": ["python", "docs/experiments/counter_push.py", *sys.argv[1:]],
+                       "command": ["python", "-m", "research.counter_push", *sys.argv[1:]],
                        "versions": package_versions(),
                        "wall_s": time.perf_counter() - t0}, f, indent=1)
     return 0

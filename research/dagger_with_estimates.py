@@ -1,12 +1,12 @@
 """DAgger with the expert's online plant estimates as inputs: does identification generalise?
 
-    python docs/experiments/dagger_with_estimates.py --seed 0 --json docs/results/learned/dagger_estimates_seed0.json
-    python docs/experiments/dagger_with_estimates.py --features turning_points \
+    python -m research.dagger_with_estimates --seed 0 --json docs/results/learned/dagger_estimates_seed0.json
+    python -m research.dagger_with_estimates --features turning_points \
         --config configs/train/dagger_robust.yaml --seed 0 --json docs/results/learned/dagger_turning_points_seed0.json
 
 The DAgger students (agents/imitation.py) imitate energy shaping from the observation alone
 and over-compress on held-out plants whose gas spring is softer than any in training
-(docs/experiments/generalization_failures.py); energy shaping itself fits the clearance,
+(research/generalization_failures.py); energy shaping itself fits the clearance,
 polytropic index, mass and friction online. Here the student gets those fits as five more
 inputs beside its 4 stacked observations: an energy-shaping starter runs beside it as an
 *observer* (its action discarded), and after each observation its model's mass, friction,
@@ -59,7 +59,7 @@ from freepistonstart.agents.stroke_features import turning_point_features
 from lg_env import scenarios
 from lg_env.run_record import run_record
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "train" / "dagger_robust_gas.yaml"
 # evaluate.py's scenarios with the full observation, in its order
 SCENARIOS = ("nominal", "randomized", "square_wave", "bus_60v", "generalization")
@@ -248,8 +248,7 @@ def main() -> None:
             best = (key, {n: t.detach().clone() for n, t in policy.state_dict().items()}, r)
     policy.load_state_dict(best[1])
     train_wall = time.perf_counter() - t_start
-    sys.path.insert(0, str(ROOT))
-    from evaluate import episode_seeds
+    from freepistonstart.benchmark import episode_seeds
     tests, fresh = {}, {}
     for sc in args.scenarios:
         env = gym.make(scenarios.get(sc).env_id)
@@ -278,7 +277,8 @@ def main() -> None:
            "config": str(args.config.resolve().relative_to(ROOT)),
            "kept_round": best[2], "history": history,
            "train_wall_s": round(train_wall, 1), "tests": tests, "fresh_tests": fresh,
-           **run_record(seed=seed, command=" ".join(["python", *sys.argv]))}
+           **run_record(seed=seed, command=" ".join(["python", "-m", "research.dagger_with_estimates",
+                                                     *sys.argv[1:]]))}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=1))

@@ -1,6 +1,6 @@
 """How the headline results depend on the drive's estimates: phase inductance and bus voltage.
 
-    python docs/experiments/drive_sensitivity.py --json docs/results/drive_sensitivity.json
+    python -m research.drive_sensitivity --json docs/results/drive_sensitivity.json
 
 For each phase inductance L in 0.5-4 mH (the estimate is 2 mH):
   * the best starter's time to start: energy shaping on the nominal plant, reset seeds
@@ -86,7 +86,7 @@ def main() -> None:
                          "peak_phase_current_a": r["peak_phase_current_a"]})
         print(bus_rows[-1], flush=True)
     record = {**run_record(config=base.to_dict(), seed=0,
-                           command="python docs/experiments/drive_sensitivity.py --json "
+                           command="python -m research.drive_sensitivity --json "
                                    + str(args.json)),
               "inductance": rows, "bus_at_peak_speed": bus_rows}
     args.json.write_text(json.dumps(record, indent=1))

@@ -44,22 +44,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from lg_env.config import load_plant_config
+from lg_env.drive_checks import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE, command_rule
 from lg_env.plant import layout
 from lg_env.plant.integrator import begin_period, end_period, substep
 from lg_env.plant.model import Plant
 from lg_env.run_record import run_record
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
-from energy_balance_search import draw  # noqa: E402
-from test_drive import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE, _commands  # noqa: E402
+from research.energy_balance_search import draw
 
 TOL, FLOOR_J, SPEC = 5e-4, 1e-3, 1e-3
 CASES = {**MISSES_ENERGY_BALANCE, "both_legs_clip": ("six_step", BOTH_LEGS_CLIP),
@@ -79,7 +76,7 @@ def run(values: dict, commutation: str, rule_kind: str, checked: bool, cap: int,
     plant = Plant(load_plant_config().replace(**values), drive="current", commutation=commutation)
     plant.reset(0.0)
     S, P = plant.S, plant.P
-    rule = _commands(rule_kind, np.random.default_rng(0))
+    rule = command_rule(rule_kind, np.random.default_rng(0))
     h, n0 = P[layout.P_H], P[layout.P_NSPLIT]
     redone = substeps = rk4 = 0
     for _ in range(periods):
@@ -162,7 +159,7 @@ def main() -> None:
         results["search"] = search(args.draws, args.seed, args.cap)
     print(f"{time.perf_counter() - t0:.0f} s")
     if args.json:
-        record = run_record(command=["python", "docs/experiments/energy_balance_control.py",
+        record = run_record(command=["python", "-m", "research.energy_balance_control",
                                      "--draws", str(args.draws), "--seed", str(args.seed),
                                      "--cap", str(args.cap)], seed=args.seed)
         record.update({"tolerance": TOL, "spec": SPEC, "cap": args.cap, "results": results})

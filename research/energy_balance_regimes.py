@@ -1,7 +1,7 @@
 """Where does the energy balance's miss accrue: while the current regulator is in its linear regime,
 or while a leg is clipped? What an exact update of the regulated current would and would not fix.
 
-    python docs/experiments/energy_balance_regimes.py --json docs/results/energy_balance_regimes.json
+    python -m research.energy_balance_regimes --json docs/results/energy_balance_regimes.json
 
 An exact update of the regulated current is one cure for the 1e-3 energy-balance misses
 (docs/guide/limitations.md). With the default back-EMF feed-forward and no leg clipped,
@@ -34,19 +34,17 @@ from pathlib import Path
 import numpy as np
 
 from lg_env.config import load_plant_config
+from lg_env.drive_checks import MISSES_ENERGY_BALANCE, command_rule, energy_residual
 from lg_env.plant import layout
 from lg_env.plant.commutation import pattern
 from lg_env.plant.drive import phase_electrics
 from lg_env.plant.model import Plant
 from lg_env.run_record import run_record
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
-from energy_balance_search import motion_rule  # noqa: E402
-from test_drive import MISSES_ENERGY_BALANCE, _commands, _energy_residual  # noqa: E402
+from research.energy_balance_search import motion_rule
 
-# The two strict-xfail sets are tests/test_drive.py's (one definition; importing it needs the
-# test extra: pytest, hypothesis); the search's worst log-uniform set and the shipped plant.
+# The two sets that missed with the split rule alone (lg_env.drive_checks, as tests/test_drive.py
+# checks them); the search's worst log-uniform set and the shipped plant.
 CASES = {
     **MISSES_ENERGY_BALANCE,
     "search_worst_log_uniform": ("six_step", dict(
@@ -57,7 +55,7 @@ CASES = {
 }
 # The shipped plant under a new random set point each 1 ms (tests/test_drive.py's "random" rule:
 # what pre-sampled actions and PPO's exploration send), where its own miss is above the spec
-# (docs/experiments/energy_balance_control.py).
+# (research/energy_balance_control.py).
 RANDOM_SET_POINTS = {"shipped_plant_random_set_points": ("six_step", {}),
                      "shipped_plant_square_wave_random_set_points": ("square_wave", {})}
 
@@ -88,17 +86,17 @@ def run(commutation: str, values: dict, seed: int = 0, random_set_points: bool =
     h = float(P[layout.P_H])
     per_period = int(round(1e-3 / h))
     # energy_balance_search.residual's rule, as drawn there, or the test's uniform random one
-    rule = (_commands("random", np.random.default_rng(seed)) if random_set_points
+    rule = (command_rule("random", np.random.default_rng(seed)) if random_set_points
             else motion_rule(seed))
     books = {"regulated": [0.0, 0.0, 0], "clipped": [0.0, 0.0, 0], "commutation": [0.0, 0.0, 0]}
-    before = _energy_residual(plant)[0]
+    before = energy_residual(plant)[0]
     for _ in range(150):
         command = rule(plant)
         for _ in range(per_period):
             start = regulated(S, P, command)
             sector0 = S[layout.S_SECTOR]
             plant.step(command, h)
-            after = _energy_residual(plant)[0]
+            after = energy_residual(plant)[0]
             if S[layout.S_SECTOR] != sector0:
                 kind = "commutation"
             else:
@@ -109,7 +107,7 @@ def run(commutation: str, values: dict, seed: int = 0, random_set_points: bool =
             before = after
         if plant.head_strike:
             break
-    total, e_bus = (float(r) for r in _energy_residual(plant))
+    total, e_bus = (float(r) for r in energy_residual(plant))
     return {"commutation": commutation, "values": values, "bus_energy_j": e_bus,
             "residual_j": total, "relative_miss": abs(total) / max(abs(e_bus), 1e-3),
             "h_lambda_per_rk4_step": h * (1.0 / P[layout.P_TAU_I] + P[layout.P_R] / P[layout.P_L])
@@ -135,7 +133,8 @@ def main() -> None:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(run_record(
-            command=["python", *sys.argv], seed=0, results=results), indent=1))
+            command=["python", "-m", "research.energy_balance_regimes",
+                     *sys.argv[1:]], seed=0, results=results), indent=1))
 
 
 if __name__ == "__main__":

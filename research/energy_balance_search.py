@@ -1,8 +1,8 @@
 """How widely does the drive's energy balance miss its 1e-3 spec? A random search of the valid ranges.
 
-    python docs/experiments/energy_balance_search.py --draws 2000 --json docs/results/energy_balance_search.json
-    python docs/experiments/energy_balance_search.py --draws 400 --split-factor 2     # twice the RK4 steps
-    python docs/experiments/energy_balance_search.py --order      # convergence order, 3 plants
+    python -m research.energy_balance_search --draws 2000 --json docs/results/energy_balance_search.json
+    python -m research.energy_balance_search --draws 400 --split-factor 2     # twice the RK4 steps
+    python -m research.energy_balance_search --order      # convergence order, 3 plants
 
 The drive's specification: every parameter set the config accepts keeps bus energy = motor work + copper
 loss + change of magnetic energy within 1e-3 of the bus energy. tests/test_drive.py checks it on
@@ -21,8 +21,8 @@ stuck     the shipped plant's electrics (so h lambda = 0.45) with the translator
           friction (coulomb_friction 1000 N): every joule goes into the regulator's transients
 
 --split-factor K runs every set with K times the RK4 steps the split rule gives (STIFF_HL / K),
-which is what a tighter rule would cost. --order instead runs tests/test_drive.py's
-"shipped_substep" miss (a bang-bang start at 200 us), the same with square-wave commutation, and
+which is what a tighter rule would cost. --order instead runs lg_env.drive_checks.BOTH_LEGS_CLIP
+(a bang-bang start at 200 us), the same with square-wave commutation, and
 the shipped plant, each at 1, 2, 4 and 8 times the RK4 steps, and prints the miss and its ratio
 to the previous one (16 for a fourth-order method, 4 for second order). --scenarios N instead
 runs the first N plants of every evaluate.py scenario (its reset seeds for --seed; the drawn
@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from lg_env.config import load_plant_config
+from lg_env.drive_checks import BOTH_LEGS_CLIP
 from lg_env.plant import layout
 from lg_env.plant.model import Plant
 from lg_env.run_record import run_record
@@ -114,12 +115,6 @@ def residual(values: dict[str, float], commutation: str, seed: int, split_factor
             "values": values, "seed": seed}
 
 
-BOTH_LEGS_CLIP = dict(                # tests/test_drive.py BOTH_LEGS_CLIP: a bang-bang start at 200 us
-    phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
-    bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4, substep=200.0,
-    translator_mass=19.5, coulomb_friction=278.0)
-
-
 def convergence_order() -> None:
     for name, values, commutation in (("200-us miss, six-step", BOTH_LEGS_CLIP, "six_step"),
                                       ("200-us miss, square wave", BOTH_LEGS_CLIP,
@@ -173,7 +168,7 @@ def main() -> None:
         if args.json:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps(run_record(
-                command=["python", "docs/experiments/energy_balance_search.py", "--scenarios",
+                command=["python", "-m", "research.energy_balance_search", "--scenarios",
                          str(args.scenarios), "--seed", str(args.seed)],
                 seed=args.seed, spec=SPEC, results=results), indent=1))
         return
@@ -201,7 +196,7 @@ def main() -> None:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(run_record(
-            command=["python", "docs/experiments/energy_balance_search.py",
+            command=["python", "-m", "research.energy_balance_search",
                      "--draws", str(args.draws), "--seed", str(args.seed),
                      "--split-factor", str(args.split_factor)],
             seed=args.seed, spec=SPEC, results=out), indent=1))

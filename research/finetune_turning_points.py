@@ -1,8 +1,8 @@
 """PPO fine-tuning of the turning-point student (docs/policies/dagger_turning_points_seed0.zip) on
 the task reward: can reinforcement learning take a distilled student past its teacher's start time?
 
-    python docs/experiments/finetune_turning_points.py --seed 0
-    python docs/experiments/finetune_turning_points.py --seed 1 \
+    python -m research.finetune_turning_points --seed 0
+    python -m research.finetune_turning_points --seed 1 \
         --student docs/policies/dagger_turning_points_seed1.zip
 
 The student (a 128 x 128 MlpPolicy on the last 4 observations and energy shaping's four stroke
@@ -16,7 +16,7 @@ reward (-1 per second, +1 success, -1 failure: no shaping, so what it optimises 
 time and the success, nothing else).
 
 Judged, before and after, on validation seeds 20000-20199 against energy shaping on the same
-plants (as docs/experiments/validation_seeds.py: starts out of 200 and the mean of
+plants (as freepistonstart/maintainer/validation_seeds.py: starts out of 200 and the mean of
 T_energy_shaping / T_student, a failure counting 0).
 
 **The rule, written before any run of this script (2026-12-24):** the fine-tuned seed 0
@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -54,16 +53,15 @@ import numpy as np
 import torch
 import yaml
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
+import lg_env  # noqa: F401  (registers the environments)
+from freepistonstart.agents.catalogue import DriveSettings, make_starter
+from freepistonstart.agents.frame_stack import FrameStack
+from freepistonstart.agents.ppo import PPOStarter
+from freepistonstart.agents.stroke_features import StrokeFeatures, feature_count
+from freepistonstart.benchmark import run_episode
+from lg_env.run_record import run_record
 
-import lg_env  # noqa: E402,F401  (registers the environments)
-from freepistonstart.agents.catalogue import DriveSettings, make_starter  # noqa: E402
-from freepistonstart.agents.frame_stack import FrameStack  # noqa: E402
-from freepistonstart.agents.ppo import PPOStarter  # noqa: E402
-from freepistonstart.agents.stroke_features import StrokeFeatures, feature_count  # noqa: E402
-from evaluate import run_episode  # noqa: E402
-from lg_env.run_record import run_record  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CONFIG = yaml.safe_load((ROOT / "configs/train/dagger_turning_points.yaml").read_text())
 FRAMES = CONFIG["frame_stack"]
@@ -163,7 +161,7 @@ def main() -> None:
     args = ap.parse_args()
     name = args.name or f"finetune_tp_seed{args.seed}"
     student = args.student.resolve()
-    command = (f"python docs/experiments/finetune_turning_points.py --seed {args.seed} --student "
+    command = (f"python -m research.finetune_turning_points --seed {args.seed} --student "
                f"{student.relative_to(ROOT)} --steps {args.steps} --log-std {args.log_std} "
                f"--learning-rate {args.learning_rate} --n-envs {args.n_envs}"
                + (f" --name {args.name}" if args.name else "")

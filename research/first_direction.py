@@ -1,6 +1,6 @@
 """Where energy shaping loses to the oracle: the first push's direction.
 
-    python docs/experiments/first_direction.py --json docs/results/first_direction.json
+    python -m research.first_direction --json docs/results/first_direction.json
 
 Energy shaping can start from rest toward the *farther* head (the longer first push), while the
 oracle often pushes toward the nearer one first (docs/research/first_push.md).
@@ -27,14 +27,13 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
+import lg_env  # noqa: F401  (registers the environments)
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter
+from freepistonstart.benchmark import Episode, drive_settings, run_episode, summarise
+from lg_env import scenarios
+from lg_env.run_record import run_record
 
-import lg_env  # noqa: E402,F401  (registers the environments)
-from freepistonstart.agents.energy_shaping import EnergyShapingStarter  # noqa: E402
-from evaluate import Episode, drive_settings, run_episode, summarise  # noqa: E402
-from lg_env import scenarios  # noqa: E402
-from lg_env.run_record import run_record  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 RULES = ("farther", "nearer", "planned")
 
@@ -106,7 +105,8 @@ def main() -> None:
     if args.json:
         args.json.write_text(json.dumps({"what": __doc__.splitlines()[0], **out,
                                          **run_record(seed=0, command=" ".join(
-                                             ["python", *sys.argv]))}, indent=1))
+                                             ["python", "-m", "research.first_direction",
+                                              *sys.argv[1:]]))}, indent=1))
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
 """What a starter would have to know at rest to choose its first push per plant.
 
-    python docs/experiments/first_push_knowledge.py --jobs 2 --json docs/results/first_push_knowledge.json
+    python -m research.first_push_knowledge --jobs 2 --json docs/results/first_push_knowledge.json
 
 On randomised plants the better first push (toward the farther or the nearer head) varies from
 plant to plant, and choosing it in hindsight is worth about 4 ms a start (docs/research/first_push.md;
-docs/experiments/first_direction.py). Energy shaping plans it on the data sheet
+research/first_direction.py). Energy shaping plans it on the data sheet
 (``plan_first_push``), which cannot tell the plants apart. This asks how much of the hindsight
 gain the same plan recovers when it is given some of the episode's true plant parameters (an
 oracle's knowledge: no starter has them at rest): for each subset of the randomised parameters,
@@ -26,14 +26,11 @@ from pathlib import Path
 
 import gymnasium as gym
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
-
-import lg_env  # noqa: E402,F401  (registers the environments)
-from freepistonstart.agents.energy_shaping import EnergyShapingStarter, plan_first_push  # noqa: E402
-from evaluate import drive_settings, run_episode  # noqa: E402
-from lg_env.config import load_plant_config  # noqa: E402
-from lg_env.run_record import run_record  # noqa: E402
+import lg_env  # noqa: F401  (registers the environments)
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter, plan_first_push
+from freepistonstart.benchmark import drive_settings, run_episode
+from lg_env.config import load_plant_config
+from lg_env.run_record import run_record
 
 ENV_ID = "FreePistonStartRandomized-v0"
 SEEDS = range(20000, 20200)
@@ -131,7 +128,8 @@ def main() -> None:
             "plants": n, "nearer_sooner": sum(r["t_nearer"] < r["t_farther"] for r in rows),
             "hindsight_gain_ms": (farther - best) / n * 1e3, "subsets": out,
             "nearer_sooner_by_friction_band_n": bands, "episodes": rows,
-            **run_record(seed=0, command=" ".join(["python", *sys.argv]))}, indent=1))
+            **run_record(seed=0, command=" ".join(["python", "-m", "research.first_push_knowledge",
+                                                   *sys.argv[1:]]))}, indent=1))
 
 
 if __name__ == "__main__":

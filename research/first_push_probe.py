@@ -1,9 +1,9 @@
 """A probe push, then a reversal: what choosing the first push after the start has begun buys.
 
-    python docs/experiments/first_push_probe.py --json docs/results/first_push_probe.json
+    python -m research.first_push_probe --json docs/results/first_push_probe.json
 
 The better first push (toward the farther or the nearer head) turns on the plant's friction
-(docs/experiments/first_push_knowledge.py), which shows only once the translator moves. So a
+(research/first_push_knowledge.py), which shows only once the translator moves. So a
 starter could push toward one head for a few control periods, identify, and then either keep
 going or brake and reverse. This measures an upper bound on what that buys: the decision is
 made by the plan told the episode's *true* friction (no identification error), and the probe is
@@ -25,16 +25,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "docs" / "experiments"))
-
-import lg_env  # noqa: E402,F401  (registers the environments)
-from freepistonstart.agents.base import current_action  # noqa: E402
-from freepistonstart.agents.energy_shaping import EnergyShapingStarter  # noqa: E402
-from evaluate import run_episode  # noqa: E402
-from first_push_knowledge import ENV_ID, SEEDS, _env_and_starter, episodes, plans  # noqa: E402
-from lg_env.run_record import run_record  # noqa: E402
+import lg_env  # noqa: F401  (registers the environments)
+from freepistonstart.agents.base import current_action
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter
+from freepistonstart.benchmark import run_episode
+from lg_env.run_record import run_record
+from research.first_push_knowledge import ENV_ID, SEEDS, _env_and_starter, episodes, plans
 
 PROBE_PERIODS = (1, 2, 3, 4)
 
@@ -103,7 +99,8 @@ def main() -> None:
         args.json.write_text(json.dumps({"what": __doc__.splitlines()[0], "env_id": ENV_ID,
                                          "seeds": [SEEDS[0], SEEDS[-1]], **out, "episodes": rows,
                                          **run_record(seed=0, command=" ".join(
-                                             ["python", *sys.argv]))}, indent=1))
+                                             ["python", "-m", "research.first_push_probe",
+                                              *sys.argv[1:]]))}, indent=1))
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 clearance and the polytropic index changed (5.5 / 6.8 / 8.5 mm x 1.30 / 1.38 / 1.40), tuning
 seeds 900000+ (apart from every evaluate.py seed), with and without the identification.
 
-    python docs/experiments/gas_spring_grid.py --episodes 10
+    python -m research.gas_spring_grid --episodes 10
 
 Prints per plant the starts and median time of both, and the identified values after one
 episode; docs/research/energy_shaping.md quotes the totals (81/90 without, 90/90 with).
@@ -11,18 +11,14 @@ episode; docs/research/energy_shaping.md quotes the totals (81/90 without, 90/90
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-
-import lg_env  # noqa: E402,F401  (registers the environments)
-from freepistonstart.agents.catalogue import DriveSettings, make_starter  # noqa: E402
-from evaluate import run_episode  # noqa: E402
-from lg_env.config import load_plant_config  # noqa: E402
+import lg_env  # noqa: F401  (registers the environments)
+from freepistonstart.agents.catalogue import DriveSettings, make_starter
+from freepistonstart.benchmark import run_episode
+from lg_env.config import load_plant_config
 
 NAMES = ("energy_shaping", "energy_shaping_no_gas_identification")
 

@@ -1,6 +1,6 @@
 """Why energy shaping fails on the held-out generalisation scenario: what it does not know.
 
-    python docs/experiments/generalization_diagnosis.py --episodes 300 --json docs/results/generalization_diagnosis.json
+    python -m research.generalization_diagnosis --episodes 300 --json docs/results/generalization_diagnosis.json
 
 Energy shaping is built from the nominal data sheet and identifies mass and friction online,
 nothing else. On the generalisation scenario's episodes (evaluate.py's seeds, --seed 0) this
@@ -87,7 +87,8 @@ def main(argv=None) -> int:
     if args.json:
         args.json.write_text(json.dumps({
             "episodes": args.episodes, "told": told, "failure_correlation": corr,
-            "record": run_record(seed=0, command=["python", *sys.argv])}, indent=1))
+            "record": run_record(seed=0, command=["python", "-m", "research.generalization_diagnosis",
+                                                  *sys.argv[1:]])}, indent=1))
     return 0
 
 

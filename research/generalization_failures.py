@@ -1,6 +1,6 @@
 """Where on the generalisation plants a starter fails: below, inside or above a training range.
 
-    python docs/experiments/generalization_failures.py docs/results/evaluate_gas.json \
+    python -m research.generalization_failures docs/results/evaluate_gas.json \
         --train-config configs/train/dagger_robust_gas.yaml \
         --agents model:dagger_robust_seed0 model:dagger_robust_gas_seed0
 

@@ -1,7 +1,7 @@
 """Where the best starters are far from the optimum: the episodes whose reference the global
 stage made faster, against the rest.
 
-    python docs/experiments/headroom.py --rev REV --json docs/results/headroom.json
+    python -m research.headroom --rev REV --json docs/results/headroom.json
 
 ``--rev``: a git revision whose ``lg_env/optimal/data/evaluate_default.json`` holds the
 references of the local searches alone. Per scenario: how many episodes' reference moved by at
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 SOLUTIONS = "lg_env/optimal/data/evaluate_default.json"
 STARTERS = ("energy_shaping", "energy_shaping_encoder", "learned_robust", "learned_rig")
 
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(
             {"what": __doc__.splitlines()[0], "rev": args.rev, "moved_ms": args.moved_ms,
-             "scenarios": out, "command": ["python", "docs/experiments/headroom.py",
+             "scenarios": out, "command": ["python", "-m", "research.headroom",
                                            *(sys.argv[1:] if argv is None else argv)]},
             indent=1) + "\n")
     return 0

@@ -2,9 +2,9 @@
 off-policy algorithm (SAC), and RL fine-tuning of the DAgger student (PPO from the shipped
 learned_robust weights), on the same wide randomisation as configs/train/ppo_wide_randomized.yaml.
 
-    python docs/experiments/learned_alternatives.py --algo recurrent_ppo --seed 0 --steps 500000
-    python docs/experiments/learned_alternatives.py --algo sac --seed 0 --steps 100000
-    python docs/experiments/learned_alternatives.py --algo finetune_dagger --seed 0 --steps 100000
+    python -m research.learned_alternatives --algo recurrent_ppo --seed 0 --steps 500000
+    python -m research.learned_alternatives --algo sac --seed 0 --steps 100000
+    python -m research.learned_alternatives --algo finetune_dagger --seed 0 --steps 100000
 
 Fine-tuning: PPO's MlpPolicy with the student's layout (128 x 128, the last 4 observations)
 starts from docs/policies/dagger_robust_seed0.zip (the DAgger student on the observation alone;
@@ -37,7 +37,7 @@ import lg_env  # noqa: F401  (registers the environments)
 from lg_env.envs.sb3_vec import make_sb3_vec_env
 from lg_env.run_record import run_record
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 WIDE = yaml.safe_load((ROOT / "configs/train/ppo_wide_randomized.yaml").read_text())["env_kwargs"]
 
 
@@ -147,7 +147,7 @@ def main() -> None:
     args = ap.parse_args()
     env_kwargs = WIDE if args.shaping is None else {**WIDE, "shaping": args.shaping}
     config = {"algo": args.algo, "steps": args.steps, "env_kwargs": env_kwargs}
-    command = (f"python docs/experiments/learned_alternatives.py --algo {args.algo} --seed "
+    command = (f"python -m research.learned_alternatives --algo {args.algo} --seed "
                f"{args.seed} --steps {args.steps}")
     extra = {}
     if args.algo == "finetune_dagger":

@@ -1,8 +1,8 @@
 """Imitation of the optimal reference: behaviour cloning from the oracle's solutions, then PPO
 fine-tuning.
 
-    python docs/experiments/oracle_imitation.py --solve --jobs 2     # the oracle on the training plants (once)
-    python docs/experiments/oracle_imitation.py --seed 0 --json docs/results/learned/oracle_bc_seed0.json
+    python -m research.oracle_imitation --solve --jobs 2     # the oracle on the training plants (once)
+    python -m research.oracle_imitation --seed 0 --json docs/results/learned/oracle_bc_seed0.json
 
 The DAgger students (agents/imitation.py) imitate energy shaping. Here the teacher is the oracle
 (lg_env.optimal): the fastest start found for one episode's known plant and start state, an
@@ -51,9 +51,9 @@ import yaml
 import lg_env  # noqa: F401  (registers the environments)
 from lg_env.run_record import run_record
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from learned_alternatives import STUDENT_FRAMES, WIDE, student_ppo, validate_student  # noqa: E402
+from research.learned_alternatives import STUDENT_FRAMES, WIDE, student_ppo, validate_student
+
+ROOT = Path(__file__).resolve().parents[1]
 
 CONFIG = yaml.safe_load((ROOT / "configs/train/dagger_robust.yaml").read_text())
 SOLUTIONS = ROOT / "docs/results/learned/oracle_bc_solutions.json"
@@ -63,7 +63,7 @@ FINETUNE = dict(steps=200_000, learning_rate=1e-4, log_std=-2.0)
 
 
 def _solve(seed: int) -> dict:
-    from lg_env.optimal.solve import solve_episode
+    from freepistonstart.oracle import solve_episode
     r = solve_episode(CONFIG["env_id"], seed, CONFIG["env_kwargs"])
     return {k: r[k] for k in ("seed", "t_opt_s", "replay_success", "actions", "strokes",
                               "fingerprint", "wall_s")}
@@ -83,7 +83,8 @@ def solve(jobs: int, plants: int, path: Path) -> None:
         "what": "oracle solutions of oracle_imitation.py's training plants",
         "env_id": CONFIG["env_id"], "env_kwargs": CONFIG["env_kwargs"], "solutions": solved,
         "wall_s": round(time.perf_counter() - t0, 1),
-        **run_record(command=["python", *sys.argv], seed=FIRST_SEED)}, separators=(",", ":")))
+        **run_record(command=["python", "-m", "research.oracle_imitation",
+                              *sys.argv[1:]], seed=FIRST_SEED)}, separators=(",", ":")))
 
 
 def dataset(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
@@ -179,7 +180,8 @@ def main() -> None:
             "what": __doc__.splitlines()[0], **record,
             "settings": {"frames": STUDENT_FRAMES, "epochs": EPOCHS, "batch": BATCH, "lr": LR,
                          "plants": [FIRST_SEED, FIRST_SEED + N_PLANTS]},
-            **run_record(seed=args.seed, command=["python", *sys.argv],
+            **run_record(seed=args.seed, command=["python", "-m", "research.oracle_imitation",
+                                                  *sys.argv[1:]],
                          config={"env_kwargs": WIDE, "finetune": FINETUNE})}, indent=1))
 
 

@@ -1,7 +1,7 @@
 """Residual reinforcement learning on energy shaping: PPO learns a bounded correction
 to the hand-designed starter's set point, instead of a whole starter.
 
-    python docs/experiments/residual_energy_shaping.py --seed 0 --steps 200000
+    python -m research.residual_energy_shaping --seed 0 --steps 200000
 
 Residual policy learning (Silver, Allen, Tenenbaum & Kaelbling 2018, arXiv:1812.06298;
 Johannink et al., "Residual reinforcement learning for robot control", ICRA 2019): the action is
@@ -44,12 +44,12 @@ import yaml
 import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.catalogue import make_starter
 from lg_env import scenarios
-from lg_env.optimal.solutions import References
+from freepistonstart.oracle.references import References
 from lg_env.run_record import run_record
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
-from evaluate import drive_settings, episode_seeds, run_episode, summarise  # noqa: E402
+from freepistonstart.benchmark import drive_settings, episode_seeds, run_episode, summarise
+
+ROOT = Path(__file__).resolve().parents[1]
 
 WIDE = yaml.safe_load((ROOT / "configs/train/ppo_wide_randomized.yaml").read_text())["env_kwargs"]
 
@@ -180,7 +180,7 @@ def main() -> None:
     validation = paired(model.policy, args.scale, "FreePistonStartRandomized-v0",
                         range(10_000, 10_000 + args.episodes))
     rows = test_rows(model.policy, args.scale, args.seed, args.episodes)
-    command = " ".join(["python docs/experiments/residual_energy_shaping.py", *sys.argv[1:]])
+    command = " ".join(["python -m research.residual_energy_shaping", *sys.argv[1:]])
     config = {"steps": args.steps, "scale": args.scale, "log_std_init": args.log_std,
               "env_kwargs": env_kwargs, "n_envs": 8, "ppo": {"learning_rate": args.learning_rate,
               "n_steps": 256, "batch_size": 256, "n_epochs": 10, "net_arch": [64, 64]}}

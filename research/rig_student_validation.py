@@ -1,6 +1,6 @@
 """Which student on the rig's sensors: starts on validation plants outside every other seed set.
 
-    python docs/experiments/rig_student_validation.py POLICY.zip [POLICY.zip ...]
+    python -m research.rig_student_validation POLICY.zip [POLICY.zip ...]
 
 For each policy file, starts out of 200 on two validation sets, reset seeds 20000-20199 (outside
 training's validation seeds 10000-10199 and evaluate.py's test episodes): the `rig` scenario's
@@ -21,7 +21,7 @@ from freepistonstart.agents.catalogue import make_model_starter
 from freepistonstart.agents.episode import play_episode
 from lg_env.scenarios import RIG_SENSING
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 SEEDS = range(20000, 20200)
 
 

@@ -1,6 +1,6 @@
 """Is there a better teacher to distil? Energy shaping built from each episode's *true* plant.
 
-    python docs/experiments/teacher_headroom.py --episodes 100 --reserves 0.7 0.5 0.3
+    python -m research.teacher_headroom --episodes 100 --reserves 0.7 0.5 0.3
 
 A DAgger student of energy shaping at best ties it (a learned starter's target is at least
 energy shaping's score). A privileged teacher, energy shaping built from the episode's drawn
@@ -24,13 +24,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-
-import lg_env  # noqa: E402,F401  (registers the environments)
-from freepistonstart.agents.catalogue import DriveSettings, make_starter  # noqa: E402
-from freepistonstart.agents.energy_shaping import EnergyShapingStarter  # noqa: E402
-from evaluate import run_episode  # noqa: E402
-from lg_env.run_record import run_record  # noqa: E402
+import lg_env  # noqa: F401  (registers the environments)
+from freepistonstart.agents.catalogue import DriveSettings, make_starter
+from freepistonstart.agents.energy_shaping import EnergyShapingStarter
+from freepistonstart.benchmark import run_episode
+from lg_env.run_record import run_record
 
 
 def main() -> None:
@@ -70,7 +68,8 @@ def main() -> None:
         args.json.write_text(json.dumps({"what": __doc__.splitlines()[0], "seeds": seeds,
                                          "rows": rows, "times": times,
                                          **run_record(seed=seeds[0], command=" ".join(
-                                             ["python", *sys.argv]))}, indent=1))
+                                             ["python", "-m", "research.teacher_headroom",
+                                              *sys.argv[1:]]))}, indent=1))
 
 
 if __name__ == "__main__":

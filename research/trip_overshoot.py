@@ -1,6 +1,6 @@
 """How often does the voltage drive's phase current pass I_max? The env test's loop over action seeds.
 
-    python docs/experiments/trip_overshoot.py --seeds 300
+    python -m research.trip_overshoot --seeds 300
 
 tests/test_env.py::test_phase_current_within_34_a_in_every_action_mode runs 500 random actions
 on the voltage drive (reset seed 1, 0.5 s episodes) and asks that the peak phase current stay
@@ -12,15 +12,11 @@ action seeds 0..N-1 and lists those whose peak passed the limit (with the trip l
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 
 import lg_env  # noqa: F401  (registers the environments)
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
-from test_env import _peak_current  # noqa: E402  (the test's loop; needs the test extra)
+from lg_env.drive_checks import peak_current_under_random_actions
 
 LIMIT = 34.0 * (1 + 1e-9)
 
@@ -30,7 +26,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=60, help="action seeds 0..N-1 (default 60)")
     args = ap.parse_args()
     env = gym.make("FreePistonStart-v0", time_limit_s=0.5, drive="voltage")
-    peaks = [(seed, _peak_current(env, seed)) for seed in range(args.seeds)]
+    peaks = [(seed, peak_current_under_random_actions(env, seed)) for seed in range(args.seeds)]
     over = [(seed, round(peak, 6)) for seed, peak in peaks if peak > LIMIT]
     print(f"{len(over)} of {args.seeds} action seeds passed 34 A: {over}")
 

@@ -8,6 +8,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lg_env.config import load_plant_config
+from lg_env.drive_checks import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE
+from lg_env.drive_checks import command_rule as _commands   # the property test's source names it
+from lg_env.drive_checks import energy_residual as _energy_residual
 from lg_env.force_speed import averaged_force, force_at_speed
 from lg_env.plant import layout
 from lg_env.plant.commutation import PATTERN, force_constant, phase_constants
@@ -19,33 +22,6 @@ I_MAX = 34.0
 @pytest.fixture(scope="module")
 def cfg():
     return load_plant_config()
-
-
-def _commands(kind, rng):
-    """Yield (plant -> command) rules: bang-bang with the motion, uniform random, random with it."""
-    state = {"d": 1.0, "moved": False}
-
-    def rule(plant):
-        v = plant.velocity_m_s
-        if v != 0.0:
-            state["d"], state["moved"] = float(np.sign(v)), True
-        elif state["moved"]:
-            state["d"] = -state["d"]
-        if kind == "bang_bang":
-            return I_MAX * state["d"]
-        if kind == "random":
-            return rng.uniform(-I_MAX, I_MAX)
-        return state["d"] * rng.uniform(0.5, 1.0) * I_MAX        # random, mostly with the motion
-    return rule
-
-
-def _energy_residual(plant, e_mag0=0.0):
-    """bus energy - (motor work + copper loss + magnetic energy change), J, and the bus energy."""
-    S, P = plant.S, plant.P
-    magnetic = 0.5 * P[layout.P_L] * (S[layout.S_IA] ** 2 + S[layout.S_IB] ** 2
-                                      + S[layout.S_IC] ** 2)
-    rhs = S[layout.S_WMOT] + P[layout.P_R] * S[layout.S_I2] + magnetic - e_mag0
-    return S[layout.S_EBUS] - rhs, S[layout.S_EBUS]
 
 
 def test_pattern_table_follows_the_commutation_rule():
@@ -272,7 +248,7 @@ ELECTRICAL = {
 
 # The property test below keeps its text as shipped (``L`` for layout): Hypothesis derives a
 # derandomized test's examples from its source, so a reformatted copy draws other parameter
-# sets; one reformat drew the corner recorded in MISSES_ENERGY_BALANCE below.
+# sets; one reformat drew the corner recorded in lg_env.drive_checks.MISSES_ENERGY_BALANCE.
 L = layout
 
 
@@ -321,25 +297,6 @@ def _run_energy_case(values, commutation, rule_kind, rk4_factor=1):
             break
     residual, e_bus = _energy_residual(plant)
     return abs(residual) / max(abs(e_bus), 1e-3)
-
-
-# Parameter sets that missed the property test's energy balance with the fixed split rule alone
-# (P_NSPLIT RK4 steps per substep; docs/guide/limitations.md): RK4's truncation error at
-# h (1/tau_i + R/L) near STIFF_HL, converging as h^4. The first is the corner the property test
-# drew (500 us substep, h lambda = 0.5: 1.01e-3); the second is at the shipped 200 us substep
-# (square wave, h lambda = 0.44, 0.04 ohm, a 2.3 J net bus energy: 4.1e-2), found by
-# docs/experiments/energy_balance_search.py ("log_boundary", values rounded). The integrator
-# now redoes a substep that misses the balance with more steps (substep()), so both pass.
-MISSES_ENERGY_BALANCE = {
-    "coarsest_corner": ("six_step", dict(
-        phase_inductance=12.0, phase_resistance=9.0, current_loop_time_constant=4.0,
-        bus_voltage=12.0, force_constant=42.0, pole_pitch=5.0, current_limit=1.0,
-        substep=500.0, translator_mass=1.0, coulomb_friction=0.0)),
-    "shipped_substep": ("square_wave", dict(
-        phase_inductance=0.973, phase_resistance=0.0404, current_loop_time_constant=0.468,
-        bus_voltage=105.0, force_constant=13.4, pole_pitch=15.3, current_limit=76.6,
-        substep=200.0, translator_mass=3.51, coulomb_friction=301.0)),
-}
 
 
 @pytest.mark.parametrize("case", sorted(MISSES_ENERGY_BALANCE))
@@ -415,16 +372,6 @@ def test_a_regulated_current_is_the_laws_exact_solution(cfg):
     assert abs(exact - rk4) > 1e-3                    # the two differ visibly at h lambda = 0.45
     for w, i in zip((wa, wb, wc), plant.phase_currents_a):
         assert i == pytest.approx(w * exact, abs=1e-12)
-
-
-# A bang-bang start at 200 us whose two switched legs both clip during commutation intervals
-# (docs/experiments/energy_balance_search.py "boundary"; values rounded). Under the old
-# both-clipped rule the leg voltages jumped by up to the whole bus inside RK4 steps: a miss of
-# 3.3e-3 converging as h^2 (4.1x per halving of the step); with the blend 8.7e-5, 16x.
-BOTH_LEGS_CLIP = dict(
-    phase_inductance=32.2, phase_resistance=0.298, current_loop_time_constant=0.404,
-    bus_voltage=589.0, force_constant=56.2, pole_pitch=29.5, current_limit=13.4, substep=200.0,
-    translator_mass=19.5, coulomb_friction=278.0)
 
 
 def test_energy_balance_converges_at_fourth_order_where_both_legs_clip():

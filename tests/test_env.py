@@ -11,6 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import lg_env
+from lg_env.drive_checks import peak_current_under_random_actions as _peak_current
 from lg_env.envs.freepiston_start import FreePistonStartEnv
 
 VARIANTS = list(lg_env.ENV_IDS)
@@ -315,19 +316,6 @@ def test_info_keys_and_units():
 def test_phase_current_within_34_a_in_every_action_mode(kwargs):
     assert _peak_current(gym.make("FreePistonStart-v0", time_limit_s=0.5, **kwargs), 0) \
         <= 34.0 * (1 + 1e-9)
-
-
-def _peak_current(env, action_seed: int) -> float:
-    """The largest phase current over 500 random actions from reset seed 1."""
-    env.reset(seed=1)
-    env.action_space.seed(action_seed)   # the space's own generator: unseeded, every run differs
-    peak = 0.0
-    for _ in range(500):
-        _, _, te, tr, info = env.step(env.action_space.sample())
-        peak = max(peak, info["peak_current_a"])
-        if te or tr:
-            env.reset()
-    return peak
 
 
 def test_a_trip_just_before_a_turning_point_stops_at_34_a():
