@@ -4,7 +4,7 @@ Energy shaping behind the rig observer (agents/encoder_observer.py, agents/rig_i
 on generalisation-rig plants, validation seeds only: episode k of base seed 7 with the
 generalisation-rig scenario's seed index (evaluate.py's test episodes are base seed 0).
 
-    python docs/experiments/rig_identification.py --episodes 100 --json docs/results/rig_identification.json
+    python -m research.rig_identification --episodes 100 --json docs/results/rig_identification.json
 
 Prints (1) after the n-th fit of an episode, the median absolute error of each estimate against
 the episode's true plant, beside the data sheet's; (2) starts out of --episodes for the observer
@@ -25,7 +25,7 @@ from freepistonstart.agents import catalogue
 from freepistonstart.agents.encoder_observer import REVERSAL_M, RigObserver
 from freepistonstart.agents.episode import play_episode
 from freepistonstart.agents.rig_identification import PARTS
-from freepistonstart.evaluate import drive_settings
+from freepistonstart.benchmark import drive_settings
 from lg_env import scenarios
 from lg_env.atomic_files import write_json
 from lg_env.config import load_plant_config
