@@ -8,11 +8,20 @@ bus energy to start, peak and RMS phase current, peak compression pressure, fail
     python evaluate.py                                   # everything, default episodes and seed
     python evaluate.py --agents energy_shaping bang_bang_350n --scenarios nominal --episodes 5
     python evaluate.py --model runs/ppo_seed0/best_model.zip --json out/eval.json --plots out/
+    PYTHONPATH=. python evaluate.py --policy my_agent:policy --agents energy_shaping
     python evaluate.py --workers 1     # serially, without Ray (the same table)
     python evaluate.py --list-agents   # the starters with one line each; --list-scenarios too
 
 In a checkout evaluate.py is a shim of this module (freepistonstart.evaluate); installed, the
 same command is ``freepiston-evaluate``.
+
+The work is done by freepistonstart.benchmark, the API behind this command (``evaluate(policy,
+...)`` for a policy object in Python, the same rows); this module parses the arguments, prints
+the table and writes the files. ``--policy MODULE:ATTRIBUTE`` imports the user's module by name
+(running its code) and evaluates the object it names (freepistonstart.policy_adapters: a
+callable, a starter-like object, a class instantiated with no arguments, an SB3 model, a torch
+module) on the scenarios whose observation it takes; with ``--workers`` every Ray worker imports
+the module by the same name, so it must be importable there too (PYTHONPATH or installed).
 
 ``--workers`` (default ``auto``) splits the episodes over Ray workers, one per core, when Ray is
 installed (the ``parallel`` extra) and the run has at least AUTO_MIN_EPISODES episodes; a
@@ -54,18 +63,13 @@ episode, or does not replay, is solved afresh (a few s each).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import importlib.util
 import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
-from types import SimpleNamespace
-from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 import lg_env  # noqa: F401  (registers the FreePistonStart environments)
@@ -73,22 +77,17 @@ from lg_env import __version__
 from lg_env import scenarios as scenario_registry
 from lg_env.atomic_files import NotWritable, check_writable, write_json
 from lg_env.interruption import exit_code, raising, signal_name
-from lg_env.run_record import package_versions
-from freepistonstart.agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
-                              make_model_starter, make_starter)
-from freepistonstart.agents.episode import play_episode
-from freepistonstart.agents.ppo import PolicyLoadError
-from lg_env.optimal.replay_starter import ReplayStarter
-from lg_env.optimal.scores import TIE_TOLERANCE, episode_score, iqm_ci95, success_ci95
 from lg_env.optimal.search import MissingOptimiser
-from lg_env.optimal.solutions import References, remember_solved
+from freepistonstart.agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED,
+                                              make_model_starter, make_starter)
+from freepistonstart.agents.ppo import PolicyLoadError
+from freepistonstart.benchmark import (DEFAULT_EPISODES, SCENARIOS, Contender, SuiteRun,
+                                       learned_contender, markdown_table, policy_contender,
+                                       shipped_contender)
+from freepistonstart.benchmark import episode_seeds  # noqa: F401  (evaluate.episode_seeds)
+from freepistonstart.policy_adapters import PolicyReferenceError, load_reference
 
-# name -> (Gymnasium id, what it tests), from lg_env/scenarios.py (which also fixes the seeds).
-SCENARIOS: dict[str, tuple[str, str]] = {
-    name: (sc.env_id, sc.description) for name, sc in scenario_registry.SCENARIOS.items()}
-DEFAULT_EPISODES = 100
 AUTO_MIN_EPISODES = 500      # --workers auto goes parallel from this many episodes in all
-FAILURES = ("over_compression", "head_strike", "overcurrent_trip", "timeout")
 
 
 class UsageError(Exception):
@@ -181,6 +180,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--model", action="append", default=[], metavar="PATH",
                    help="also evaluate this PPO policy zip (repeatable; default: none)")
+    p.add_argument("--policy", action="append", default=[], metavar="MODULE:ATTRIBUTE",
+                   help="also evaluate your policy: MODULE is imported by name and its code run "
+                   "(it must be importable: on PYTHONPATH or installed, and so on every Ray "
+                   "worker); ATTRIBUTE is a callable (obs, info) -> action, an object with "
+                   "reset() and act(obs, info), a class (instantiated with no arguments), a "
+                   "stable-baselines3 / sb3-contrib model or a torch.nn.Module (repeatable; "
+                   "default: none)")
     p.add_argument("--json", type=Path, metavar="FILE",
                    help="write the results as JSON (default: none, the table only)")
     p.add_argument("--plots", type=Path, default=Path("out"), metavar="DIR",
@@ -224,115 +230,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         raise UsageError(f"cannot create output location: {err}") from None
     return args
 
-
-def episode_seeds(base_seed: int, scenario: str, n: int) -> list[int]:
-    """Seed of episode k of a scenario: independent of the agent and of the other scenarios
-    (the scenario's own seed index, lg_env.scenarios.episode_seeds)."""
-    return scenario_registry.episode_seeds(base_seed, scenario, n)
-
-
-# --- one episode ---------------------------------------------------------------------------------
-@dataclass
-class Episode:
-    seed: int
-    outcome: str                 # "success" or a failure reason
-    time_s: float                # simulated time at the end
-    strokes: int                 # turning points so far
-    bus_energy_j: float
-    peak_current_a: float
-    rms_current_a: float
-    peak_pressure_bar: float
-    max_turning_point_mm: float  # largest |turning point|: how close a failed start came
-    peak_speed_m_s: float        # largest |v| at the control steps (sets the back-EMF)
-
-
-def run_episode(env: gym.Env, agent, seed: int, trace: list | None = None) -> Episode:
-    peaks = {"i": 0.0, "p": 0.0, "tp": 0.0, "v": 0.0}
-
-    def watch(info: dict[str, Any]) -> None:
-        peaks["i"] = max(peaks["i"], info["peak_current_a"])
-        peaks["tp"] = max(peaks["tp"], abs(info["last_turning_point_mm"]))
-        peaks["v"] = max(peaks["v"], abs(info["velocity_m_s"]))
-        peaks["p"] = max(peaks["p"], info["peak_pressure_bar"])
-        if trace is not None:
-            trace.append((info["sim_time_s"], info["position_mm"], info["current_a"],
-                          *info["pressure_bar"]))
-
-    info = play_episode(env, agent, seed, watch)
-    peak_i, peak_p, max_tp, peak_v = peaks["i"], peaks["p"], peaks["tp"], peaks["v"]
-    t, rms = info["sim_time_s"], info["rms_current_a"]
-    outcome = "success" if info["is_success"] else (info["failure"] or "timeout")
-    return Episode(seed, outcome, t, info["turning_points"], info["bus_energy_j"], peak_i, rms,
-                   peak_p, max_tp, peak_v)
-
-
-def summarise(agent: str, scenario: str, episodes: list[Episode],
-              t_opt: dict[int, float | None] | None = None, privileged: bool = False,
-              seed: int = 0) -> dict:
-    """The row of one agent and scenario; with ``t_opt`` (seed -> the oracle's time to start,
-    None where it found none) also the normalised scores (lg_env.optimal.scores)."""
-    ok = [e for e in episodes if e.outcome == "success"]
-    times = np.array([e.time_s for e in ok])
-    scores = ([episode_score(t_opt.get(e.seed), e.outcome == "success", e.time_s)
-               for e in episodes] if t_opt is not None else [None] * len(episodes))
-    defined = [x for x in scores if x is not None]
-    score_iqm, score_ci = iqm_ci95(defined, seed) if defined else (None, None)
-    # an agent faster than the oracle, or starting where it found no start: a search bug
-    beaten = sum(1 for e, x in zip(episodes, scores) if e.outcome == "success" and
-                 (x is None and t_opt is not None or x is not None and x > 1.0 + TIE_TOLERANCE))
-
-    def median(values):
-        return float(np.median(values)) if len(values) else None
-
-    return {
-        "agent": agent, "scenario": scenario, "env_id": SCENARIOS[scenario][0],
-        "episodes": len(episodes), "successes": len(ok), "success_rate": len(ok) / len(episodes),
-        "time_to_start_s_median": median(times),
-        "time_to_start_s_iqr": ([float(np.percentile(times, 25)), float(np.percentile(times, 75))]
-                                if len(ok) else None),
-        "strokes_to_start_median": median([e.strokes for e in ok]),
-        "bus_energy_j_median": median([e.bus_energy_j for e in ok]),
-        "peak_current_a": max(e.peak_current_a for e in episodes),
-        "rms_current_a_median": median([e.rms_current_a for e in episodes]),
-        "peak_pressure_bar": max(e.peak_pressure_bar for e in episodes),
-        "max_turning_point_mm_median": median([e.max_turning_point_mm for e in episodes]),
-        "peak_speed_m_s": max(e.peak_speed_m_s for e in episodes),
-        "failures": {f: sum(e.outcome == f for e in episodes) for f in FAILURES},
-        "success_ci95": success_ci95(len(ok), len(episodes)),
-        "score_iqm": score_iqm, "score_ci95": score_ci,
-        "scored_episodes": len(defined), "oracle_beaten": beaten if t_opt is not None else None,
-        "privileged": privileged,
-        "per_episode": [asdict(e) | {"score": x} for e, x in zip(episodes, scores)],
-    }
-
-
 # --- output --------------------------------------------------------------------------------------
-def fmt(value, spec: str) -> str:
-    return "-" if value is None else format(value, spec)
-
-
-def markdown_table(rows: list[dict]) -> str:
-    head = ("| agent | scenario | success [95 % CI] | score IQM [95 % CI] | t start median [IQR] (s) "
-            "| strokes | E bus (J) | peak I (A) | RMS I (A) | peak p (bar) | failures |")
-    lines = [head, "|" + "---|" * head.count(" | ") + "---|"]
-    for r in rows:
-        iqr = r["time_to_start_s_iqr"]
-        t = ("-" if iqr is None else
-             f"{r['time_to_start_s_median']:.3f} [{iqr[0]:.3f}, {iqr[1]:.3f}]")
-        fails = ", ".join(f"{k} {v}" for k, v in r["failures"].items() if v) or "-"
-        lo, hi = r["success_ci95"]
-        score = ("-" if r["score_iqm"] is None else
-                 f"{r['score_iqm']:.3f} [{r['score_ci95'][0]:.3f}, {r['score_ci95'][1]:.3f}]")
-        name = r["agent"] + (" (privileged)" if r.get("privileged") else "")
-        lines.append(
-            f"| {name} | {r['scenario']} | {r['successes']}/{r['episodes']} "
-            f"[{100 * lo:.0f}, {100 * hi:.0f}] % | {score} | {t} "
-            f"| {fmt(r['strokes_to_start_median'], '.0f')} | {fmt(r['bus_energy_j_median'], '.0f')} "
-            f"| {r['peak_current_a']:.1f} | {fmt(r['rms_current_a_median'], '.1f')} "
-            f"| {r['peak_pressure_bar']:.1f} | {fails} |")
-    return "\n".join(lines)
-
-
 def plot_traces(traces: dict[str, np.ndarray], window_mm, out_dir: Path,
                 columns: int = 4) -> list[Path]:
     """Fig. 13 analogue: per agent, displacement over time, current and pressures under it;
@@ -417,161 +315,7 @@ def plot_time_to_start(rows: list[dict], out_dir: Path) -> Path:
     return path
 
 
-def optimal_row(env: gym.Env, scenario: str, seeds: list[int], refs: dict[int, dict],
-                t_opt: dict[int, float | None], base_seed: int) -> dict:
-    """The privileged ``optimal`` row: each episode's oracle actions replayed in the env; an
-    episode without an oracle start reports the oracle's largest turning point and peak
-    pressure (lg_env.optimal)."""
-    starter = ReplayStarter()
-    episodes = []
-    limit = env.unwrapped.time_limit_s
-    for seed in seeds:
-        ref = refs[seed]
-        if ref["actions"] is None:
-            episodes.append(Episode(seed, "timeout", limit, 0, 0.0, 0.0, 0.0,
-                                    ref["peak_pressure_bar"], ref["max_turning_point_mm"], 0.0))
-            continue
-        starter.load(ref["actions"])
-        episodes.append(run_episode(env, starter, seed))
-    return summarise("optimal", scenario, episodes, t_opt, privileged=True, seed=base_seed)
-
-
-# --- Ray workers (--workers N > 1; lg_env.distributed) ---------------------------------------
-_WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model, mtime) -> (env, starter)
-
-
-def drive_settings(u) -> DriveSettings:
-    """What a hand-designed starter is told of a scenario's drive and sensors (its env's
-    ``unwrapped``): commutation, control period, TDC window, observation and its delay."""
-    return DriveSettings(u.commutation, u.control_period_s, u.tdc_window_mm, u.observation,
-                         u.sensing["measurement_delay_periods"])
-
-
-def run_episodes_chunk(env_id: str, agent: str | None, model: str | None, trace_seed: int | None,
-                       seeds: list[int]) -> list[tuple[dict, list | None]]:
-    """In a Ray worker: what the serial loop of main() gives for these seeds of one agent and
-    scenario (the same env and starter reused across episodes), as (episode fields, trace of
-    the trace_seed episode or None)."""
-    key = (env_id, agent, model, None if model is None else Path(model).stat().st_mtime_ns)
-    if key not in _WORKER_CELLS:         # (a policy file rewritten in place is loaded again)
-        env = gym.make(env_id)
-        u = env.unwrapped
-        if model is not None or agent in LEARNED:
-            import torch
-            torch.set_num_threads(1)
-            # (the plant and drive bind a policy that takes energy shaping's predictions)
-            starter = (make_model_starter(model, u.base_config, drive_settings(u))
-                       if model is not None else
-                       make_starter(agent, u.base_config, drive_settings(u)))
-        else:
-            starter = make_starter(agent, u.base_config, drive_settings(u))
-        _WORKER_CELLS[key] = (env, starter)
-    env, starter = _WORKER_CELLS[key]
-    out = []
-    for seed in seeds:
-        trace = [] if seed == trace_seed else None
-        out.append((asdict(run_episode(env, starter, seed, trace)), trace))
-    return out
-
-
-_WORKER_REFERENCES: list[References] = []   # one per worker
-
-
-def solve_references_chunk(scenario: str, env_id: str, oracle_env_kwargs: dict | None,
-                           seeds: list[int]) -> list[dict | None]:
-    """In a Ray worker: per seed, the oracle entry solved here where the shipped one does not
-    match the code or episode, None where it does (the driver checks and uses that)."""
-    if not _WORKER_REFERENCES:
-        _WORKER_REFERENCES.append(References(note=lambda message: None))
-    references, out = _WORKER_REFERENCES[0], []
-    for seed in seeds:
-        before = references.recomputed
-        entry = references.get(scenario, env_id, seed, oracle_env_kwargs)
-        out.append(entry if references.recomputed > before else None)
-    return out
-
-
-def adopt_worker_references(on_workers, scenario: str, seeds: list[int],
-                            references: References) -> None:
-    """The oracle entries the workers solved for a scenario, for references.get to use."""
-    spec = scenario_registry.get(scenario)
-    solved = [(seed, entry) for seed, entry in
-              zip(seeds, on_workers.results(("references", scenario))) if entry is not None]
-    for seed, entry in solved:
-        remember_solved(spec.env_id, spec.oracle_env_kwargs, seed, entry)
-    if solved:
-        print(f"note: {len(solved)} oracle solutions of scenario {scenario} solved on the "
-              "workers (the shipped ones do not match this code / episode)", file=sys.stderr)
-    references.recomputed += len(solved)
-
-
-def episodes_on_workers(args, scenarios: list[str], seeds: dict[str, list[int]],
-                        agent_names: list[str], learned: list, fallback: bool = False):
-    """Every scenario's oracle references and every starter's episodes, in chunks from one
-    queue, run by ``--workers`` workers (lg_env.distributed.ScriptChunks), and a note or None;
-    ``.results(("episodes", scenario, agent name))`` waits for one cell: [(episode fields,
-    trace or None)]; see adopt_worker_references. In an embedded local cluster this process is
-    one of the workers (from the start, while Ray starts) and Ray runs the others; on a cluster
-    (``--address``) Ray runs them all. ``fallback``: if Ray does not start, this process runs
-    everything (with a note) instead of failing."""
-    from lg_env import distributed
-
-    # (row name, catalogue name or None, policy file or None, loaded learned starter or None),
-    # as main() builds them: catalogue learned starters first, then the --model files
-    hand = [(n, n, None, None) for n in agent_names if n in HAND_DESIGNED]
-    catalogue_learned = [n for n in agent_names if n in LEARNED]
-    learned_specs = [(a.name, n, None, a) for n, a in zip(catalogue_learned, learned)] + [
-        (m.name, None, str(m.path), m) for m in learned[len(catalogue_learned):]]
-    jobs = {}    # in the order main() takes them up: each scenario's oracle, then its cells
-    for sc in scenarios:
-        spec = scenario_registry.get(sc)
-        jobs[("references", sc)] = distributed.Job(
-            "solve_references_chunk", (sc, spec.env_id, spec.oracle_env_kwargs), seeds[sc],
-            chunk=2)
-        observation = gym.make(spec.env_id).unwrapped.observation
-        trace_seed = seeds[sc][0] if sc == "nominal" else None
-        for name, agent, model, starter in hand + learned_specs:
-            if starter is None or runs_on(starter, observation):
-                jobs[("episodes", sc, name)] = distributed.Job(
-                    "run_episodes_chunk", (spec.env_id, agent, model, trace_seed), seeds[sc])
-    script = "freepistonstart.evaluate"   # each worker imports this module by name
-    if not distributed.will_embed(args.address):
-        cluster, _ = distributed.start(args.address, args.workers)
-        chunks = distributed.ScriptChunks(script, jobs, cluster.workers)
-        chunks.attach(cluster.workers)
-        return chunks, None
-    chunks = distributed.ScriptChunks(script, jobs, args.workers, local=True)
-    try:
-        cluster, _ = distributed.start(None, args.workers - 1)
-    except distributed.RayUnavailable as err:
-        if not fallback:
-            raise
-        return chunks, f"note: running in this process alone, Ray did not start ({err})"
-    chunks.attach(cluster.workers)
-    return chunks, None
-
-
 # --- main ----------------------------------------------------------------------------------------
-def scenario_record(sc: str, env: gym.Env) -> dict:
-    """What a scenario's episodes ran on: its own id, kwargs, nominal plant, randomisation and
-    sensing (not the nominal task's)."""
-    u, spec = env.unwrapped, scenario_registry.get(sc)
-    return {"env_id": spec.env_id, "description": spec.description,
-            "seed_index": spec.seed_index, "held_out": spec.held_out,
-            "env_kwargs": gym.spec(spec.env_id).kwargs, "plant": u.base_config.to_dict(),
-            "randomization": dict(u.randomize) or None, "sensing": dict(u.sensing),
-            "drive": u.drive, "commutation": u.commutation,
-            "control_period_s": u.control_period_s}
-
-
-def runs_on(agent, observation: str) -> bool:
-    """Whether a learned starter can act on a scenario's observation: a policy on the full
-    observation needs it; one on the position alone (PositionOnly) takes obs[0] of any."""
-    needs = getattr(agent, "observation", None) or {6: "full", 3: "rig", 1: "encoder"}.get(
-        getattr(agent, "observation_size", 6), "full")
-    return needs == "encoder" or needs == observation
-
-
 def build_agent_list(args) -> tuple[list[str], list[str]]:
     """Names to evaluate and notes to print. A missing default PPO policy is skipped unless it
     was asked for by name."""
@@ -602,8 +346,43 @@ def load_learned(args, agent_names: list[str]) -> list:
     return learned
 
 
+def load_policies(args) -> list[Contender]:
+    """The ``--policy`` contenders, each imported once before any episode: a bad reference
+    fails early, in one line."""
+    out = []
+    for reference in args.policy:
+        try:
+            out.append(policy_contender(load_reference(reference), reference=reference))
+        except (TypeError, ValueError) as err:
+            raise UsageError(f"--policy {reference}: {err}" if not isinstance(
+                err, PolicyReferenceError) else str(err).replace("policy ", "--policy ", 1)
+                ) from None
+    if out and "torch" in sys.modules:
+        import torch
+        torch.set_num_threads(1)   # as for the learned starters (and on the workers)
+    return out
+
+
+def contenders_of(agent_names: list[str], learned: list, policies: list[Contender]
+                  ) -> list[Contender]:
+    """The rows' starters in the table's order: the hand-designed ones, the learned ones of the
+    catalogue, the --model files, the --policy objects."""
+    catalogue_learned = [n for n in agent_names if n in LEARNED]
+    return ([shipped_contender(n) for n in agent_names if n in HAND_DESIGNED]
+            + [learned_contender(a, n) for n, a in zip(catalogue_learned, learned)]
+            + [learned_contender(m) for m in learned[len(catalogue_learned):]]
+            + policies)
+
+
 def main(argv: list[str] | None = None) -> int:
     wall0 = time.perf_counter()
+    plots: list[Path] = []
+
+    def draw_nominal(sc: str, run: SuiteRun) -> None:
+        if sc == "nominal" and run.traces and not args.no_plots:
+            # drawn now, while workers (if any) run the other scenarios, not after them
+            plots.extend(plot_traces(run.traces, run.window, args.plots))
+
     try:
         args = parse_args(argv)
         agent_names, notes = build_agent_list(args)
@@ -611,15 +390,16 @@ def main(argv: list[str] | None = None) -> int:
         auto = args.workers == "auto"
         args.workers, note = resolve_workers(
             args.workers, args.address,
-            (len(agent_names) + len(args.model) + 1) * len(scenarios) * args.episodes,
-            os.cpu_count(), importlib.util.find_spec("ray") is not None)
+            (len(agent_names) + len(args.model) + len(args.policy) + 1) * len(scenarios)
+            * args.episodes, os.cpu_count(), importlib.util.find_spec("ray") is not None)
         notes += [note] if note else []
         learned = load_learned(args, agent_names)
-        seeds = {sc: episode_seeds(args.seed, sc, args.episodes) for sc in scenarios}
-        on_workers = None
+        policies = load_policies(args)
+        run = SuiteRun(contenders_of(agent_names, learned, policies), scenarios, args.episodes,
+                       args.seed, say=lambda line: print(line, file=sys.stderr),
+                       after_scenario=draw_nominal, keep_traces=True)
         if (args.workers or 1) > 1 or args.address:
-            on_workers, note = episodes_on_workers(args, scenarios, seeds, agent_names, learned,
-                                                   fallback=auto)
+            note = run.start_workers(args.workers, args.address, fallback=auto)
             notes += [note] if note else []
     except (UsageError, PolicyLoadError, ValueError, RuntimeError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
@@ -627,69 +407,17 @@ def main(argv: list[str] | None = None) -> int:
     for note in notes:
         print(note, file=sys.stderr)
 
-    rows, traces, policies, window, scenario_info = [], {}, {}, (34.0, 35.5), {}
-    references = References()
-    plots: list[Path] = []
     interrupted = None    # a SIGINT / SIGTERM: the cells finished are kept, marked partial
     try:
         with raising():
-            for sc in scenarios:
-                spec = scenario_registry.get(sc)
-                env = gym.make(spec.env_id)
-                u = env.unwrapped
-                drive = drive_settings(u)
-                window = drive.window_mm
-                # Hand-designed starters get the scenario's nominal data (before randomisation) and
-                # what the engineer knows of its sensors (the observation and its delay). On workers
-                # they are built there: here only their names are needed (energy shaping's force
-                # map would cost this process a second of the workers' two cores).
-                starters = [make_starter(n, u.base_config, drive) if on_workers is None
-                            else SimpleNamespace(name=n) for n in agent_names if n in HAND_DESIGNED]
-                for agent in learned:
-                    if runs_on(agent, u.observation):
-                        # a policy on energy shaping's stroke predictions gets its observer here
-                        starters.append(agent.for_plant(u.base_config, drive)
-                                        if hasattr(agent, "for_plant") else agent)
-                    else:
-                        print(f"note: {agent.name} acts on the full observation; scenario {sc} "
-                              f"observes {u.observation!r}: skipped", file=sys.stderr)
-                scenario_info[sc] = scenario_record(sc, env)
-                if on_workers is not None:
-                    adopt_worker_references(on_workers, sc, seeds[sc], references)
-                refs = {seed: references.get(sc, spec.env_id, seed, spec.oracle_env_kwargs)
-                        for seed in seeds[sc]}
-                t_opt = {seed: ref["t_opt_s"] for seed, ref in refs.items()}
-                rows.append(optimal_row(env, sc, seeds[sc], refs, t_opt, args.seed))
-                for agent in starters:
-                    if hasattr(agent, "path"):   # a learned starter: record which file it was
-                        policies[agent.name] = {"path": str(agent.path), "sha256": hashlib.sha256(
-                            agent.path.read_bytes()).hexdigest()}
-                    t0 = time.perf_counter()
-                    cell = (None if on_workers is None else
-                            on_workers.results(("episodes", sc, agent.name)))
-                    episodes = []
-                    for k, seed in enumerate(seeds[sc]):
-                        trace = [] if (sc == "nominal" and k == 0) else None
-                        if cell is None:
-                            episodes.append(run_episode(env, agent, seed, trace))
-                        else:
-                            fields, trace = cell[k]
-                            episodes.append(Episode(**fields))
-                        if trace is not None:
-                            traces[agent.name] = np.array(trace)
-                    rows.append(summarise(agent.name, sc, episodes, t_opt, seed=args.seed))
-                    print(f"  {agent.name:22s} {sc:12s} {rows[-1]['successes']:4d}/{len(episodes)} "
-                          f"started  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
-                env.close()
-                if sc == "nominal" and traces and not args.no_plots:
-                    # drawn now, while workers (if any) run the other scenarios, not after them
-                    plots += plot_traces(traces, window, args.plots)
+            run.run()
     except (PolicyLoadError, ValueError, MissingOptimiser, RuntimeError) as err:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:
         interrupted = err
 
+    rows = run.rows
     if rows:
         print(markdown_table(rows))
         print(f"\n{args.episodes} episodes per cell, --seed {args.seed}. Time to start, strokes "
@@ -698,28 +426,13 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_plots and interrupted is None:
         plots.append(plot_time_to_start(rows, args.plots))
     if args.json:
-        record = {
-            "command": ["evaluate.py", *(sys.argv[1:] if argv is None else argv)],
-            "seed": args.seed, "episodes": args.episodes,
-            "seeds": seeds,
-            "scenarios": scenario_info,
-            "agents": {"optimal": "privileged reference: the oracle (lg_env.optimal)"}
-                      | {n: (HAND_DESIGNED[n][0] if n in HAND_DESIGNED else LEARNED[n][0])
-                         for n in agent_names} | {m.name: f"PPO policy {m.path}" for m in learned},
-            "policies": policies,
-            "optimal": {"what": "privileged reference: the oracle's start of each episode, "
-                                "found knowing its true plant and start state "
-                                "(lg_env.optimal); score = T_opt / T_agent, 0 if failed",
-                        "solutions_file": str(references.path.name),
-                        "recomputed_episodes": references.recomputed,
-                        "code": references.data.get("code")},
-            "versions": package_versions(),
-            "results": rows,
-        }
-        if interrupted is not None:
-            record["partial"] = {"interrupted_by": signal_name(interrupted),
-                                 "cells_finished": len(rows)}
-        write_json(args.json, record)
+        agents = ({n: (HAND_DESIGNED[n][0] if n in HAND_DESIGNED else LEARNED[n][0])
+                   for n in agent_names} | {m.name: f"PPO policy {m.path}" for m in learned}
+                  | {c.name: c.description for c in policies})
+        result = run.result(["evaluate.py", *(sys.argv[1:] if argv is None else argv)], agents)
+        partial = (None if interrupted is None else
+                   {"interrupted_by": signal_name(interrupted), "cells_finished": len(rows)})
+        write_json(args.json, result.record(partial))
     if interrupted is not None:
         wrote = f"; written to {args.json}, marked partial" if args.json else ""
         print(f"evaluate.py: interrupted by {signal_name(interrupted)}: {len(rows)} agent x "

@@ -11,7 +11,7 @@ starter only. So each row is rebuilt from its stored episodes with evaluate.py's
 stored one; if one differs, the record is not from this code and nothing is written. The
 ``optimal`` row is rebuilt by replaying the new references' actions, as evaluate.py does.
 
-``--references``: an oracle solutions file (``lg_env.optimal.regenerate --out``) holding every
+``--references``: an oracle solutions file (``freepistonstart.oracle.regenerate --out``) holding every
 episode of the record; default: the shipped solutions of the default episodes. An episode
 without a current reference is an error (this tool never solves; regenerate does). With
 ``--write`` the record (and its markdown table beside it, if there is one) is rewritten in place
@@ -58,7 +58,7 @@ def references_for(record: dict[str, Any], solutions: dict[str, Any]
             entry = solutions.get("scenarios", {}).get(sc, {}).get(str(seed))
             if not entry_is_current(entry, spec.env_id, seed, env, kwargs):
                 raise RescoreError(f"no current reference for {sc} seed {seed} in the solutions "
-                                   "file; solve it first (python -m lg_env.optimal.regenerate)")
+                                   "file; solve it first (python -m freepistonstart.oracle.regenerate)")
             out[sc][seed] = entry
         env.close()
     return out
@@ -67,7 +67,7 @@ def references_for(record: dict[str, Any], solutions: dict[str, Any]
 def rescore(record: dict[str, Any], refs: dict[str, dict[int, dict[str, Any]]]
             ) -> tuple[list[dict[str, Any]], list[str]]:
     """The record's rows scored against refs, and one line per row whose IQM score moved."""
-    from freepistonstart import evaluate as E
+    from freepistonstart import benchmark as E
 
     base_seed = int(record["seed"])
     rows, moved = [], []
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="oracle solutions file holding every episode of the records")
     ap.add_argument("--write", action="store_true", help="rewrite the records in place")
     args = ap.parse_args(argv)
-    from freepistonstart import evaluate as E
+    from freepistonstart import benchmark as E
 
     try:
         if not args.references.is_file():

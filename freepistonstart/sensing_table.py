@@ -51,11 +51,11 @@ from lg_env.atomic_files import CorruptFile, NotWritable, check_writable, read_j
 from lg_env.envs.freepiston_start import SENSING_RANGES
 from lg_env.interruption import exit_code, raising, signal_name
 from lg_env.optimal.provenance import code_hash
-from lg_env.optimal.solutions import References
+from freepistonstart.oracle.references import References
 from lg_env.run_record import run_record
 from freepistonstart.agents.catalogue import ALL_NAMES, HAND_DESIGNED, LEARNED, make_starter
-from freepistonstart.evaluate import (Episode, build_agent_list, drive_settings, run_episode,
-                                      runs_on, summarise)
+from freepistonstart.benchmark import Episode, drive_settings, run_episode, runs_on, summarise
+from freepistonstart.evaluate import build_agent_list
 
 SCENARIO = "rig"                      # whose plants, seeds and oracle references every cell uses
 ENV_ID = scenario_registry.get(SCENARIO).env_id

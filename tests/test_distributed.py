@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import train  # noqa: E402
-from freepistonstart import evaluate  # noqa: E402
+from freepistonstart import benchmark  # noqa: E402
 from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
 from lg_env import distributed  # noqa: E402
 from tiny_configs import TINY_PPO  # noqa: E402  (tests/, on the path under pytest)
@@ -165,15 +165,15 @@ class Killer:
 
 
 def test_a_worker_killed_mid_evaluation_costs_a_rerun_not_the_rows() -> None:
-    """evaluate.py's episode chunks (what episodes_on_workers sends) on the two workers, one of
+    """evaluate.py's episode chunks (what SuiteRun.start_workers sends) on the two workers, one of
     them killed while it runs a chunk: the lost chunk runs again, and every episode and trace
     equals the serial loop's."""
-    spec = evaluate.scenario_registry.get("nominal")
-    seeds = evaluate.episode_seeds(0, "nominal", 360)
+    spec = benchmark.scenario_registry.get("nominal")
+    seeds = benchmark.episode_seeds(0, "nominal", 360)
     jobs = {("episodes", "nominal", agent): distributed.Job(
         "run_episodes_chunk", (spec.env_id, agent, None, seeds[0]), seeds, chunk=90)
         for agent in ("energy_shaping", "bang_bang_400n")}
-    chunks = distributed.ScriptChunks("freepistonstart.evaluate", jobs, 2)
+    chunks = distributed.ScriptChunks("freepistonstart.benchmark", jobs, 2)
     killer = Killer()
     chunks.attach(2)
     try:
@@ -183,7 +183,7 @@ def test_a_worker_killed_mid_evaluation_costs_a_rerun_not_the_rows() -> None:
     assert killer.killed is not None
     assert chunks.reruns >= 1
     for key, job in jobs.items():
-        serial = evaluate.run_episodes_chunk(*job.arguments, seeds)
+        serial = benchmark.run_episodes_chunk(*job.arguments, seeds)
         assert on_workers[key] == serial, key
 
 
