@@ -19,7 +19,7 @@ from freepistonstart.agents.base import Starter
 from freepistonstart.agents.encoder_observer import EncoderObserver, PositionOnly, RigObserver
 from freepistonstart.agents.energy_shaping import EnergyShapingStarter
 from freepistonstart.agents.policy_file import read_policy
-from freepistonstart.agents.ppo import DEFAULT_POLICY, PPOStarter
+from freepistonstart.agents.ppo import ACTION_SPACE, DEFAULT_POLICY, PPOStarter
 from lg_env.config import PlantConfig
 
 
@@ -208,15 +208,17 @@ def _bound(starter: PPOStarter, config: PlantConfig | None,
 
 def make_model_starter(path: str | Path, config: PlantConfig | None = None,
                        drive: DriveSettings | None = None) -> Starter:
-    """A PPO policy from a user's file (``--model``), named ``model:<stem>``; train.py's generic
-    stems (final_model, best_model, ...) get their run folder: ``model:<run>/<stem>``. The
-    config and drive bind a policy with stroke-prediction inputs, as in make_starter."""
+    """A stable-baselines3 policy from a user's file (``--model``: PPO, A2C, SAC, TD3, DDPG, TQC,
+    RecurrentPPO; read without unpickling, docs/guide/policy-files.md), named ``model:<stem>``;
+    train.py's generic stems (final_model, best_model, ...) get their run folder:
+    ``model:<run>/<stem>``. The config and drive bind a policy with stroke-prediction inputs, as
+    in make_starter."""
     path = Path(path)
     generic = path.stem in ("final_model", "best_model") or path.stem.startswith("rl_model")
     label = f"{path.parent.name}/{path.stem}" if generic and path.parent.name else path.stem
     # The observation it was trained on, from its input size per stacked frame: 6 the full
     # observation, 3 the rig's, 1 the encoder's (the position of any observation).
-    policy = read_policy(path)
+    policy = read_policy(path, ACTION_SPACE)
     size = (policy.input_size - policy.n_features) // policy.frame_stack
     if size == 1:
         return PositionOnly(PPOStarter(path, name=f"model:{label}", observation_size=1))

@@ -1,107 +1,108 @@
-"""Convert policy files that hold pickles (as stable-baselines3 saves them) to the safe format,
-in place:
+"""Convert the pickled normalisation statistics of trusted policy files to JSON:
 
     python -m agents.convert_policy --trust runs/ppo_seed0/final_model.zip [more.zip ...]
 
-Each zip's pickled ``data`` entries are replaced by plain descriptions
-(:func:`freepistonstart.agents.policy_file.strip_pickles`; the weights and every other member stay byte for
-byte), and a ``<stem>_vecnormalize.pkl`` next to it is written as ``<stem>_vecnormalize.json``
-(the pickle is left for you to delete). Both steps unpickle the old files, which runs any code
-in them: run this only on files you trust, e.g. your own; it refuses to start without
-``--trust`` (exit 2). Before anything is replaced, the converted policy is checked against
-stable-baselines3's loading of the old file: identical weights, the same deterministic actions on
-random observations, and identical normalised observations; any difference aborts that file.
+``--model`` reads a stable-baselines3 zip as it is, without its pickles
+(:mod:`freepistonstart.agents.policy_file`), but not a ``<stem>_vecnormalize.pkl``: VecNormalize
+saves itself as a pickle. This writes it as ``<stem>_vecnormalize.json`` next to the zip (the zip
+and the pickle are left as they are). Converting unpickles the statistics, and the check below
+loads the zip with stable-baselines3, which unpickles it: both run any code in them, so run
+this only on files you trust, e.g. your own; it refuses to start without ``--trust`` (exit 2).
+Before the JSON is written, the policy read without pickles is checked against
+stable-baselines3's loading of the pair: identical weights, the same deterministic actions
+(``predict``) on random observations, and identical normalised observations; any difference
+aborts that file.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import pickle
 import shutil
 import sys
 import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from freepistonstart.agents.policy_file import (ObsNormalizer, PolicyLoadError, pickled_vecnormalize_path,
-                                read_policy, strip_pickles, vecnormalize_path)
+from freepistonstart.agents import sb3_policies
+from freepistonstart.agents.policy_file import (ObsNormalizer, PolicyFile, PolicyLoadError,
+                                                pickled_vecnormalize_path, read_data,
+                                                read_policy, read_state_dict, vecnormalize_path)
 
-ACTION_ATOL = 1e-5     # torch's and numpy's float32 matrix products round differently
+# torch's and numpy's float32 matrix products sum in different orders: on the shipped trained
+# policies the actions differ by up to 1.1e-6 (none on untrained ones: 1.2e-7).
+ACTION_ATOL = 1e-5
 
 
 def convert(path: Path, n_checks: int = 256) -> str:
-    """Convert one trusted policy file in place; a line saying what was done."""
-    from stable_baselines3 import PPO
-
-    pickled = pickled_vecnormalize_path(path)
-    if not _has_pickles(path) and (vecnormalize_path(path).is_file() or not pickled.is_file()):
-        return f"{path}: already in the safe format"
-    if not _has_pickles(path):
-        raise PolicyLoadError(f"{path} is converted but {pickled.name} is not; convert the "
-                              "pair from their old versions")
-    old = PPO.load(path, device="cpu")                        # unpickles: trusted files only
-    vn = None
-    if pickled.is_file():
-        with pickled.open("rb") as f:
-            vn = pickle.load(f)                               # the same
+    """Convert one trusted policy's statistics; a line saying what was done."""
+    pickled, stats = pickled_vecnormalize_path(path), vecnormalize_path(path)
+    if not pickled.is_file():
+        return f"{path}: nothing to convert (no {pickled.name}); --model reads the zip as it is"
+    if stats.is_file():
+        return f"{path}: already converted ({stats.name} is read, {pickled.name} is not)"
+    model = load_trusted(path)                                # unpickles: trusted files only
+    with pickled.open("rb") as f:
+        vn = pickle.load(f)                                   # the same
     with tempfile.TemporaryDirectory() as tmp:
         new_path = Path(tmp) / path.name
         shutil.copyfile(path, new_path)
-        replaced = strip_pickles(new_path, {"observation_space": old.observation_space,
-                                            "action_space": old.action_space,
-                                            "policy_class": old.policy_class})
-        if vn is not None:
-            ObsNormalizer.from_vecnormalize(vn).write(vecnormalize_path(new_path))
-        worst = _check_same_policy(old, vn, read_policy(new_path), n_checks)
-        shutil.copyfile(new_path, path)
-        if vn is not None:
-            shutil.copyfile(vecnormalize_path(new_path), vecnormalize_path(path))
-    stats = f"; statistics -> {vecnormalize_path(path).name}" if vn is not None else ""
-    return (f"{path}: removed pickled {', '.join(replaced) or 'nothing'}{stats}; weights "
+        ObsNormalizer.from_vecnormalize(vn).write(vecnormalize_path(new_path))
+        worst = check_same_policy(model, vn, read_policy(new_path), n_checks)
+        shutil.copyfile(vecnormalize_path(new_path), stats)
+    return (f"{path}: statistics -> {stats.name} (delete {pickled.name} if you like); weights "
             f"identical, actions within {worst:.1e} of stable-baselines3's predict")
 
 
-def _has_pickles(path: Path) -> bool:
-    with zipfile.ZipFile(path) as z:
-        data = json.loads(z.read("data"))
-    return any(isinstance(v, dict) and ":serialized:" in v for v in data.values())
+def load_trusted(path: Path):
+    """stable-baselines3's own loading of the zip, with the algorithm its policy class names
+    (unpickles the file: trusted files only)."""
+    _, kind = sb3_policies.policy_kind(read_data(path))
+    if kind.actor == "actor_critic":
+        from stable_baselines3 import A2C, PPO
+        cls = PPO if "clip_range" in data else A2C
+    elif kind.actor == "recurrent":
+        from sb3_contrib import RecurrentPPO as cls
+    elif kind.algorithms == "TQC":
+        from sb3_contrib import TQC as cls
+    elif kind.actor == "sac":
+        from stable_baselines3 import SAC as cls
+    else:
+        from stable_baselines3 import TD3 as cls      # DDPG is a TD3: the same load
+    return cls.load(path, device="cpu")
 
 
-def _check_same_policy(old, vn, new, n: int) -> float:
-    """Raise unless the converted file is the old policy; the largest action difference."""
-    old_state = {k: v.detach().numpy() for k, v in old.policy.state_dict().items()}
-    for (w, b, _), name in zip(new.layers, _actor_names(len(new.layers))):
-        if not (np.array_equal(w, old_state[f"{name}.weight"])
-                and np.array_equal(b, old_state[f"{name}.bias"])):
-            raise PolicyLoadError(f"{new.path.name}: converted weights of {name} differ")
+def check_same_policy(model, vn, new: PolicyFile, n: int) -> float:
+    """Raise unless ``new`` acts as the SB3 model (and its VecNormalize) does; the largest action
+    difference."""
+    old_state = {k: v.detach().numpy() for k, v in model.policy.state_dict().items()}
+    weights = read_state_dict(new.path)
+    if weights.keys() != old_state.keys() or not all(
+            np.array_equal(weights[k], old_state[k]) for k in weights):
+        raise PolicyLoadError(f"{new.path.name}: the weights read differ from SB3's")
     rng = np.random.default_rng(0)
-    worst = 0.0
-    for o in rng.uniform(-1.5, 1.5, (n, new.input_size)).astype(np.float32):
-        ref, _ = old.predict(o, deterministic=True)
-        h = o
-        for w, b, act in new.layers:
-            h = np.tanh(w @ h + b) if act == "tanh" else w @ h + b
-        if new.discrete:
-            if int(np.argmax(h)) != int(ref):
-                raise PolicyLoadError(f"{new.path.name}: converted policy picks another action")
+    worst, lstm_state, sb3_state = 0.0, new.network.initial_state(), None
+    for i, o in enumerate(rng.uniform(-1.5, 1.5, (n, new.input_size)).astype(np.float32)):
+        if new.network.lstm:
+            ref, sb3_state = model.predict(o, state=sb3_state, episode_start=np.array([i == 0]),
+                                           deterministic=True)
         else:
-            diff = np.abs(np.clip(h, -1.0, 1.0) - np.asarray(ref).reshape(-1))
-            worst = max(worst, float(diff.max()))
+            ref, _ = model.predict(o, deterministic=True)
+        action, lstm_state = new.network.act(o, lstm_state)
+        if new.discrete:
+            if int(action) != int(ref):
+                raise PolicyLoadError(f"{new.path.name}: the policy read picks another action")
+        else:
+            worst = max(worst, float(np.abs(action - np.asarray(ref)).max()))
     if worst > ACTION_ATOL:
-        raise PolicyLoadError(f"{new.path.name}: converted actions differ by {worst:.2e}")
+        raise PolicyLoadError(f"{new.path.name}: the actions read differ by {worst:.2e}")
     if vn is not None:
         size = new.normalizer.mean.shape[0]
         for o in rng.uniform(-1.5, 1.5, (n, size)).astype(np.float32):
             if not np.array_equal(new.normalizer(o), vn.normalize_obs(o)):
                 raise PolicyLoadError(f"{new.path.name}: converted normalisation differs")
     return worst
-
-
-def _actor_names(n_layers: int) -> list[str]:
-    return [f"mlp_extractor.policy_net.{2 * i}" for i in range(n_layers - 1)] + ["action_net"]
 
 
 def main(argv: list[str] | None = None) -> int:

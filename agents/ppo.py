@@ -1,13 +1,16 @@
-"""A learned starter: a stable-baselines3 PPO policy behind the common starter interface.
+"""A learned starter: a stable-baselines3 policy behind the common starter interface.
 
     starter = PPOStarter("agents/policies/ppo_default.zip")
 
-reads the policy zip written by ``train.py`` and, if a file ``<stem>_vecnormalize.json`` lies next
-to it, the observation-normalisation statistics it was trained with (frozen). Reading runs
-nothing from the files (:mod:`freepistonstart.agents.policy_file`: the weights as tensors only, no unpickling), so
-a policy from anyone can be evaluated. It acts deterministically (the mean of the Gaussian
-policy, clipped to [-1, 1]) with a numpy copy of the actor MLP (stable-baselines3's ``predict``
-costs ~0.6 ms per call, more than the plant). A policy trained on the discrete action space
+reads the policy zip written by ``train.py`` (or by any stable-baselines3 ``model.save``: PPO,
+A2C, SAC, TD3, DDPG, TQC, RecurrentPPO MlpPolicies, docs/guide/policy-files.md) and, if a file
+``<stem>_vecnormalize.json`` lies next to it, the observation-normalisation statistics it was
+trained with (frozen). Reading runs nothing from the files (:mod:`freepistonstart.agents.policy_file`:
+the weights as tensors only, no unpickling), so a policy from anyone can be evaluated. It acts as
+the policy's ``predict(obs, deterministic=True)`` does (the Gaussian's mean, squashed and
+rescaled or clipped as the algorithm does it, then clipped to [-1, 1]) with a numpy copy of the
+actor (stable-baselines3's ``predict`` costs ~0.6 ms per call, more than the plant); a recurrent
+actor's LSTM state starts from zeros at each reset. A policy trained on the discrete action space
 (-I_max, 0, +I_max) is mapped onto the same fractions of the continuous one. A policy trained
 with ``frame_stack: k`` (train.py writes k into the zip) gets the last k observations, oldest
 first and zeros before the first, as in training. A missing, corrupt, unsafe or mismatched file
@@ -28,24 +31,28 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from freepistonstart.agents.frame_stack import FrameStack
 from freepistonstart.agents.policy_file import PolicyLoadError, read_policy, vecnormalize_path
 from freepistonstart.agents.stroke_features import StrokeFeatures
 
-__all__ = ["DEFAULT_POLICY", "PPOStarter", "PolicyLoadError", "vecnormalize_path"]
+__all__ = ["ACTION_SPACE", "DEFAULT_POLICY", "PPOStarter", "PolicyLoadError", "vecnormalize_path"]
 
 DEFAULT_POLICY = Path(__file__).resolve().parent / "policies" / "ppo_default.zip"
+# FreePistonStart's continuous action (the fraction of the current limit): a policy file whose own
+# action bounds cannot be read exactly is rescaled or clipped to these.
+ACTION_SPACE = spaces.Box(-1.0, 1.0, (1,), np.float32)
 
 
 class PPOStarter:
-    """A trained PPO policy acting deterministically."""
+    """A trained stable-baselines3 policy acting deterministically."""
 
     def __init__(self, path: str | Path = DEFAULT_POLICY, name: str | None = None,
                  observation_size: int = 6) -> None:
         self.path = Path(path)
         self.name = name or f"ppo:{self.path.stem}"
-        policy = read_policy(self.path)
+        policy = read_policy(self.path, ACTION_SPACE)
         self.frame_stack = policy.frame_stack
         self.observation_size = observation_size
         self.features, self.feature_source = policy.features, None
@@ -53,15 +60,15 @@ class PPOStarter:
             stacked = f" x {self.frame_stack} stacked frames" if self.frame_stack > 1 else ""
             extra = f" + {policy.n_features} {policy.features} inputs" if policy.features else ""
             raise PolicyLoadError(
-                f"PPO policy {self.path} expects observations of shape ({policy.input_size},), "
+                f"policy {self.path} expects observations of shape ({policy.input_size},), "
                 f"the environment gives ({observation_size},){stacked}{extra}: was it trained "
                 "on another observation?")
         self.discrete = policy.discrete
         if self.discrete and policy.n_outputs != 3:
-            raise PolicyLoadError(f"PPO policy {self.path} has {policy.n_outputs} discrete "
+            raise PolicyLoadError(f"policy {self.path} has {policy.n_outputs} discrete "
                                   "actions; FreePistonStart's discrete space has 3")
         if not self.discrete and policy.n_outputs != 1:
-            raise PolicyLoadError(f"PPO policy {self.path} has actions of shape "
+            raise PolicyLoadError(f"policy {self.path} has actions of shape "
                                   f"({policy.n_outputs},); FreePistonStart's are (1,)")
         self.normalizer = policy.normalizer
         if self.normalizer is not None and self.normalizer.mean.shape != (observation_size,):
@@ -69,6 +76,8 @@ class PPOStarter:
                                   f"{self.normalizer.mean.shape[0]} observation values, the "
                                   f"environment gives {observation_size}")
         self.layers = policy.layers
+        self.network = policy.network
+        self.algorithm = policy.algorithm
         self._stack = FrameStack(observation_size, self.frame_stack)
         self.reset()
 
@@ -86,9 +95,10 @@ class PPOStarter:
         return bound
 
     def reset(self) -> None:
-        """A new episode: the frame stack (if any) starts from zeros; the MLP has no state;
-        an observer (if any) forgets its fits."""
+        """A new episode: the frame stack (if any) and the LSTM's state (a recurrent policy)
+        start from zeros; an observer (if any) forgets its fits."""
         self._stack.reset()
+        self._lstm_state = self.network.initial_state()
         if self.feature_source is not None:
             self.feature_source.reset()
 
@@ -101,21 +111,11 @@ class PPOStarter:
         if self.features is not None:
             if self.feature_source is None:
                 raise RuntimeError(
-                    f"PPO policy {self.path} takes energy shaping's {self.features} as inputs: "
+                    f"policy {self.path} takes energy shaping's {self.features} as inputs: "
                     "build its starter with freepistonstart.agents.catalogue.make_starter(name, config, drive) "
                     "or PPOStarter(...).for_plant(config, drive)")
             o = np.concatenate([o.reshape(-1), self.feature_source(obs, info)])
-        action = _forward(self.layers, o)
+        action, self._lstm_state = self.network.act(o, self._lstm_state)
         if self.discrete:
-            action = np.argmax(action)
             return np.array([float(int(action) - 1)], dtype=np.float32)
         return np.clip(np.asarray(action, dtype=np.float32).reshape(1), -1.0, 1.0)
-
-
-def _forward(layers, o: np.ndarray) -> np.ndarray:
-    h = o.reshape(-1)
-    for w, b, act in layers:
-        h = w @ h + b
-        if act == "tanh":
-            h = np.tanh(h)
-    return h

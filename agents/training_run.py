@@ -1,11 +1,13 @@
 """One training run into a folder: train (PPO or DAgger), validate, save the policies, write
-the record. ``python train.py`` runs one; a sweep (lg_env.sweep) and a hyperparameter search
-(lg_env.tune) run ``sweep_run`` in their Ray workers, so every run of each is the same code.
+the record. ``python train.py`` runs one; a sweep (freepistonstart.sweep) and a hyperparameter search
+(freepistonstart.tune) run ``sweep_run`` in their Ray workers, so every run of each is the same code.
 
 A run folder holds:
 
     final_model.zip, best_model.zip   the last policy and the best one on the validation seeds,
-                                      with no pickled code in them (agents/policy_file.py)
+                                      in stable-baselines3's own format (PPO.load opens them;
+                                      --model reads them without unpickling,
+                                      agents/policy_file.py)
     <stem>_vecnormalize.json          their observation-normalisation statistics (only if
                                       ``normalize`` is set; JSON, not a pickle)
     checkpoints/                      periodic checkpoints: ppo_<N>_steps.zip (stable-baselines3's
@@ -46,7 +48,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 import lg_env  # noqa: F401  (registers FreePistonStart-v0 and its variants)
-from freepistonstart.agents.policy_file import save_policy as save_safe_policy
+from freepistonstart.agents.policy_file import save_policy as save_policy_file
 from freepistonstart.agents.policy_file import vecnormalize_path
 from freepistonstart.agents.training import (ConfigError, SuccessEval, make_eval_env, make_model,
                              make_training_env)
@@ -288,7 +290,7 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
         path = run_dir / f"{stem}.zip"
         manifest.add(path)
         manifest.add(vecnormalize_path(path))
-        save_safe_policy(model, path)
+        save_policy_file(model, path)
 
     # 2. Train, validating every eval.every_steps steps and checkpointing.
     evaluator = SuccessEval(eval_venv, val_seeds, ev["every_steps"], ev["deterministic"],
@@ -443,7 +445,7 @@ def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
         path = run_dir / f"{stem}.zip"
         manifest.add(path)
         manifest.add(vecnormalize_path(path))
-        save_safe_policy(model, path)
+        save_policy_file(model, path)
     ev = cfg["eval"]
     best = next(r for r in history if r.get("kept"))
     total_wall = time.perf_counter() - t_launch
@@ -451,7 +453,7 @@ def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
         "run_name": name, "algo": "DAgger", "seed": cfg["seed"], "config": cfg,
         **code_provenance(),
         "samples": history[-1]["samples"], "timesteps": history[-1]["samples"],
-        # a sweep's learning curves (lg_env/sweep.py) read this; for DAgger "step" is the round
+        # a sweep's learning curves (freepistonstart/sweep.py) read this; for DAgger "step" is the round
         "eval_history": [{"step": r["round"] + 1, "success_rate": r["success_rate"],
                           "median_start_s": r["median_start_s"], "mean_task_return": None}
                          for r in history],
@@ -474,7 +476,7 @@ def dagger_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
 
 def sweep_run(cfg: dict[str, Any], run_dir: str, name: str, resume: bool = False
               ) -> dict[str, Any]:
-    """One run of a sweep, in a Ray worker (lg_env.sweep): the same as ``train.py`` alone with
+    """One run of a sweep, in a Ray worker (freepistonstart.sweep): the same as ``train.py`` alone with
     this seed, its totals counted from the task's start; ``resume``: an unfinished run in
     run_dir continues from its last checkpoint."""
     return train_run(cfg, Path(run_dir), name, time.perf_counter(), time.process_time(),
