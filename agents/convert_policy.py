@@ -58,10 +58,11 @@ def convert(path: Path, n_checks: int = 256) -> str:
 def load_trusted(path: Path):
     """stable-baselines3's own loading of the zip, with the algorithm its policy class names
     (unpickles the file: trusted files only)."""
-    _, kind = sb3_policies.policy_kind(read_data(path))
+    data = read_data(path)
+    _, kind = sb3_policies.policy_kind(data)
     if kind.actor == "actor_critic":
         from stable_baselines3 import A2C, PPO
-        cls = PPO if "clip_range" in data else A2C
+        cls = PPO if "clip_range" in data else A2C      # only PPO has a clip range
     elif kind.actor == "recurrent":
         from sb3_contrib import RecurrentPPO as cls
     elif kind.algorithms == "TQC":

@@ -34,8 +34,8 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary_file(tmp_path):
 
 
 def test_a_policy_file_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
-    """save_policy wrote the model (with its pickles) over the old file, then rewrote it: a
-    failure between the two left a pickled zip in place of the old policy."""
+    """save_policy writes the model next to the old file and renames it: a failure while
+    writing leaves the old policy in place, and no partial file."""
     pytest.importorskip("stable_baselines3")
     from freepistonstart.agents import policy_file
     from freepistonstart.agents.training import load_config, make_model, make_training_env
@@ -51,9 +51,10 @@ def test_a_policy_file_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
     policy_file.save_policy(model, path)
     before = path.read_bytes()
 
-    def crash(*args, **kwargs):
-        raise RuntimeError("killed while rewriting")
-    monkeypatch.setattr(policy_file, "strip_pickles", crash)
+    def crash(tmp, *args, **kwargs):
+        Path(tmp).write_bytes(b"half a zip")
+        raise RuntimeError("killed while writing")
+    monkeypatch.setattr(model, "save", crash)
     with pytest.raises(RuntimeError):
         policy_file.save_policy(model, path)
     assert path.read_bytes() == before
@@ -158,7 +159,7 @@ def test_a_manifest_entry_never_leads_out_of_the_folder(tmp_path):
 def test_sweep_overwrite_keeps_files_train_did_not_write(tmp_path):
     """--overwrite deleted the whole sweep folder (shutil.rmtree), the user's files with it."""
     pytest.importorskip("ray")
-    from lg_env.sweep import prepare_folder
+    from freepistonstart.sweep import prepare_folder
     out = tmp_path / "out"
     sweep = out / "s"
     manifest = run_folder.Manifest(sweep)

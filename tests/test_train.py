@@ -6,7 +6,6 @@ import json
 import re
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -144,12 +143,16 @@ def test_same_seed_same_policy(tmp_path: Path, tiny_run: Path) -> None:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
-def test_saved_policies_hold_no_pickles(tiny_run: Path) -> None:
+def test_saved_policies_open_with_ppo_load(tiny_run: Path) -> None:
+    """stable-baselines3's own format (the owner's PPO.load), which --model reads without its
+    pickles (tests/test_policy_file_algorithms.py)."""
+    from stable_baselines3 import PPO
     for name in ("final_model.zip", "best_model.zip"):
-        with zipfile.ZipFile(tiny_run / name) as z:
-            data = json.loads(z.read("data"))
-        assert not [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
-        assert data["observation_space"]["shape"] == [6] and data["frame_stack"] == 1
+        model = PPO.load(tiny_run / name, device="cpu")
+        assert model.observation_space.shape == (6,) and model.frame_stack == 1
+        weights = read_state_dict(tiny_run / name)
+        assert all(np.array_equal(v.numpy(), weights[k])
+                   for k, v in model.policy.state_dict().items())
 
 
 def test_frame_stack_trains_and_the_loader_stacks_as_training_did(tmp_path: Path) -> None:
