@@ -1,121 +1,95 @@
-"""A change to the energy-shaping starter's code that should move no number: is that so?
+"""A change to the starters' code that should move no number: is that so?
 
-    python docs/experiments/starter_code_change.py --rev 867a5ff
-    python docs/experiments/starter_code_change.py --rev 867a5ff --scenarios rig \
+    python -m freepistonstart.maintainer.starter_code_change --rev 867a5ff
+    python -m freepistonstart.maintainer.starter_code_change --rev 867a5ff --scenarios rig \\
         --agents bang_bang_280n --episodes 20
+    python -m freepistonstart.maintainer.starter_code_change --checkout /tmp/old
 
-Runs each starter on evaluate.py's episodes (base seed 0) twice, once with the stroke model and
-the identification of git revision REV (agents/stroke_model.py, agents/identification.py, read
-with ``git show``; they are what the starter and the observers plan with) and once with this
+Runs each starter on evaluate.py's episodes (base seed 0) with the code of git revision REV (a
+temporary worktree, or the checkout in --checkout DIR), in a process of its own, and with this
 checkout's, and compares the actions the environment received, bit for bit (float32). Equal
 actions on every episode mean equal episodes: every evaluate.py row, oracle search start and
 design-curve point of these starters is what it was. Prints, per starter and scenario, the
-episodes whose actions differ (and by how much) and the two codes' wall times. Written to check
-that compiling the stroke model and the gas fit (0.3.0, CHANGELOG.md) moved no action; the
-revision in the command above is the plain-Python code before it. Reads, writes nothing.
+episodes whose actions differ (and by how much) and the two codes' wall times; exit code 1 if
+any differ. The oracle's code hash (lg_env.optimal.provenance) cannot answer this: it moves
+with any changed statement of the starter's files, whether or not an action moves, and covers
+energy shaping's files only. Both sides run freepistonstart.maintainer.starter_side, so the
+other revision needs only the catalogue's make_starter and evaluate's drive_settings. Writes
+only to a temporary folder.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-import subprocess
+import json
 import sys
 import tempfile
-import time
+from contextlib import nullcontext
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
-
-import evaluate  # noqa: E402
-import freepistonstart.agents.encoder_observer as observer_module  # noqa: E402
-import freepistonstart.agents.energy_shaping as starter_module  # noqa: E402
-from freepistonstart.agents.catalogue import make_starter  # noqa: E402
-
-FILES = ("stroke_model", "identification")
+from freepistonstart.agents.catalogue import ALL_NAMES
+from freepistonstart.maintainer import revision, starter_side
+from freepistonstart.maintainer.command_line import parser, run
+from lg_env.scenarios import SCENARIOS, episode_seeds
 
 
-def load_revision(rev: str, folder: Path) -> dict:
-    """The two modules as they were at rev, imported under other names."""
-    out = {}
-    for name in FILES:
-        path = folder / f"{name}_{rev}.py"
-        path.write_text(subprocess.run(["git", "show", f"{rev}:agents/{name}.py"], cwd=ROOT,
-                                       check=True, capture_output=True, text=True).stdout)
-        spec = importlib.util.spec_from_file_location(f"{name}_at_{rev}", path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        out[name] = module
-    return out
+def differing(old: dict[str, np.ndarray], new: dict[str, np.ndarray], agent: str,
+              scenario: str, episodes: int) -> tuple[list[str], int]:
+    """(the episodes whose actions differ, described; the steps compared) of one cell."""
+    out, steps = [], 0
+    for seed in episode_seeds(0, scenario, episodes):
+        key = f"{agent}/{scenario}/{seed}"
+        a, b = old[key], new[key]
+        steps += len(a)
+        if a.shape != b.shape:
+            out.append(f"{seed} (length {len(a)} -> {len(b)})")
+        elif not np.array_equal(a, b):
+            out.append(f"{seed} (max |action difference| {float(np.max(np.abs(a - b))):.2e})")
+    return out, steps
 
 
-def use(modules: dict) -> None:
-    """Have the starter and the observers build their models from these modules."""
-    starter_module.StrokeModel = observer_module.StrokeModel = modules["stroke_model"].StrokeModel
-    starter_module.GasSpringEstimator = modules["identification"].GasSpringEstimator
-    starter_module.MassFrictionEstimator = modules["identification"].MassFrictionEstimator
+def main(argv: list[str] | None = None) -> int:
+    ap = parser("starter_code_change", __doc__)
+    other = ap.add_mutually_exclusive_group(required=True)
+    other.add_argument("--rev", help="the git revision to compare with (a temporary worktree)")
+    other.add_argument("--checkout", type=Path, help="a checkout of the code to compare with")
+    ap.add_argument("--scenarios", nargs="+", choices=list(SCENARIOS), default=list(SCENARIOS),
+                    metavar="NAME")
+    ap.add_argument("--agents", nargs="+", choices=list(ALL_NAMES), metavar="NAME",
+                    default=["energy_shaping", "energy_shaping_encoder"])
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per scenario (>= 1)")
 
-
-def actions(env: gym.Env, starter, seed: int) -> np.ndarray:
-    obs, info = env.reset(seed=seed)
-    starter.reset()
-    out = []
-    while True:
-        a = starter.act(obs, info)
-        out.append(np.array(a, dtype=np.float32).reshape(-1))
-        obs, _, terminated, truncated, info = env.step(a)
-        if terminated or truncated:
-            return np.array(out)
-
-
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--rev", required=True, help="git revision of the code to compare against")
-    p.add_argument("--scenarios", nargs="+", default=list(evaluate.SCENARIOS))
-    p.add_argument("--agents", nargs="+", default=["energy_shaping", "energy_shaping_encoder"])
-    p.add_argument("--episodes", type=int, default=100)
-    args = p.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        old = load_revision(args.rev, Path(tmp))
-    new = {"stroke_model": sys.modules["freepistonstart.agents.stroke_model"],
-           "identification": sys.modules["freepistonstart.agents.identification"]}
-    differing_total = 0
-    for sc in args.scenarios:
-        env = gym.make(evaluate.scenario_registry.get(sc).env_id)
-        drive = evaluate.drive_settings(env.unwrapped)
-        for agent in args.agents:
-            starters = {}
-            for label, modules in (("old", old), ("new", new)):
-                use(modules)
-                starters[label] = make_starter(agent, env.unwrapped.base_config, drive)
-            use(new)
-            wall = {"old": 0.0, "new": 0.0}
-            differing, steps = [], 0
-            for seed in evaluate.episode_seeds(0, sc, args.episodes):
-                runs = {}
-                for label in ("new", "old"):
-                    t0 = time.perf_counter()
-                    runs[label] = actions(env, starters[label], seed)
-                    wall[label] += time.perf_counter() - t0
-                steps += len(runs["old"])
-                if runs["old"].shape != runs["new"].shape:
-                    differing.append(f"{seed} (length {len(runs['old'])} -> {len(runs['new'])})")
-                elif not np.array_equal(runs["old"], runs["new"]):
-                    gap = float(np.max(np.abs(runs["old"] - runs["new"])))
-                    differing.append(f"{seed} (max |action difference| {gap:.2e})")
-            differing_total += len(differing)
-            print(f"{agent:24s} {sc:14s} {args.episodes} episodes, {steps} steps: "
-                  f"{len(differing)} differ; {args.rev} {wall['old']:.1f} s, this checkout "
-                  f"{wall['new']:.1f} s (x{wall['old'] / max(wall['new'], 1e-9):.1f})")
-            for line in differing:
-                print(f"    differs: seed {line}")
-        env.close()
-    print(f"{differing_total} episodes differ in all")
-    return 1 if differing_total else 0
+    def body() -> int:
+        args = ap.parse_args(argv)
+        if args.episodes < 1:
+            ap.error(f"--episodes must be >= 1, got {args.episodes}")
+        label = args.rev or str(args.checkout)
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "actions.npz"
+            with (revision.worktree(args.rev) if args.rev
+                  else nullcontext(revision.checkout_folder(args.checkout))) as folder:
+                done = revision.run_program(folder, Path(starter_side.__file__).read_text(), [
+                    "actions", "--out", str(out), "--scenarios", *args.scenarios,
+                    "--agents", *args.agents, "--episodes", str(args.episodes)])
+            old_wall = json.loads(done.stdout.strip().splitlines()[-1])
+            with np.load(out) as arrays:
+                old = {k: arrays[k] for k in arrays.files}
+        new, new_wall = starter_side.record_actions(args.scenarios, args.agents, args.episodes)
+        total = 0
+        for sc in args.scenarios:
+            for agent in args.agents:
+                cell = f"{agent}/{sc}"
+                lines, steps = differing(old, new, agent, sc, args.episodes)
+                total += len(lines)
+                print(f"{agent:24s} {sc:18s} {args.episodes} episodes, {steps} steps: "
+                      f"{len(lines)} differ; {label} {old_wall[cell]:.1f} s, this checkout "
+                      f"{new_wall[cell]:.1f} s")
+                for line in lines:
+                    print(f"    differs: seed {line}")
+        print(f"{total} episodes differ in all")
+        return 1 if total else 0
+    return run("starter_code_change", body)
 
 
 if __name__ == "__main__":

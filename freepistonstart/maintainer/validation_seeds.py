@@ -2,15 +2,16 @@
 training, validation and evaluate.py seed set): the numbers docs/guide/learned.md quotes for
 choosing the rig teacher and for learned_robust against its teacher.
 
-    python docs/experiments/validation_seeds.py agents/policies/learned_robust.zip
-    python docs/experiments/validation_seeds.py agents/policies/learned_rig.zip --rig
+    python -m freepistonstart.maintainer.validation_seeds agents/policies/learned_robust.zip
+    python -m freepistonstart.maintainer.validation_seeds agents/policies/learned_rig.zip --rig
 
 Prints, for the policy and for energy shaping (behind the rig observer with --rig), the starts
 out of 200, the median time to start and the failures; without --rig also the mean of
 T_energy_shaping / T_policy over the episodes energy shaping started. ``--per-plant`` adds where
 the two part (the diagnosis of the turning-point student without its direction input):
 
-    python docs/experiments/validation_seeds.py docs/policies/dagger_turning_points_seed0.zip --per-plant
+    python -m freepistonstart.maintainer.validation_seeds \
+        docs/policies/dagger_turning_points_seed0.zip --per-plant
 
 on how many plants the policy started sooner / at the same control step / later, and by how
 much; on how many it pushed first the other way from energy shaping, and from which rest
@@ -20,42 +21,38 @@ shaping's.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import lg_env  # noqa: F401  (registers the environments)
+from freepistonstart.agents.catalogue import DriveSettings, make_starter
+from freepistonstart.agents.policy_file import PolicyLoadError
+from freepistonstart.benchmark import run_episode
+from freepistonstart.maintainer.command_line import ToolError, parser, run
 
-import lg_env  # noqa: E402,F401  (registers the environments)
-from freepistonstart.agents.catalogue import DriveSettings, make_starter  # noqa: E402
-from freepistonstart.agents.policy_file import PolicyLoadError  # noqa: E402
-from freepistonstart.agents.ppo import PPOStarter  # noqa: E402
-from evaluate import run_episode  # noqa: E402
+FIRST_SEED = 20000      # validation reset seeds: FIRST_SEED, FIRST_SEED + 1, ...
+MAX_EPISODES = 200      # 20000-20199: the range kept outside every other seed set
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("policy", type=Path)
-    ap.add_argument("--rig", action="store_true", help="the rig env and the rig observation")
-    ap.add_argument("--episodes", type=int, default=200)
-    ap.add_argument("--per-plant", action="store_true", help="where the two part, plant by plant")
-    args = ap.parse_args()
-    env = gym.make("FreePistonStartRig-v0" if args.rig else "FreePistonStartRandomized-v0")
+def compare(policy_file: Path, rig: bool, episodes: int, show_per_plant: bool) -> None:
+    from freepistonstart.agents.ppo import PPOStarter      # torch: the train extra
+
+    env = gym.make("FreePistonStartRig-v0" if rig else "FreePistonStartRandomized-v0")
     u = env.unwrapped
     drive = DriveSettings(u.commutation, u.control_period_s,
-                          observation="rig" if args.rig else "full",
-                          delay_periods=1 if args.rig else 0)
+                          observation="rig" if rig else "full",
+                          delay_periods=1 if rig else 0)
     # (for_plant gives a policy on energy shaping's stroke predictions its observer)
     try:
-        policy = PPOStarter(args.policy, observation_size=3 if args.rig else 6)
+        policy = PPOStarter(policy_file, observation_size=3 if rig else 6)
     except PolicyLoadError as e:
-        raise SystemExit(f"validation_seeds.py: {e}")
+        raise ToolError(str(e)) from None
     agents = {"policy": policy.for_plant(u.base_config, drive),
               "energy_shaping": make_starter("energy_shaping", u.base_config, drive)}
-    seeds = range(20000, 20000 + args.episodes)
+    seeds = range(FIRST_SEED, FIRST_SEED + episodes)
     runs, traces = {}, {}
     for name, agent in agents.items():
         traces[name] = [[] for _ in seeds]     # (t, x mm, i A, ...) after each control period
@@ -67,12 +64,31 @@ def main() -> None:
                 fails[e.outcome] = fails.get(e.outcome, 0) + 1
         median = f"{np.median(ok) * 1e3:.1f} ms" if ok else "-"
         print(f"{name:15s} {len(ok)}/{len(eps)}  median {median}  {fails}")
-    if not args.rig:
+    if not rig:
         ratio = [b.time_s / a.time_s if a.outcome == "success" else 0.0
                  for a, b in zip(runs["policy"], runs["energy_shaping"]) if b.outcome == "success"]
-        print(f"mean T_energy_shaping / T_policy: {np.mean(ratio):.3f}")
-    if args.per_plant:
+        print("mean T_energy_shaping / T_policy: "
+              + (f"{np.mean(ratio):.3f}" if ratio else "- (energy shaping started none)"))
+    if show_per_plant:
         per_plant(runs, traces)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = parser("validation_seeds", __doc__)
+    ap.add_argument("policy", type=Path, help="a policy file of train.py (.zip)")
+    ap.add_argument("--rig", action="store_true", help="the rig env and the rig observation")
+    ap.add_argument("--episodes", type=int, default=MAX_EPISODES,
+                    help=f"validation seeds {FIRST_SEED}.. (1 to {MAX_EPISODES})")
+    ap.add_argument("--per-plant", action="store_true", help="where the two part, plant by plant")
+
+    def body() -> None:
+        args = ap.parse_args(argv)
+        if not 1 <= args.episodes <= MAX_EPISODES:
+            ap.error(f"--episodes must be in [1, {MAX_EPISODES}], got {args.episodes}")
+        if not args.policy.is_file():
+            raise ToolError(f"{args.policy}: no such policy file")
+        compare(args.policy, args.rig, args.episodes, args.per_plant)
+    return run("validation_seeds", body)
 
 
 def per_plant(runs: dict, traces: dict) -> None:
@@ -105,4 +121,4 @@ def per_plant(runs: dict, traces: dict) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
