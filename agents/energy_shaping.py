@@ -37,7 +37,7 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    the start can begin toward the farther head (a longer first push) or the nearer one (into
    the gas trapped at reset, a soft spring). Which starts sooner depends on the plant and the
    drive: farther on the paper's plant with six-step commutation (10-13 ms), nearer with
-   square-wave commutation (5-7 ms; docs/experiments/first_direction.py). ``first_push=
+   square-wave commutation (5-7 ms; research/first_direction.py). ``first_push=
    "planned"`` (the default) decides once, at construction, by simulating
    both on the data-sheet plant with this drive from start positions spread like the env's
    (+-0.5 mm about the rest position), as an engineer would before the first run, and takes

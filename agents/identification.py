@@ -156,7 +156,7 @@ class GasSpringEstimator:
 # tens of samples, where numpy's per-call cost was most of the starter's time. Its sums are
 # numpy's: pairwise summation (_pairwise_sum) and BLAS's dot (np.dot), so that it gives the
 # bits the numpy version gave (checked action for action on every energy-shaping episode of
-# the default evaluate.py run: docs/experiments/starter_code_change.py).
+# the default evaluate.py run: freepistonstart/maintainer/starter_code_change.py).
 @njit(cache=True)
 def _pairwise_sum(a, lo, n):
     """numpy's pairwise summation of a[lo:lo + n] (what np.add.reduce does on a contiguous

@@ -44,7 +44,7 @@ segments, the turning-point march), so its equations are numba functions of one 
 vector (``p``, indices below) that :class:`StrokeModel` reads and writes as attributes. They
 perform the plain-Python equations' operations in the same order, and give the same bits:
 checked action for action on every energy-shaping and rig bang-bang episode of the default
-evaluate.py run (docs/experiments/starter_code_change.py). current_to_turn_at, 6,426 calls in
+evaluate.py run (freepistonstart/maintainer/starter_code_change.py). current_to_turn_at, 6,426 calls in
 three 60 V episodes under cProfile: 0.06 s against 2.2 s in plain Python.
 """
 

@@ -335,7 +335,7 @@ def test_score_interval_stays_within_the_sample():
 
 def test_the_mean_counts_failures_the_iqm_drops():
     """Twenty failed episodes (score 0) of 100 fall in the IQM's trimmed lowest quarter: it does
-    not see them; the mean does (docs/experiments/mean_scores.py)."""
+    not see them; the mean does (freepistonstart/maintainer/mean_scores.py)."""
     x = np.array([0.0] * 20 + [0.9] * 80)
     assert iqm(x) == pytest.approx(0.9)
     mean, (low, high) = mean_ci95(x)

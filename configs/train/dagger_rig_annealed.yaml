@@ -3,7 +3,7 @@
 # was 87 % on 200 independent ones): the learning rate decays by 0.9 a round
 # (1e-3 in round 0, 1.35e-4 in round 19), and the kept round is chosen on 200 validation plants
 # (reset seeds 10000-10199) instead of 50. Developed on the independent validation seeds
-# 20000-20199 (docs/experiments/validation_seeds.py --rig) after learned_rig seed 0's test
+# 20000-20199 (python -m freepistonstart.maintainer.validation_seeds --rig) after learned_rig seed 0's test
 # result was known; neither value was tuned (one run per seed). Everything else as
 # dagger_rig.yaml, whose header follows.
 #

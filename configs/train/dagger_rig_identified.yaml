@@ -5,7 +5,7 @@
 # tell. Everything else as dagger_rig_wide_gas.yaml.
 # The rule, fixed before its runs: it becomes learned_rig if its three seeds start more of the
 # wide-gas validation plants on average than dagger_rig_annealed.yaml's three seeds (184.7 of
-# 200) and no fewer of the rig env's (199.0), by docs/experiments/rig_student_validation.py
+# 200) and no fewer of the rig env's (199.0), by research/rig_student_validation.py
 # (reset seeds 20000-20199); the seed shipped is the one whose kept round validated best.
 algo: dagger
 env_id: FreePistonStart-v0

@@ -7,7 +7,7 @@
 # rig observations, 20 annealed rounds, the kept round chosen on 200 rig-env validation plants.
 # The rule, fixed before any of its validation results were seen: it becomes learned_rig if
 # its three seeds start more of the wide-gas validation plants on average than
-# dagger_rig_annealed.yaml's three seeds and no fewer of the rig env's (docs/experiments/rig_student_validation.py: reset seeds
+# dagger_rig_annealed.yaml's three seeds and no fewer of the rig env's (research/rig_student_validation.py: reset seeds
 # 20000-20199, outside training's and evaluate.py's); the seed shipped is the one whose kept
 # round validated best (success, then median start).
 algo: dagger

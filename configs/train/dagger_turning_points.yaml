@@ -4,11 +4,11 @@
 # present stroke (coasting, full current along and against the motion, in 10 mm units past its
 # aim) and the aim's offset. A hybrid: it carries an energy-shaping observer (its action is not
 # used) and needs the nominal plant data as energy shaping does. The experiment
-# docs/experiments/dagger_with_estimates.py --features turning_points is the same design with
+# python -m research.dagger_with_estimates --features turning_points is the same design with
 # its own initial weights. Its seed 0 is docs/policies/dagger_turning_points_seed0.zip;
 # learned_robust comes from dagger_turning_points_direction.yaml (one input more).
 # How learned_robust is chosen (written 2026-12-24, before any of this config's runs): seed 0,
-# if on validation seeds 20000-20199 (docs/experiments/validation_seeds.py, randomised plants,
+# if on validation seeds 20000-20199 (freepistonstart/maintainer/validation_seeds.py, randomised plants,
 # outside every training, validation and test set) it starts >= 198/200 with a mean
 # T_energy_shaping / T_student >= 0.98 (what the student without these inputs,
 # docs/policies/dagger_robust_seed0.zip, gives: 200/200, 0.991); seeds 1 and 2 are reported,

@@ -8,7 +8,7 @@
 # tell the frame from the sign of a position near zero), each 1-3 ms later; and on 31 more its
 # first current differed from the teacher's by over 10 A.
 # The rule (written 2026-12-24, before any run of this config): seed 0 replaces
-# learned_robust if on validation seeds 20000-20199 (python docs/experiments/validation_seeds.py
+# learned_robust if on validation seeds 20000-20199 (python -m freepistonstart.maintainer.validation_seeds
 # FILE; randomised plants outside every training, validation and test set) it starts >= 198 of
 # 200 with a mean T_energy_shaping / T_student above 0.993, the shipped learned_robust's there.
 # Seeds 1 and 2 are reported, never chosen among. No test scenario is looked at before the rule
