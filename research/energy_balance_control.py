@@ -1,10 +1,14 @@
 """Would redoing a substep that misses the energy balance meet the drive's 1e-3 spec, and at what cost?
 
     git worktree add /tmp/before-exact 83d3272
-    PYTHONPATH=/tmp/before-exact python /tmp/before-exact/docs/experiments/energy_balance_control.py --draws 400 --json docs/results/energy_balance_control.json
+    git show HEAD:lg_env/drive_checks.py > /tmp/before-exact/lg_env/drive_checks.py
+    cd /tmp/before-exact && PYTHONPATH=/path/to/this/checkout python -m \
+        research.energy_balance_control --draws 400 --json /tmp/energy_balance_control.json
 
 Written against the integrator of 0.3.0 (CHANGELOG.md), before the exact regulated currents,
-checked out as above: the present integrator itself redoes a substep that misses the balance,
+checked out as above (the working folder's lg_env comes first on sys.path, this study and
+research.energy_balance_search from PYTHONPATH; lg_env.drive_checks, which 0.3.0 lacks, is
+copied in): the present integrator itself redoes a substep that misses the balance,
 so run on the present code this script checks a checked integrator and measures nothing new.
 
 The fixed split rule (P_NSPLIT RK4 steps per substep, h (1/tau_i + R/L) <= STIFF_HL) misses the
