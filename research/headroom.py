@@ -44,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     record = json.loads((ROOT / "docs/results/evaluate.json").read_text())
     out: dict = {}
     for sc, entries in new["scenarios"].items():
+        if sc not in old["scenarios"]:           # a scenario added after that revision
+            print(f"{sc:15s} no references at revision {args.rev}: left out")
+            continue
         moved = {int(s) for s, e in entries.items()
                  if e["t_opt_s"] and old["scenarios"][sc][s]["t_opt_s"]
                  and (old["scenarios"][sc][s]["t_opt_s"] - e["t_opt_s"]) * 1e3 >= args.moved_ms}
