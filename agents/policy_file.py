@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -277,10 +278,18 @@ def _read_weights(z: zipfile.ZipFile, path: Path) -> dict[str, np.ndarray]:
     except Exception as err:    # torch raises UnpicklingError, RuntimeError, EOFError, ...
         raise PolicyLoadError(f"cannot load policy {path}: its policy.pth is not a plain "
                               "file of tensors and is not unpickled (that could run code) "
-                              f"({type(err).__name__}: {str(err).splitlines()[0]})") from None
+                              f"({type(err).__name__}: {_torch_reason(err)})") from None
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise PolicyLoadError(f"cannot load policy {path}: policy.pth is not a state dict")
     return {k: v.detach().cpu().numpy() for k, v in state.items()}
+
+
+def _torch_reason(err: Exception) -> str:
+    """torch's reason in one line: the global it refused (a pickled class or function), else
+    its first line."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(err))
+    found = re.search(r"Unsupported global: GLOBAL (\S+)", text)
+    return f"it names {found.group(1)}" if found else text.splitlines()[0] if text else "?"
 
 
 def _recorded_shape(space: Any) -> list[int] | None:
