@@ -75,12 +75,17 @@ def trace(values: dict[str, float]) -> tuple[collections.Counter, int, float]:
                 jump_total += max(jumps)
         return out
 
+    # borrowed() builds its view with a numba intrinsic, which plain Python cannot run; the
+    # array itself is the same memory, so it stands in for the view here
+    borrowed = integrator.borrowed
     drive._legs_for_clamped, drive._legs, integrator._rk4 = (traced_clamped, traced_legs,
                                                              traced_rk4)
+    integrator.borrowed = lambda a: a
     try:                                   # 150 ms of full-current bang-bang with the motion
         residual(values, "six_step", 0, 1, bang_bang=True)
     finally:
         drive._legs_for_clamped, drive._legs, integrator._rk4 = clamped, legs, rk4
+        integrator.borrowed = borrowed
     return pairs, jump_steps, jump_total
 
 

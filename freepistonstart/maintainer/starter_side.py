@@ -12,6 +12,7 @@ top-level evaluate.py. Run there, it checks that lg_env and the starters came fr
 
 import argparse
 import cProfile
+import importlib
 import json
 import pstats
 import sys
@@ -35,8 +36,10 @@ def starter_api(in_folder: bool):
         from freepistonstart.benchmark import drive_settings
     elif (here / "freepistonstart" / "evaluate.py").is_file():
         from freepistonstart.evaluate import drive_settings
-    else:                              # a revision whose evaluate.py held the evaluation
-        from evaluate import drive_settings
+    else:
+        # a revision whose top-level evaluate.py held the evaluation: that checkout's own
+        # script, named at run time (the package itself never imports the shims)
+        drive_settings = importlib.import_module("evaluate").drive_settings
     return catalogue.make_starter, play_episode, drive_settings, catalogue
 
 
