@@ -3,8 +3,8 @@ config (schema, loading, checks), the training and validation environments, the 
 validation on fixed held-out reset seeds with its callback.
 
 ``train.py`` is the script around these (arguments, the run folder, records, sweeps); the
-benchmark (lg_env.bench), the sweeps (lg_env.sweep) and the search (lg_env.tune) build their runs
-from this module too, so each measures exactly what training runs.
+benchmark (freepistonstart.bench), the sweeps (freepistonstart.sweep) and the search
+(freepistonstart.tune) build their runs from this module too, so each measures exactly what training runs.
 """
 
 from __future__ import annotations
@@ -192,7 +192,8 @@ def evaluate(model, venv, seeds: list[int], deterministic: bool = True,
     """One episode per reset seed, ``venv.num_envs`` episodes at a time; the result of each is
     taken at its first end. Returns success rate, median time to start, the mean task return
     (``info["reward_task"]``) and the mean shaped return (the reward trained on), the failures
-    by kind and the episodes. train.py's validation and lg_env.bench's success rate both run it.
+    by kind and the episodes. train.py's validation and freepistonstart.bench's success rate
+    both run it.
 
     With frame_stack = k the policy gets the last k (normalised) observations, oldest first,
     zeros before the first, as SB3's VecFrameStack gives them in training. A batch is cut off

@@ -1,6 +1,7 @@
 """One training run into a folder: train (PPO or DAgger), validate, save the policies, write
-the record. ``python train.py`` runs one; a sweep (freepistonstart.sweep) and a hyperparameter search
-(freepistonstart.tune) run ``sweep_run`` in their Ray workers, so every run of each is the same code.
+the record. ``python train.py`` runs one; a sweep (freepistonstart.sweep) and a hyperparameter
+search (freepistonstart.tune) run ``sweep_run`` in their Ray workers, so every run of each is the
+same code.
 
 A run folder holds:
 

@@ -8,7 +8,7 @@ that use them, so that a wheel carries them too:
   every starter on every scenario, scored against the optimal reference;
 * ``freepiston-train`` (:mod:`freepistonstart.train`; ``python train.py``): train PPO;
 * ``freepiston-validate`` (:mod:`lg_env.validate`): reproduce the seed paper's figures;
-* ``freepiston-oracle`` (:mod:`lg_env.optimal.cli`): the optimal start of one episode.
+* ``freepiston-oracle`` (:mod:`freepistonstart.oracle.cli`): the optimal start of one episode.
 """
 
 from lg_env import __version__

@@ -1,8 +1,8 @@
 """Speed benchmarks, each against a peer measured in the same run (ratios travel, seconds don't).
 
-    python -m lg_env.bench --json bench.json              # everything (~3 min on 2 cores)
-    python -m lg_env.bench --only single --only vector    # parts only
-    python -m lg_env.bench --quick --json /tmp/b.json     # a tiny smoke run
+    python -m freepistonstart.bench --json bench.json              # everything (~3 min on 2 cores)
+    python -m freepistonstart.bench --only single --only vector    # parts only
+    python -m freepistonstart.bench --quick --json /tmp/b.json     # a tiny smoke run
 
 single  gym.make("FreePistonStart-v0") vs gym.make("Pendulum-v1"): steps/s with pre-sampled
         random actions (resets included, as in training).
@@ -19,7 +19,7 @@ ppo     PPO training frames/s, hyperparameters read from the training configs:
         Each FreePistonStart policy is then validated on held-out nominal reset seeds
         (success rate, median start). --ppo-steps 1000000 compares the learning results too.
 
-oracle  the oracle (lg_env.optimal) solving the nominal episode (reset seed --seed) vs one
+oracle  the oracle (freepistonstart.oracle) solving the nominal episode (reset seed --seed) vs one
         episode of the energy-shaping starter on the same episode, same run: the ratio of wall
         times (target: the oracle within 10 s on one core).
 
@@ -303,7 +303,8 @@ def bench_ppo(args) -> dict[str, Any]:
 def bench_oracle(args) -> dict[str, Any]:
     """Wall time of one oracle solve against one energy-shaping episode (the same episode)."""
     from lg_env.optimal.episode import make_episode
-    from lg_env.optimal.solve import DEFAULT_BUDGET, energy_shaping_actions, solve_episode
+    from lg_env.optimal.solve import DEFAULT_BUDGET
+    from freepistonstart.oracle import energy_shaping_actions, solve_episode
     budget = 300 if args.quick else DEFAULT_BUDGET
     solve_episode("FreePistonStart-v0", args.seed, budget=300)      # warm-up: numba, caches
     ep = make_episode("FreePistonStart-v0", args.seed)
@@ -412,7 +413,7 @@ def print_oracle(result: dict[str, Any]) -> None:
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m lg_env.bench", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m freepistonstart.bench", description=__doc__.split("\n")[0])
     ap.add_argument("--json", type=Path, help="write the results to this JSON file")
     ap.add_argument("--only", action="append", choices=PARTS, help="run this part (repeatable)")
     ap.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test, not numbers")

@@ -1,7 +1,7 @@
 """Benchmark of the Ray sweeps, each against the same work done serially in the same run:
 
-    python -m lg_env.bench_sweep --json docs/results/bench_sweep.json
-    python -m lg_env.bench_sweep --only startup --json /tmp/b.json     # a part only
+    python -m freepistonstart.bench_sweep --json docs/results/bench_sweep.json
+    python -m freepistonstart.bench_sweep --only startup --json /tmp/b.json     # a part only
 
 sweep     a seed sweep of configs/train/ppo.yaml (--seeds, --total-steps: the full 1M steps is
           ~3 min a run on a 2-core machine, so the default is 60k) as ``train.py --seeds ...
@@ -203,12 +203,13 @@ import ray
 ray.init(num_cpus={workers}, include_dashboard=False, log_to_driver=False)
 t_init = time.perf_counter() - t0
 from lg_env import distributed
+from freepistonstart.workers import STARTER_WARM_UPS
 task = ray.remote(num_cpus=1)(distributed._warm)
 t1 = time.perf_counter()
-first = ray.get([task.remote() for _ in range({workers})])
+first = ray.get([task.remote(STARTER_WARM_UPS) for _ in range({workers})])
 t_first = time.perf_counter() - t1
 t2 = time.perf_counter()
-again = ray.get([task.remote() for _ in range({workers})])
+again = ray.get([task.remote(STARTER_WARM_UPS) for _ in range({workers})])
 print(json.dumps({{"ray_init_s": t_init, "fresh_workers_wall_s": t_first, "fresh": first,
                   "reused_workers_wall_s": time.perf_counter() - t2, "reused": again}}))
 """
@@ -243,7 +244,7 @@ def bench_startup(workers: int) -> dict[str, Any]:
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m lg_env.bench_sweep",
+    ap = argparse.ArgumentParser(prog="python -m freepistonstart.bench_sweep",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, help="write the results to this JSON file")
     ap.add_argument("--only", action="append", choices=PARTS, help="run this part (repeatable)")
@@ -288,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
             results[part] = bench_sweep(args.seeds, args.total_steps, args.workers, where)
         headline = {k: v for k, v in results[part].items() if not isinstance(v, (list, dict))}
         print(f"{part}: {json.dumps(headline)} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    record = run_record(command=["python", "-m", "lg_env.bench_sweep",
+    record = run_record(command=["python", "-m", "freepistonstart.bench_sweep",
                                  *(sys.argv[1:] if argv is None else argv)],
                         seeds=args.seeds, total_steps=args.total_steps, workers=args.workers,
                         results=results)

@@ -11,6 +11,6 @@ def validate() -> int:
 
 
 def oracle() -> int:
-    """``freepiston-oracle``: the optimal start of one episode (lg_env.optimal.cli)."""
-    from lg_env.optimal.cli import main
+    """``freepiston-oracle``: the optimal start of one episode (freepistonstart.oracle.cli)."""
+    from freepistonstart.oracle.cli import main
     return main(prog="freepiston-oracle")

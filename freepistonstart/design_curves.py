@@ -1,10 +1,10 @@
 """Design curves: minimum time to start against bus voltage, current limit and translator mass.
 
-    python -m lg_env.design_curves                 # docs/results/design_curves.json + PNGs
-    python -m lg_env.design_curves --check         # is the shipped JSON still current?
+    python -m freepistonstart.design_curves                 # docs/results/design_curves.json + PNGs
+    python -m freepistonstart.design_curves --check         # is the shipped JSON still current?
 
 For each value (one plant parameter changed from configs/plant/paper.yaml, everything else
-nominal, reset seed ``--seed``), the oracle (lg_env.optimal) and the energy-shaping starter
+nominal, reset seed ``--seed``), the oracle (freepistonstart.oracle, lg_env.optimal's search from energy shaping) and the energy-shaping starter
 (built with the changed data sheet: the engineer knows the plant) solve the same episode, and
 the lower bound is computed; a point where the oracle finds no start records its largest
 turning point and peak pressure instead. Also: the lowest bus voltage at which the oracle
@@ -36,7 +36,8 @@ import numpy as np
 from lg_env.optimal.ceiling import episode_ceiling
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import ROOT, code_hash, fingerprint, versions
-from lg_env.optimal.solve import DEFAULT_BUDGET, solve_episode
+from lg_env.optimal.solve import DEFAULT_BUDGET
+from freepistonstart.oracle import solve_episode
 from lg_env import atomic_files
 
 ENV_ID = "FreePistonStart-v0"
@@ -146,7 +147,7 @@ def check(path: Path) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m lg_env.design_curves",
+    ap = argparse.ArgumentParser(prog="python -m freepistonstart.design_curves",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--budget", type=int, default=DEFAULT_BUDGET)
@@ -159,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         stale = check(args.json)
         print("design curves: " + ("current" if not stale else
                                    f"stale ({len(stale)} points: {', '.join(stale[:5])} ...); "
-                                   "regenerate with python -m lg_env.design_curves"))
+                                   "regenerate with python -m freepistonstart.design_curves"))
         return 1 if stale else 0
     t0 = time.perf_counter()
     say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
@@ -188,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     nominal = load_plant_config().values
     record = {
         "what": "minimum time to start vs one plant parameter, oracle and energy shaping",
-        "command": "python -m lg_env.design_curves", "env_id": ENV_ID, "seed": args.seed,
+        "command": "python -m freepistonstart.design_curves", "env_id": ENV_ID, "seed": args.seed,
         "budget": args.budget, "code": code_hash(), "versions": versions(),
         "nominal": {k: nominal[k] for k in SWEEPS}, "points": points,
         "lowest_starting_bus": lowest,

@@ -45,6 +45,7 @@ from lg_env import run_folder
 from lg_env.atomic_files import CorruptFile, read_json
 from lg_env.interruption import Interrupted, exit_code, raising, signal_name
 from lg_env.run_record import check_run_name, run_record
+from freepistonstart.workers import STARTER_WARM_UPS
 
 PROG = "train.py"
 RUNNER = "freepistonstart.agents.training_run"   # the module whose sweep_run(cfg, run_dir, name) a worker runs
@@ -339,7 +340,7 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
         check_kept_configs(jobs)
 
     t0 = time.perf_counter()
-    cluster, warm = start(args.address, args.workers)
+    cluster, warm = start(args.address, args.workers, warm_ups=STARTER_WARM_UPS)
     prepare_folder(sweep_dir, args.overwrite, args.out)
     kept = [kept_record(job.run_dir) for job in jobs]
     warm_s = ", ".join(f"{w['seconds']:.1f} s" for w in warm)
@@ -387,7 +388,7 @@ def run_sweep(args: argparse.Namespace, runner: str = RUNNER,
                                     for k in todo],
                       cluster.workers, finished,
                       cpus_per_task=max(job.cfg["torch_threads"] for job in jobs),
-                      again=lambda a: ("lg_env.sweep", "run_again", a[0], *a[2:]))
+                      again=lambda a: ("freepistonstart.sweep", "run_again", a[0], *a[2:]))
     except Interrupted as err:
         for k in todo:
             if summary["runs"][k]["status"] == "pending":

@@ -12,7 +12,7 @@ environments, model and validation it builds on are agents/training.py.
 Overrides: --config FILE --seed N --total-steps N --n-envs N --run-name NAME --out DIR.
 Sweeps: ``--seeds 0 1 2 ... [--workers N] [--address HOST:PORT]`` runs one run per seed as Ray
 tasks into OUT/NAME/seed<N>/ and writes OUT/NAME/summary.json, summary.md and
-learning_curves.png (lg_env.sweep; docs/guide/sweeps.md); ``--config A.yaml B.yaml --seeds
+learning_curves.png (freepistonstart.sweep; docs/guide/sweeps.md); ``--config A.yaml B.yaml --seeds
 ...`` runs every config with every seed, into OUT/NAME/<config stem>/seed<N>/.
 A bad config (unknown key, wrong type, missing file, invalid env argument) prints one line and
 exits with code 2.
@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     _import_training()
     if args.seeds is not None:
-        from lg_env.sweep import main as sweep_main   # Ray is imported only for a sweep
+        from freepistonstart.sweep import main as sweep_main   # Ray is imported only for a sweep
         return sweep_main(args)
     for flag in ("workers", "address"):
         if getattr(args, flag) not in (None, False):

@@ -1,7 +1,7 @@
 """Hyperparameter search for train.py with Ray Tune and its Optuna searcher (TPE):
 
-    python -m lg_env.tune --trials 20 --total-steps 200000 --workers 2 --run-name tune1
-    python -m lg_env.tune --address HEAD:6379 --trials 100 --out /shared/runs ...   # a cluster
+    python -m freepistonstart.tune --trials 20 --total-steps 200000 --workers 2 --run-name tune1
+    python -m freepistonstart.tune --address HEAD:6379 --trials 100 --out /shared/runs ...   # a cluster
 
 Each trial is one training run (agents/training_run.py, the same code as ``python train.py``) of
 ``--config`` with the trial's values of the keys in ``--space`` (configs/tune/ppo_space.yaml:
@@ -30,6 +30,7 @@ from typing import Any
 from lg_env.config import read_yaml
 from lg_env.distributed import RayUnavailable, import_ray, start
 from lg_env.run_record import check_run_name, run_record
+from freepistonstart.workers import STARTER_WARM_UPS
 from lg_env import atomic_files
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,7 +53,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    p = OneLineParser(prog="python -m lg_env.tune", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog="python -m freepistonstart.tune", description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
     p.add_argument("--space", type=Path, default=DEFAULT_SPACE)
     p.add_argument("--trials", type=int, default=20)
@@ -172,11 +173,11 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
                              'pip install -e ".[sweep]"') from None
 
     t0 = time.perf_counter()
-    cluster, warm = start(args.address, args.workers)
+    cluster, warm = start(args.address, args.workers, warm_ups=STARTER_WARM_UPS)
     trainable = tune.with_resources(
         tune.with_parameters(run_trial, base=base, runs_dir=str(runs_dir)), {"cpu": 1})
     if args.resume:
-        print(f"lg_env.tune: resuming {out / name}: Ray Tune unpickles its saved state "
+        print(f"freepistonstart.tune: resuming {out / name}: Ray Tune unpickles its saved state "
               "(tuner.pkl and the trials'), which runs any code in it", file=sys.stderr)
         tuner = tune.Tuner.restore(str(out / name), trainable=trainable, resume_errored=True)
     else:
@@ -200,7 +201,7 @@ def search(args: argparse.Namespace) -> dict[str, Any]:
                        str(result.error).strip().splitlines()[-1]})
     finished = [t for t in trials if t["objective"] is not None]
     best = max(finished, key=lambda t: t["objective"]) if finished else None
-    summary = run_record(command=["python", "-m", "lg_env.tune", *sys.argv[1:]],
+    summary = run_record(command=["python", "-m", "freepistonstart.tune", *sys.argv[1:]],
                          config=str(args.config), space={k: {kind: v} for k, (kind, v)
                                                          in space.items()},
                          trials_requested=args.trials, workers=cluster.workers,
@@ -221,7 +222,7 @@ def check_resumable(folder: Path) -> None:
     except (OSError, ValueError, AttributeError):
         ok = False
     if not ok:
-        raise TuneUsageError(f"{folder} was not created by lg_env.tune (no {MARKER}); resuming "
+        raise TuneUsageError(f"{folder} was not created by freepistonstart.tune (no {MARKER}); resuming "
                              "unpickles its tuner state, which could run any code, so only "
                              "folders this tool wrote are resumed")
     for path in (folder, folder / "tuner.pkl", marker):
@@ -234,11 +235,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary = search(parse_args(argv))
     except (TuneUsageError, RayUnavailable) as err:
-        print(f"lg_env.tune: error: {err}", file=sys.stderr)
+        print(f"freepistonstart.tune: error: {err}", file=sys.stderr)
         return 2
     best = summary["best"]
     failed = sum(t["error"] is not None for t in summary["trials"])
-    print(f"lg_env.tune: {len(summary['trials'])} trials ({failed} failed); best: "
+    print(f"freepistonstart.tune: {len(summary['trials'])} trials ({failed} failed); best: "
           + ("none" if best is None else f"objective {best['objective']:.3f} with {best['values']}"
              f" -> {best['run_dir']}"))
     return 0 if best is not None else 1

@@ -2,7 +2,8 @@
 warmed on every node first, tasks run at most ``workers`` at a time, a task whose worker died
 under it run again (:data:`RETRIES`), other failures kept per task.
 
-Used by ``train.py --seeds`` (lg_env.sweep), ``evaluate.py --workers`` and ``lg_env.tune``.
+Used by ``train.py --seeds`` (freepistonstart.sweep), ``evaluate.py --workers`` and
+``freepistonstart.tune``.
 Ray is an optional dependency (the ``sweep`` extra); without it :func:`connect` raises
 :class:`RayUnavailable` with the install command.
 
@@ -17,12 +18,12 @@ cluster every node's workers use a node-local one, $TMPDIR/freepistonstart-numba
 (set through the job's runtime_env, FREEPISTONSTART_NUMBA_CACHE_ROOT), so that a checkout on a
 shared filesystem does not share a cache between machines. :func:`start` connects and has the
 core compiled before any work is submitted: each machine compiles once, and no two workers race
-to write the same cache (measured by lg_env.bench_sweep: without it, every fresh worker on a
-cold cache compiled for itself). On a cluster, :func:`warm_every_node` runs
-:func:`lg_env.compiled_cache.warm` (and the energy-shaping starter's compiled balance and fits,
-agents.stroke_model and agents.identification) once on every alive node, one task per node, and
-waits for all of them; in the embedded cluster the driver warms the shared folder itself while
-Ray starts.
+to write the same cache (measured by freepistonstart.bench_sweep: without it, every fresh worker
+on a cold cache compiled for itself). On a cluster, :func:`warm_every_node` runs
+:func:`lg_env.compiled_cache.warm` and the caller's ``warm_ups`` (functions of the layers above,
+such as the energy-shaping starter's compiled balance and fits: freepistonstart.workers) once on
+every alive node, one task per node, and waits for all of them; in the embedded cluster the
+driver warms the shared folder itself while Ray starts.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ from typing import Any, Callable, Sequence
 from lg_env.compiled_cache import CACHE_ROOT_VARIABLE
 
 INSTALL_HINT = ('pip install -e ".[parallel]" (Ray alone; the hyperparameter search, '
-                'lg_env.tune, needs ".[sweep]")')
+                'freepistonstart.tune, needs ".[sweep]")')
 
 
 class RayUnavailable(RuntimeError):
@@ -150,10 +151,15 @@ def connect(address: str | None = None, workers: int | None = None) -> Cluster:
                    round(time.perf_counter() - t0, 3))
 
 
-def start(address: str | None = None, workers: int | None = None
-          ) -> tuple[Cluster, list[dict[str, Any]]]:
-    """:func:`connect`, then the compiled core ready for every worker; returns the cluster and
-    what warming cost.
+# A warm-up of the layers above: a module-level function (a task pickles it by name) that fills
+# a compiled cache, called with no arguments.
+WarmUp = Callable[[], Any]
+
+
+def start(address: str | None = None, workers: int | None = None,
+          warm_ups: Sequence[WarmUp] = ()) -> tuple[Cluster, list[dict[str, Any]]]:
+    """:func:`connect`, then the compiled core (and ``warm_ups``, each called once per cache
+    folder) ready for every worker; returns the cluster and what warming cost.
 
     An embedded local cluster's workers share this process's cache folder, so the core is warmed
     here, in a thread while Ray starts (``ray.init`` itself must run in the main thread: from
@@ -165,9 +171,9 @@ def start(address: str | None = None, workers: int | None = None
     embedded = not (address or os.environ.get("RAY_ADDRESS")) and not ray.is_initialized()
     if not embedded:
         cluster = connect(address, workers)
-        return cluster, warm_every_node()
+        return cluster, warm_every_node(warm_ups)
     with ThreadPoolExecutor(max_workers=1) as pool:    # leaving it waits for the warm-up
-        warming = pool.submit(_warm)
+        warming = pool.submit(_warm, tuple(warm_ups))
         cluster = connect(None, workers)
     # result() raises the warm-up's error, if any; worker_age_s is for workers, not the driver
     return cluster, [{**warming.result(), "worker_age_s": None}]
@@ -183,28 +189,28 @@ def process_age_s() -> float | None:
     return round(uptime - ticks / os.sysconf("SC_CLK_TCK"), 3)
 
 
-def _warm() -> dict[str, Any]:
-    """Runs in a worker: warm the compiled core; what it cost, and the worker's age after it
-    (for a fresh worker: its whole start-up, interpreter, Ray, imports and numba)."""
-    from freepistonstart.agents import identification, stroke_model
+def _warm(warm_ups: Sequence[WarmUp] = ()) -> dict[str, Any]:
+    """Runs in a worker: warm the compiled core and the caller's warm-ups; what it cost, and
+    the worker's age after it (for a fresh worker: its whole start-up, interpreter, Ray, imports
+    and numba)."""
     from lg_env import compiled_cache
     warmed = compiled_cache.warm()
     t0 = time.perf_counter()
-    stroke_model.warm()            # energy shaping's compiled balance and fits
-    identification.warm()
+    for warm_up in warm_ups:
+        warm_up()
     warmed["seconds"] = round(warmed["seconds"] + time.perf_counter() - t0, 3)
     return {**warmed, "node": os.uname().nodename, "worker_age_s": process_age_s()}
 
 
-def warm_every_node() -> list[dict[str, Any]]:
-    """One warming task pinned to each node that runs tasks, all finished before this
-    returns."""
+def warm_every_node(warm_ups: Sequence[WarmUp] = ()) -> list[dict[str, Any]]:
+    """One warming task (the compiled core and ``warm_ups``) pinned to each node that runs
+    tasks, all finished before this returns."""
     ray = import_ray()
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
     task = ray.remote(num_cpus=1, max_retries=RETRIES)(_warm)     # (it only fills a cache)
     pending = [task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(
-        n["NodeID"], soft=False)).remote() for n in worker_nodes(ray)]
+        n["NodeID"], soft=False)).remote(tuple(warm_ups)) for n in worker_nodes(ray)]
     return ray.get(pending)
 
 

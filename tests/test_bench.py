@@ -1,13 +1,13 @@
 """The speed benchmark runs end to end in its tiny mode and records what it promises.
 
-No timing assertions: speed is a benchmark (lg_env.bench), not a test.
+No timing assertions: speed is a benchmark (freepistonstart.bench), not a test.
 """
 
 from __future__ import annotations
 
 import json
 
-from lg_env import bench
+from freepistonstart import bench
 
 
 def test_quick_bench_writes_all_keys(tmp_path, capsys):

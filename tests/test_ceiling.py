@@ -14,7 +14,8 @@ from lg_env.optimal.bound import RelaxedPlant
 from lg_env.optimal.ceiling import ceiling, episode_ceiling, main as ceiling_main
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.solutions import load_file
-from lg_env.optimal.solve import energy_shaping_actions, replay_in_env
+from lg_env.optimal.solve import replay_in_env
+from freepistonstart.oracle import energy_shaping_actions
 
 SIXTY = ("bus_60v", "FreePistonStart60V-v0")
 

@@ -113,7 +113,7 @@ def test_a_record_rescored_against_its_own_references_is_unchanged(tmp_path):
     record = json.loads(out.read_text())
     solutions = tmp_path / "solutions.json"
     refs = {"scenarios": {"nominal": {}}}
-    from lg_env.optimal.solutions import References
+    from freepistonstart.oracle.references import References
     shipped = References()
     spec = lg_env.scenarios.get("nominal")
     for seed in record["seeds"]["nominal"]:

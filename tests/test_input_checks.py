@@ -178,7 +178,7 @@ class _CreatesFile:
 def test_tune_resumes_only_folders_it_wrote(tmp_path, capsys):
     import pickle
 
-    from lg_env import tune
+    from freepistonstart import tune
     planted = tmp_path / "ran"
     foreign = tmp_path / "theirs"
     foreign.mkdir()
@@ -196,7 +196,7 @@ def test_tune_resumes_only_folders_it_wrote(tmp_path, capsys):
 
 @pytest.mark.parametrize("name", ["../x", "/tmp/x", ".."])
 def test_tune_run_name_is_one_folder_name(tmp_path, capsys, name):
-    from lg_env import tune
+    from freepistonstart import tune
     assert tune.main(["--out", str(tmp_path), "--run-name", name]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--run-name must be one plain folder name" in err

@@ -199,7 +199,7 @@ def test_evaluate_sigterm_writes_the_finished_cells_marked_partial(tmp_path):
 def test_an_interrupted_sweep_records_which_runs_finished(tmp_path, monkeypatch, capsys):
     """A sweep stopped by a signal ended in a traceback with its unfinished runs "pending"."""
     pytest.importorskip("ray")
-    from lg_env import sweep as sweep_module
+    from freepistonstart import sweep as sweep_module
     from lg_env.distributed import Cluster, TaskOutcome
     from lg_env.interruption import Interrupted
     from test_train import write_config

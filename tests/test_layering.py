@@ -56,14 +56,10 @@ def test_the_plant_imports_nothing_above_it(path):
 
 @pytest.mark.parametrize("path", sorted((ROOT / "lg_env").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
 def test_the_package_does_not_import_the_agents_or_the_scripts(path):
-    """lg_env is the benchmark; starters (agents/) and scripts build on it, not the reverse.
-    Known exceptions, each a consumer of starters by design: the optimal reference (it seeds its
-    search from energy shaping) and the tools that compare starters."""
-    allowed = {"optimal", "bench.py", "bench_sweep.py", "design_curves.py", "sweep.py",
-               "distributed.py", "tune.py"}
+    """lg_env is the benchmark; starters (agents/) and scripts build on it, not the reverse,
+    with no exception: the oracle is handed the starter's episode it searches from by its
+    caller (freepistonstart.oracle), and the Ray helpers the warm-ups of the layers above."""
     rel = path.relative_to(ROOT / "lg_env")
-    if rel.parts[0] in allowed:
-        return
     bad = {m for m in imported_modules(path) if layer(m) in ("agents", "train", "evaluate")}
     assert not bad, f"lg_env/{rel} imports {sorted(bad)}"
 

@@ -1,5 +1,5 @@
 """The optimal-start reference: search machinery vs a closed form, the oracle's replay, the lower
-bound, the scores, the shipped solutions and bad input. No timing assertions (lg_env.bench)."""
+bound, the scores, the shipped solutions and bad input. No timing assertions (freepistonstart.bench)."""
 
 from __future__ import annotations
 
@@ -20,12 +20,12 @@ from lg_env.config import load_plant_config
 from lg_env.envs import task
 from lg_env.optimal import rollout as R
 from lg_env.optimal.bound import lower_bound, peak_force_n
-from lg_env.optimal.cli import main as cli_main
+from freepistonstart.oracle.cli import main as cli_main
 from lg_env.optimal.episode import make_episode
 from lg_env.optimal.scores import (episode_score, iqm, iqm_ci95, mean_ci95,
                                    paired_difference_ci95, success_ci95)
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, load_file
-from lg_env.optimal.solve import solve_episode
+from freepistonstart.oracle import solve_episode
 from lg_env.optimal.toy import SpringMass, search_minimum_time
 from lg_env.plant import layout
 
@@ -98,7 +98,7 @@ def test_a_start_at_a_lower_current_limit_is_a_start_at_a_higher_one():
     """The design curves' neighbour guess: the 40 A start, scaled to the same amperes, is given
     to the 50 A search, whose answer is then never slower (the search alone found only 0.062 s
     there, against 0.045 s at 40 A: a miss that made the curve rise with the limit)."""
-    from lg_env.design_curves import neighbour_guess
+    from freepistonstart.design_curves import neighbour_guess
     at40 = solve_episode("FreePistonStart-v0", 0, {"plant": {"current_limit": 40.0}})
     guesses = neighbour_guess("current_limit", {"value": 40.0, "actions": at40["actions"]}, 50.0)
     at50 = solve_episode("FreePistonStart-v0", 0, {"plant": {"current_limit": 50.0}},
@@ -139,7 +139,7 @@ def test_cli_writes_the_json_and_a_summary(tmp_path, capsys):
 def test_bad_input_is_one_line(argv, message, capsys):
     assert cli_main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert message in err and err.startswith("lg_env.optimal: error:") and "\n" not in err
+    assert message in err and err.startswith("freepistonstart.oracle: error:") and "\n" not in err
 
 
 def test_bad_input_no_traceback_as_a_command():
@@ -295,7 +295,7 @@ def test_the_bus_power_cap_holds_at_every_step(bus_v, commutation, drive):
 def test_power_cap_formula_and_where_it_moves_the_bound():
     """P_cap = V I - 1.5 R I^2 while the vertex 2 V / (3 R) lies beyond 2 I, else V^2 / (6 R);
     none for the ideal force drive. It leaves the 150 V bound as it was and raises the 60 V
-    one, as the shipped solutions record (python -m lg_env.optimal.restamp --rebound)."""
+    one, as the shipped solutions record (python -m freepistonstart.oracle.restamp --rebound)."""
     from lg_env.optimal.bound import power_cap_w
     cfg = load_plant_config()
     assert power_cap_w(cfg) == pytest.approx(150.0 * 34.0 - 1.5 * 0.5 * 34.0 ** 2)

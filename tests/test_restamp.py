@@ -1,11 +1,11 @@
-"""lg_env.optimal.restamp: a refactor carries the shipped solutions only if every number holds."""
+"""freepistonstart.oracle.restamp: a refactor carries the shipped solutions only if every number holds."""
 
 import copy
 import json
 
 import pytest
 
-from lg_env.optimal import restamp
+from freepistonstart.oracle import restamp
 from lg_env.optimal.solutions import DATA_FILE, load_file
 
 
@@ -91,7 +91,7 @@ def test_rebound_stores_the_recomputed_bound_and_gap(tmp_path):
 def test_regenerate_solves_only_the_named_scenarios(tmp_path, capsys):
     """--scenarios limits the solving: with the shipped entries current, nothing is solved and
     the other scenarios are never looked at; an unknown name is one line naming the valid ones."""
-    from lg_env.optimal.regenerate import main as regenerate
+    from freepistonstart.oracle.regenerate import main as regenerate
     from lg_env.optimal.solutions import DATA_FILE
     out = tmp_path / "solutions.json"
     out.write_bytes(DATA_FILE.read_bytes())

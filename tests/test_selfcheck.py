@@ -1,4 +1,4 @@
-"""The oracle's self-check (lg_env.optimal.selfcheck): its episodes, its rollouts, its verdict.
+"""The oracle's self-check (freepistonstart.oracle.selfcheck): its episodes, its rollouts, its verdict.
 
 A small version of the command: one validation episode of the nominal plant and a search of
 2048 plans. The independent search's start must replay through a fresh ``gym.make`` to exactly
@@ -16,7 +16,7 @@ import pytest
 
 from freepistonstart import evaluate
 from lg_env import scenarios
-from lg_env.optimal import selfcheck as sc
+from freepistonstart.oracle import selfcheck as sc
 
 SCENARIO = "nominal"
 BUDGET, BATCH = 2048, 256
@@ -107,7 +107,7 @@ def _planted(monkeypatch, t_opt_s, calls):
     def fake_solve_episode(env_id, seed, env_kwargs=None, **kw):
         calls.append((env_id, seed, env_kwargs, kw))
         return {"t_opt_s": t_opt_s, "evaluations": 0, "strategy": "planted"}
-    monkeypatch.setattr("lg_env.optimal.solve.solve_episode", fake_solve_episode)
+    monkeypatch.setattr("freepistonstart.oracle.solve_episode", fake_solve_episode)
 
 
 def test_search_start_replays_to_what_it_reports(episode, searched):

@@ -24,7 +24,8 @@ sys.path.insert(0, str(ROOT))
 import evaluate  # noqa: E402
 import train  # noqa: E402
 from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
-from lg_env import compiled_cache, distributed, tune as lg_tune  # noqa: E402
+from freepistonstart import tune as lg_tune  # noqa: E402
+from lg_env import compiled_cache, distributed  # noqa: E402
 from tiny_configs import TINY_DAGGER, TINY_PPO  # noqa: E402  (tests/, on the path under pytest)
 
 TINY = TINY_PPO
@@ -134,7 +135,7 @@ def test_a_failed_run_is_reported_and_the_others_kept(tiny_config, tmp_path) -> 
     script.write_text(FLAKY_TRAIN.format(root=str(ROOT)))
     args = train.parse_args(["--config", str(tiny_config), "--seeds", "3", "5", "6",
                              "--workers", "2", "--out", str(tmp_path), "--run-name", "f"])
-    from lg_env.sweep import main as sweep_main
+    from freepistonstart.sweep import main as sweep_main
     assert sweep_main(args, str(script)) == 1
     summary = json.loads((tmp_path / "f" / "summary.json").read_text())
     by_seed = {r["seed"]: r for r in summary["runs"]}

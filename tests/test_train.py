@@ -78,7 +78,7 @@ class _Zero:
 
 
 def test_validation_cuts_off_an_episode_that_never_ends() -> None:
-    """The shared validation loop (train.py, lg_env.bench) stops at the time limit plus 10 %
+    """The shared validation loop (train.py, freepistonstart.bench) stops at the time limit plus 10 %
     and counts what has not ended as stalled, instead of hanging."""
     from freepistonstart.agents.training import evaluate
     venv = _NeverEnds()
@@ -386,7 +386,7 @@ def test_a_run_name_that_is_not_one_plain_folder_name_is_refused(name, tmp_path,
 
 
 def test_overwrite_deletes_only_a_real_folder_inside_out(tmp_path):
-    from lg_env.sweep import SweepUsageError, prepare_folder
+    from freepistonstart.sweep import SweepUsageError, prepare_folder
     out = tmp_path / "out"
     out.mkdir()
     elsewhere = tmp_path / "elsewhere"

@@ -1,4 +1,4 @@
-# Search space of python -m lg_env.tune (Ray Tune with its Optuna searcher) around
+# Search space of python -m freepistonstart.tune (Ray Tune with its Optuna searcher) around
 # configs/train/ppo.yaml: config key (a dot for a section's key) -> one distribution,
 #   {loguniform: [low, high]}, {uniform: [low, high]}, {randint: [low, high)} or {choice: [...]}.
 # Any key train.py's config accepts may be searched; the rest stays as in --config.

@@ -1,7 +1,7 @@
-"""python -m lg_env.optimal --env ENV_ID --seed N --json FILE: solve one episode."""
+"""python -m freepistonstart.oracle --env ENV_ID --seed N --json FILE: solve one episode."""
 
 import sys
 
-from lg_env.optimal.cli import main
+from freepistonstart.oracle.cli import main
 
 sys.exit(main())

@@ -1,6 +1,6 @@
-"""Command line of the oracle: ``python -m lg_env.optimal --env ENV_ID --seed N --json FILE``.
+"""Command line of the oracle: ``python -m freepistonstart.oracle --env ENV_ID --seed N --json FILE``.
 
-Progress goes to stderr; the result (lg_env.optimal.solve) to --json and a one-line summary to
+Progress goes to stderr; the result (lg_env.optimal.solve, from energy shaping's episode) to --json and a one-line summary to
 stdout. Bad input (an unknown id, a seed out of range, a plant override out of range, bad JSON):
 one line on stderr, exit code 2. No start found is an answer, not an error: exit code 0, the JSON
 says t_opt_s = null with the largest turning point and peak pressure reached.
@@ -27,7 +27,7 @@ class _OneLine(argparse.ArgumentParser):
 
 
 def parse(argv: list[str] | None, prog: str | None = None) -> argparse.Namespace:
-    p = _OneLine(prog=prog or "python -m lg_env.optimal", description=__doc__.split("\n")[0])
+    p = _OneLine(prog=prog or "python -m freepistonstart.oracle", description=__doc__.split("\n")[0])
     p.add_argument("--version", action="version", version=f"%(prog)s {lg_env.__version__}")
     p.add_argument("--env", required=True, metavar="ENV_ID",
                    help=f"environment id (required, no default); known: "
@@ -60,15 +60,15 @@ def parse(argv: list[str] | None, prog: str | None = None) -> argparse.Namespace
 
 
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
-    """``python -m lg_env.optimal``; ``prog``: the console script's name (freepiston-oracle)."""
+    """``python -m freepistonstart.oracle``; ``prog``: the console script's name (freepiston-oracle)."""
     try:
         args = parse(argv, prog)
-        from lg_env.optimal.solve import solve_episode
+        from freepistonstart.oracle import solve_episode
         progress = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
         result = solve_episode(args.env, args.seed, args.kwargs, budget=args.budget,
                                leak_allowance=args.leak_allowance, progress=progress)
     except (OracleInputError, MissingOptimiser) as err:
-        print(f"lg_env.optimal: error: {err}", file=sys.stderr)
+        print(f"freepistonstart.oracle: error: {err}", file=sys.stderr)
         return 2
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -1,8 +1,8 @@
-"""Regenerate every artefact of the optimal-start reference: ``python -m lg_env.optimal.regenerate``.
+"""Regenerate every artefact of the optimal-start reference: ``python -m freepistonstart.oracle.regenerate``.
 
-    python -m lg_env.optimal.regenerate                  # solutions, then design curves
-    python -m lg_env.optimal.regenerate --only solutions # evaluate.py's shipped oracle solutions
-    python -m lg_env.optimal.regenerate --only curves    # docs/results/design_curves.json + PNGs
+    python -m freepistonstart.oracle.regenerate                  # solutions, then design curves
+    python -m freepistonstart.oracle.regenerate --only solutions # evaluate.py's shipped oracle solutions
+    python -m freepistonstart.oracle.regenerate --only curves    # docs/results/design_curves.json + PNGs
 
 Solutions: for each of evaluate.py's scenarios and default reset seeds (``--seed 0``, 100
 episodes), the oracle's result with its fingerprint, into lg_env/optimal/data/
@@ -12,8 +12,8 @@ recomputes them all). About 8-10 s per episode on one core; ``--jobs 2`` uses tw
 A code change that moves the oracle in some scenarios only (say, one that changes energy
 shaping's first push with square-wave commutation alone) need not re-solve the rest:
 
-    python -m lg_env.optimal.regenerate --only solutions --scenarios square_wave --force --jobs 2
-    python -m lg_env.optimal.restamp      # checks every entry, stamps the new code on all
+    python -m freepistonstart.oracle.regenerate --only solutions --scenarios square_wave --force --jobs 2
+    python -m freepistonstart.oracle.restamp      # checks every entry, stamps the new code on all
 
 ``--scenarios`` limits the solving to those scenarios; the other entries are kept as they are,
 and restamp then refuses the file unless each of them still replays as stored. Say why the
@@ -39,7 +39,7 @@ DEFAULT_EPISODES = 100
 
 def _solve(job):
     scenario, env_id, kwargs, seed = job
-    from lg_env.optimal.solve import solve_episode
+    from freepistonstart.oracle import solve_episode
     return scenario, seed, entry_of(solve_episode(env_id, seed, kwargs or None))
 
 
@@ -68,7 +68,7 @@ def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path,
     def save() -> None:
         data.update({"what": "oracle solutions of evaluate.py's episodes of "
                              f"--seed {base_seed}",
-                     "command": "python -m lg_env.optimal.regenerate --only solutions"
+                     "command": "python -m freepistonstart.oracle.regenerate --only solutions"
                                 + (f" --base-seed {base_seed}" if base_seed else "")
                                 + (f" --scenarios {' '.join(scenarios)}" if scenarios else ""),
                      "base_seed": base_seed,
@@ -90,7 +90,7 @@ def regenerate_solutions(episodes: int, jobs: int, force: bool, out: Path,
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m lg_env.optimal.regenerate",
+    p = argparse.ArgumentParser(prog="python -m freepistonstart.oracle.regenerate",
                                 description=__doc__.split("\n")[0])
     p.add_argument("--only", choices=("solutions", "curves"))
     p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES)
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as err:
             p.error(str(err))
     if args.only in (None, "curves"):
-        from lg_env import design_curves
+        from freepistonstart import design_curves
         design_curves.main([])
     return 0
 

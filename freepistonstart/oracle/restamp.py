@@ -1,7 +1,7 @@
 """Carry the shipped oracle solutions across a code change that moves no number.
 
-    python -m lg_env.optimal.restamp                 # check every entry, re-stamp if all hold
-    python -m lg_env.optimal.restamp --resolve 2     # and re-solve 2 episodes per scenario
+    python -m freepistonstart.oracle.restamp                 # check every entry, re-stamp if all hold
+    python -m freepistonstart.oracle.restamp --resolve 2     # and re-solve 2 episodes per scenario
 
 A solution's fingerprint hashes the source of every file that can move it
 (:data:`lg_env.optimal.provenance.CODE_FILES`), so a rename or a restructuring of the plant or
@@ -27,11 +27,11 @@ more than 1e-12.
    scratch give the stored entry (wall time aside).
 
 One difference anywhere and nothing is written: the change moved a number, and the solutions
-must be recomputed (``python -m lg_env.optimal.regenerate``). This is for refactors only; a
+must be recomputed (``python -m freepistonstart.oracle.regenerate``). This is for refactors only; a
 physics change fails check 2 by design.
 
-    python -m lg_env.optimal.restamp --rebound       # a change to the bound alone (bound.py)
-    python -m lg_env.optimal.restamp --added-state 4 # the plant state gained 4 slots at its end
+    python -m freepistonstart.oracle.restamp --rebound       # a change to the bound alone (bound.py)
+    python -m freepistonstart.oracle.restamp --added-state 4 # the plant state gained 4 slots at its end
 
 ``--rebound``: checks 1-3 (and 5) must hold as above; a lower bound that differs (check 4) is
 replaced by the recomputed one, and the entry's ``gap`` with it (the oracle's answer does not
@@ -59,7 +59,8 @@ from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import (code_hash, combined_hash, episode_hash, fingerprint,
                                        versions)
 from lg_env.optimal.solutions import DATA_FILE, ENTRY_KEYS, entry_of, load_file
-from lg_env.optimal.solve import energy_shaping_actions, replay_in_env, solve_episode
+from lg_env.optimal.solve import replay_in_env
+from freepistonstart.oracle import energy_shaping_actions, solve_episode
 from lg_env.plant import layout
 from lg_env import atomic_files
 
@@ -179,7 +180,7 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
         failures += bool(problems)
     if failures:
         say("not re-stamped: this change moves oracle results; recompute them with "
-            "`python -m lg_env.optimal.regenerate --only solutions --jobs 2`")
+            "`python -m freepistonstart.oracle.regenerate --only solutions --jobs 2`")
         return False
     if write:
         for _, _, entry in _entries(data):
@@ -187,7 +188,7 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
             fp["code"] = code
             fp["config_hash"] = combined_hash(fp["episode"], code)
         data.update({"code": code, "versions": versions(),
-                     "restamped": {"command": "python -m lg_env.optimal.restamp"
+                     "restamped": {"command": "python -m freepistonstart.oracle.restamp"
                                               + (f" --resolve {resolve}" if resolve else "")
                                               + (" --rebound" if rebound else "")
                                               + (f" --added-state {added_state}"
@@ -201,7 +202,7 @@ def restamp(path: Path = DATA_FILE, resolve: int = 0, write: bool = True,
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m lg_env.optimal.restamp",
+    p = argparse.ArgumentParser(prog="python -m freepistonstart.oracle.restamp",
                                 description=__doc__.split("\n")[0])
     p.add_argument("--resolve", type=int, default=0, metavar="N",
                    help="also solve N episodes per scenario again from scratch (about 10 s each)")

@@ -1,10 +1,10 @@
 """The oracle's self-check: an independent, larger search for a faster start on validation episodes.
 
-    python -m lg_env.optimal.selfcheck --episodes 10                 # randomised plants
-    python -m lg_env.optimal.selfcheck --episodes 5 --scenario nominal --budget 100000 --json f.json
-    python -m lg_env.optimal.selfcheck --env-seeds 2208802069 --no-oracle   # the search alone
-    python -m lg_env.optimal.selfcheck --episodes 2 --offset 2 --json b.json   # episodes 2, 3
-    python -m lg_env.optimal.selfcheck --merge a.json b.json       # one summary over both runs
+    python -m freepistonstart.oracle.selfcheck --episodes 10                 # randomised plants
+    python -m freepistonstart.oracle.selfcheck --episodes 5 --scenario nominal --budget 100000 --json f.json
+    python -m freepistonstart.oracle.selfcheck --env-seeds 2208802069 --no-oracle   # the search alone
+    python -m freepistonstart.oracle.selfcheck --episodes 2 --offset 2 --json b.json   # episodes 2, 3
+    python -m freepistonstart.oracle.selfcheck --merge a.json b.json       # one summary over both runs
 
 Every score is T_opt / T_agent, so the reference start must be the fastest there is. This command
 looks for faster ones with code of its own: it uses only the public environment API
@@ -417,7 +417,7 @@ def check_episode(env_id: str, env_kwargs: Mapping[str, Any], seed: int, *,
     rec: dict[str, Any] = {"env_id": env_id, "env_kwargs": dict(env_kwargs), "seed": int(seed),
                            "test_episode": int(seed) in test_set_seeds()}
     if oracle:
-        from lg_env.optimal.solve import solve_episode    # the answer checked, nothing else
+        from freepistonstart.oracle import solve_episode    # the answer checked, nothing else
         t0 = time.perf_counter()
         kwargs = {} if oracle_budget is None else {"budget": int(oracle_budget)}
         r = solve_episode(env_id, int(seed), dict(env_kwargs) or None, **kwargs)
@@ -539,7 +539,7 @@ def _nonneg_float(name: str, lo: float = 0.0):
 
 def parser() -> argparse.ArgumentParser:
     names = [n for n in scenarios.SCENARIOS if n not in SKIP_SCENARIOS]
-    p = argparse.ArgumentParser(prog="python -m lg_env.optimal.selfcheck",
+    p = argparse.ArgumentParser(prog="python -m freepistonstart.oracle.selfcheck",
                                 description="Independent search for starts faster than the "
                                 "oracle's, on validation episodes (module docstring).")
     p.add_argument("--episodes", type=_positive_int("--episodes"), default=10,
@@ -615,7 +615,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         from lg_env.optimal.provenance import code_hash, versions
         from lg_env.run_record import git_commit
-        out = {"command": "python -m lg_env.optimal.selfcheck " + shlex.join(sys.argv[1:]
+        out = {"command": "python -m freepistonstart.oracle.selfcheck " + shlex.join(sys.argv[1:]
                                                                              if argv is None
                                                                              else list(argv)),
                "scenario": args.scenario, "env_id": env_id, "env_kwargs": env_kwargs,
@@ -667,7 +667,7 @@ def merge(args: argparse.Namespace, argv: list[str]) -> int:
     line = verdict(summary, oracle)
     print(line)
     if args.json:
-        out = {"command": "python -m lg_env.optimal.selfcheck " + shlex.join(argv),
+        out = {"command": "python -m freepistonstart.oracle.selfcheck " + shlex.join(argv),
                "merged": sources, "verdict": line, "summary": summary, "episodes": records}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         atomic_files.write_text(args.json, json.dumps(out, indent=1) + "\n")

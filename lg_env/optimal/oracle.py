@@ -15,7 +15,7 @@ Those searches are local: on a weak plant the fastest start lies elsewhere in th
 (a short push one way from rest, then a reversal and fewer full strokes). A global stage
 (:mod:`lg_env.optimal.global_search`) therefore samples offset-only plans of 2-7 strokes in
 both first directions, thousands per compiled call, and refines the best of them; every start
-it finds is a candidate beside the local searches' ones. ``python -m lg_env.optimal.selfcheck``
+it finds is a candidate beside the local searches' ones. ``python -m freepistonstart.oracle.selfcheck``
 compares the answer with an independent, larger search on validation episodes.
 
 Cost of a plan (what the search ranks): on success, the estimated time of the final turning

@@ -5,8 +5,9 @@ A fingerprint has three parts, each a SHA-256:
 * ``episode``: the arrays ``env.reset(seed)`` leaves (start state, packed plant and task) with
   the environment id and kwargs: the plant drawn, the drive mode and the task;
 * ``code``: the source of everything that decides the numbers: the plant core, the task step,
-  the environment, the oracle and the energy-shaping starter it starts from, and the plant
-  config file's values. The source is hashed without its comments, docstrings and blank lines
+  the environment, the oracle, the energy-shaping starter its callers start it from (and the
+  code that plays that start, freepistonstart/oracle/starts.py), and the plant config file's
+  values. The source is hashed without its comments, docstrings and blank lines
   (:func:`behaviour_source`), so rewording documentation keeps every shipped solution, while any
   change to a statement refuses it;
 * ``config_hash``: both together (what a result file is keyed by).
@@ -27,13 +28,16 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 # The files whose change can move an oracle result, relative to the repository / package root.
+# The starters and the programs are layers above this package: their source is read here as
+# text, not imported (their folders located by importlib.util.find_spec, which runs no starter
+# module), since the references' numbers depend on it.
 CODE_FILES: tuple[str, ...] = (
     "lg_env/plant/*.py", "lg_env/envs/task.py", "lg_env/envs/fields.py",
     "lg_env/envs/freepiston_start.py",
     "lg_env/config.py", "lg_env/optimal/rollout.py", "lg_env/optimal/oracle.py",
     "lg_env/optimal/search.py", "lg_env/optimal/bound.py", "lg_env/optimal/global_search.py",
     "lg_env/optimal/solve.py", "agents/energy_shaping.py", "agents/stroke_model.py",
-    "agents/identification.py", "agents/base.py",
+    "agents/identification.py", "agents/base.py", "freepistonstart/oracle/starts.py",
     "lg_env/force_speed.py",     # the energy-shaping starter's force map
 )
 
@@ -82,9 +86,11 @@ def code_hash() -> str:
     # Each folder where its package is (checkout, editable or wheel install: the starters are
     # freepistonstart.agents, whose folder is the checkout's agents/), hashed under its
     # checkout name; the import name of the starters is not behaviour.
+    def folder(package: str) -> Path:
+        return Path(importlib.util.find_spec(package).submodule_search_locations[0]).resolve()
     folders = {"lg_env": Path(__file__).resolve().parents[1],
-               "agents": Path(importlib.util.find_spec("freepistonstart.agents")
-                              .submodule_search_locations[0]).resolve()}
+               "agents": folder("freepistonstart.agents"),
+               "freepistonstart": folder("freepistonstart")}
     h = hashlib.sha256()
     for pattern in CODE_FILES:
         top, rest = pattern.split("/", 1)

@@ -4,8 +4,10 @@
 result (time, actions, turning points, lower bound) with its fingerprint
 (:mod:`lg_env.optimal.provenance`). :func:`reference_for` returns an episode's entry only if
 its fingerprint matches the present code and episode *and* its actions still start the engine
-when replayed through the compiled step; otherwise it recomputes the entry (and says so).
-Regenerate the file with ``python -m lg_env.optimal.regenerate``.
+when replayed through the compiled step; otherwise :class:`References` recomputes the entry
+with the solver its caller gives (and says so). The programs' store, which solves from energy
+shaping's episode, is ``freepistonstart.oracle.references.References``; regenerate the file with
+``python -m freepistonstart.oracle.regenerate``.
 """
 
 from __future__ import annotations
@@ -73,11 +75,18 @@ def remember_solved(env_id: str, env_kwargs: dict[str, Any] | None, seed: int,
     _SOLVED[(env_id, json.dumps(dict(env_kwargs or {}), sort_keys=True), seed)] = entry
 
 
-class References:
-    """Oracle entries for (scenario, seed), from the shipped file or recomputed."""
+# The solver of a stale entry: (env_id, seed, env_kwargs or None) -> a solve_episode result.
+Solver = Callable[[str, int, "dict[str, Any] | None"], "dict[str, Any]"]
 
-    def __init__(self, path: Path = DATA_FILE,
+
+class References:
+    """Oracle entries for (scenario, seed), from the shipped file or recomputed by ``solve``
+    (the caller's: the oracle starts from a starter's episode that this package does not
+    play)."""
+
+    def __init__(self, solve: Solver, path: Path = DATA_FILE,
                  note: Callable[[str], None] | None = None) -> None:
+        self.solve = solve
         self.path = path
         self.data = load_file(path)
         self.note = note or (lambda m: print(m, file=sys.stderr))
@@ -97,16 +106,15 @@ class References:
         env = self._envs[env_key]
         if entry_is_current(entry, env_id, seed, env, kwargs):
             return entry
-        from lg_env.optimal.solve import solve_episode
         key = (*env_key, seed)
         if key in _SOLVED and entry_is_current(_SOLVED[key], env_id, seed, env, kwargs):
             return _SOLVED[key]
         if self.recomputed == 0:
             self.note(f"note: shipped oracle solutions in {self.path.name} do not match this "
                       "code / episode; recomputing (a few s each; refresh the file with "
-                      "`python -m lg_env.optimal.regenerate`)")
+                      "`python -m freepistonstart.oracle.regenerate`)")
         self.recomputed += 1
-        entry = entry_of(solve_episode(env_id, seed, kwargs or None))
+        entry = entry_of(self.solve(env_id, seed, kwargs or None))
         _SOLVED[key] = entry
         self.data.setdefault("scenarios", {}).setdefault(scenario, {})[str(seed)] = entry
         return entry

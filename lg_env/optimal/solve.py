@@ -1,6 +1,10 @@
 """Solve one episode: the oracle's start, replayed through ``env.step``, with its lower bound.
 
-    from lg_env.optimal import solve_episode
+The search starts from a starter's episode that its caller plays and passes in as actions
+(:class:`StarterEpisode`): the benchmark's programs pass energy shaping's
+(``freepistonstart.oracle.solve_episode``), so that this package needs no starter::
+
+    from freepistonstart.oracle import solve_episode
     result = solve_episode("FreePistonStart-v0", seed=0)     # a JSON-able dict
 
 The result's keys: ``env_id``, ``env_kwargs``, ``seed``, ``x0_mm``, ``t_opt_s`` (None when no
@@ -14,9 +18,10 @@ after ``env.reset(seed)``), ``max_turning_point_mm``, ``peak_pressure_bar``,
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from typing import Any, Callable, Mapping, Sequence
 
+import gymnasium as gym
 import numpy as np
 
 from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE
@@ -29,26 +34,14 @@ from lg_env.optimal.provenance import fingerprint, versions
 DEFAULT_BUDGET = 12_000
 
 
-def energy_shaping_actions(ep: Episode, first_push: str = "planned"
-                           ) -> tuple[np.ndarray, bool, float]:
-    """The energy-shaping starter's episode: (actions float32, success, end time s)."""
-    # Built as agents/catalogue.py builds "energy_shaping" (not through it: the catalogue also
-    # lists the learned starters, which have nothing to do with the oracle's provenance).
-    from freepistonstart.agents.energy_shaping import EnergyShapingStarter
-    u = ep.env.unwrapped
-    starter = EnergyShapingStarter(u.base_config, commutation=u.commutation,
-                                   control_period_s=u.control_period_s, window_mm=ep.window_mm,
-                                   first_push=first_push)
-    obs, info = ep.env.reset(seed=ep.seed)
-    starter.reset()
-    actions = []
-    while True:
-        a = starter.act(obs, info)
-        actions.append(float(a[0]))
-        obs, _, terminated, truncated, info = ep.env.step(a)
-        if terminated or truncated:
-            break
-    return np.array(actions, dtype=np.float32), bool(info["is_success"]), info["sim_time_s"]
+@dataclass(frozen=True)
+class StarterEpisode:
+    """A starter's episode as its caller played it: ``env.reset(seed)``, then ``actions`` (one
+    per control period, float32) until the episode ended, at ``time_s`` (s), a start or not."""
+
+    actions: np.ndarray
+    success: bool
+    time_s: float
 
 
 def replay_in_env(ep: Episode, actions: np.ndarray) -> dict[str, Any]:
@@ -70,27 +63,31 @@ def replay_in_env(ep: Episode, actions: np.ndarray) -> dict[str, Any]:
 
 
 def solve_episode(env_id: str, seed: int, env_kwargs: Mapping[str, Any] | None = None, *,
+                  energy_shaping: StarterEpisode,
+                  alternatives: Sequence[tuple[str, np.ndarray]] = (),
+                  guesses: Sequence[tuple[str, np.ndarray]] = (),
+                  env: gym.Env | None = None,
                   budget: int = DEFAULT_BUDGET, margin_mm: float = 0.01,
                   leak_allowance: float = DEFAULT_LEAK_ALLOWANCE, search_seed: int = 0,
-                  guesses: Sequence[tuple[str, np.ndarray]] = (),
                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """The fastest start found for one episode (module docstring for the keys); ``guesses``:
-    (label, actions) candidates the answer is never slower than (Oracle.solve)."""
+    """The fastest start found for one episode (module docstring for the keys).
+
+    ``energy_shaping``: the energy-shaping starter's episode, a candidate as it is and the start
+    of the local searches; ``alternatives``: (label, actions) of its other first-push rules,
+    each a candidate and a start too; ``guesses``: (label, actions) candidates taken as they are,
+    the answer is never slower than one that starts the episode (Oracle.solve). ``env``: the
+    environment they were played on (made from the same id and kwargs), reused."""
     wall0 = time.perf_counter()
-    ep = make_episode(env_id, seed, env_kwargs)
+    ep = make_episode(env_id, seed, env_kwargs, env)
     say = progress or (lambda message: None)
-    say(f"{env_id} seed {seed}: x0 = {ep.x0_mm:+.2f} mm; energy shaping ...")
-    es_actions, es_ok, es_time = energy_shaping_actions(ep)
-    say(f"  energy shaping: {'start at %.3f s' % es_time if es_ok else 'no start'}; "
-        f"searching (budget {budget} evaluations) ...")
+    say(f"{env_id} seed {seed}: x0 = {ep.x0_mm:+.2f} mm; energy shaping: "
+        f"{'start at %.3f s' % energy_shaping.time_s if energy_shaping.success else 'no start'}"
+        f"; searching (budget {budget} evaluations) ...")
     oracle = Oracle(ep, margin_mm=margin_mm, budget_evaluations=budget, seed=search_seed,
                     progress=say)
-    # Where energy shaping's planned first push is not toward the farther head, the
-    # farther-first sequence seeds a search too: both first pushes are starting points.
-    farther, _, _ = energy_shaping_actions(ep, first_push="farther")
-    alternatives = ([("energy_shaping_farther_first", farther)]
-                    if not np.array_equal(farther, es_actions) else [])
-    found = oracle.solve((es_actions, es_ok), guesses, alternatives)
+    found = oracle.solve((energy_shaping.actions, energy_shaping.success), guesses,
+                         alternatives)
+    es_ok, es_time = energy_shaping.success, energy_shaping.time_s
     bound = ep.lower_bound(leak_allowance)
     result: dict[str, Any] = {
         "env_id": env_id, "env_kwargs": dict(env_kwargs or {}), "seed": ep.seed,
