@@ -1,5 +1,6 @@
-"""Give back to a policy zip the entries that freepistonstart 1.0.0 took out of it, so that
-stable-baselines3's ``PPO.load`` opens it again:
+"""Restore the stable-baselines3 entries that version 1.0.0 took out of policy zips (PPO.load).
+
+A zip that freepistonstart 1.0.0 wrote opens with stable-baselines3's ``PPO.load`` again after
 
     python -m agents.restore_policy runs/ppo_seed0/final_model.zip [more.zip ...]
 

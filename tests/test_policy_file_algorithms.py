@@ -374,3 +374,23 @@ def test_a_pickled_vecnormalize_file_is_not_opened(case, saved, tmp_path):
     assert "_vecnormalize.pkl is a pickle and is not loaded" in message
     assert "convert_policy --trust" in message
     assert not marker.exists()
+
+
+# --- converting a pickled VecNormalize of one's own ---------------------------------------------
+@pytest.mark.parametrize("case", ["sac_gsde", "recurrent_ppo_mish", "ddpg_leaky_relu"])
+def test_conversion_of_the_statistics_checks_any_algorithm(case, saved, tmp_path):
+    """convert_policy --trust loads the pair with the algorithm the policy class names, checks
+    the actions read against its predict and writes the JSON."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from freepistonstart.agents.convert_policy import main as convert_main
+    path = tmp_path / saved[case].name
+    path.write_bytes(saved[case].read_bytes())
+    venv = VecNormalize(DummyVecEnv([lambda: SpacesOnly(CASES[case][2])]))
+    rng = np.random.default_rng(4)
+    venv.obs_rms.mean, venv.obs_rms.var = rng.normal(0, 1, 6), rng.uniform(0.5, 2, 6)
+    venv.save(str(pickled_vecnormalize_path(path)))
+    assert convert_main(["--trust", str(path)]) == 0
+    normalizer = read_policy(path).normalizer
+    for o in observations(20):
+        np.testing.assert_array_equal(normalizer(o), venv.normalize_obs(o))
