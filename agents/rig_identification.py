@@ -52,6 +52,9 @@ CHARGE_STD = 0.3                                                # beta, dimensio
 CLEARANCE_STD_M, INDEX_STD = 2e-3, 0.06
 INDEX_RANGE = (1.20, 1.45)       # air in a small cylinder: heat loss .. near-adiabatic
 MIN_SPEED_M_S = 0.05
+# The fitted gas springs replace the data sheet's only when they lower the cost by this many
+# squared residual spreads: chi-square, 2 degrees of freedom (clearance, index), 95 %.
+GAS_EVIDENCE = 6.0
 MAX_SPRING_CHANGE = 2.0     # of a closed cylinder's pressure across a sample's window
 # The second difference is the acceleration weighted by the triangle (1 - |tau|) over
 # tau in [-1, 1] periods about the middle sample. The forces are averaged with the same weight
@@ -284,10 +287,20 @@ class RigIdentifier:
                 k_lo, k_hi = INDEX_RANGE
                 cs, ks = np.linspace(c_lo, c_hi, 9), np.linspace(k_lo, k_hi, 6)
                 for _ in range(3):
-                    _, c_best, k_best = min((solve(c, k)[0], c, k) for c in cs for k in ks)
+                    cost_best, c_best, k_best = min((solve(c, k)[0], c, k)
+                                                    for c in cs for k in ks)
                     dc, dk = (cs[1] - cs[0]), (ks[1] - ks[0])
                     cs = np.clip(np.linspace(c_best - dc, c_best + dc, 5), c_lo, c_hi)
                     ks = np.clip(np.linspace(k_best - dk, k_best + dk, 5), k_lo, k_hi)
+                if GAS_EVIDENCE > 0.0 and c_lo <= nom.clearance <= c_hi:
+                    # The data sheet's springs unless the data reject them: a likelihood-ratio
+                    # test with the residual's own spread (early on, one compression cannot
+                    # tell a larger clearance from a smaller charge).
+                    spread_sq = max(float(np.median(np.abs(solve(c_best, k_best)[1] @ a.T
+                                                           - rhs)[keep > 0])) * 1.4826,
+                                    FORCE_NOISE_N / 5.0) ** 2
+                    if solve(nom.clearance, nom.index)[0] - cost_best < GAS_EVIDENCE * spread_sq:
+                        c_best, k_best = nom.clearance, nom.index
             else:
                 c_best, k_best = nom.clearance, nom.index
             if attempt == 0:

@@ -88,22 +88,31 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--scenario", default="generalization_rig", choices=["generalization_rig", "rig"])
+    ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS),
+                    metavar="NAME", help="variants to play (default: all)")
+    ap.add_argument("--no-convergence", action="store_true", help="skip the convergence table")
     args = ap.parse_args(argv)
-    env = gym.make(scenarios.get("generalization_rig").env_id)
-    seeds = scenarios.episode_seeds(BASE_SEED, "generalization_rig", args.episodes)
+    env = gym.make(scenarios.get(args.scenario).env_id)
+    seeds = scenarios.episode_seeds(BASE_SEED, args.scenario, args.episodes)
     t0 = time.perf_counter()
-    table = convergence(env, seeds)
-    print("median absolute error (kg, N, N, mm, -):")
+    table = {} if args.no_convergence else convergence(env, seeds)
+    if table:
+        print("median absolute error (kg, N, N, mm, -):")
     for row, values in table.items():
         print(f"  {row:11s} " + "  ".join(f"{k} {v:.3g}" for k, v in values.items()))
-    starts = {}
-    for name, variant in VARIANTS.items():
-        observer = make(env, *variant)
-        starts[name] = sum(bool(play_episode(env, observer, s)["is_success"]) for s in seeds)
+    starts, times = {}, {}
+    for name in args.variants:
+        observer = make(env, *VARIANTS[name])
+        infos = [play_episode(env, observer, s) for s in seeds]
+        starts[name] = sum(bool(i["is_success"]) for i in infos)
+        # time to start per episode (None: no start), for paired comparisons between variants
+        times[name] = [float(i["sim_time_s"]) if i["is_success"] else None for i in infos]
         print(f"  {name:38s} {starts[name]}/{len(seeds)}", flush=True)
     if args.json:
-        record = {"command": "python " + " ".join(sys.argv), "base_seed": BASE_SEED,
-                  "episodes": args.episodes, "median_abs_error": table, "starts": starts,
+        record = {"command": " ".join(["python -m research.rig_identification", *sys.argv[1:]]), "scenario": args.scenario,
+                  "base_seed": BASE_SEED, "episodes": args.episodes,
+                  "median_abs_error": table, "starts": starts, "time_to_start_s": times,
                   "wall_s": time.perf_counter() - t0, "versions": package_versions()}
         write_json(args.json, record, indent=1)
     return 0
