@@ -29,7 +29,7 @@ What an engine-control engineer would write with the plant's data sheet. Every c
    commands the current planned for the next stroke, from the predicted turning point at rest.
 
 6. The drive's force at speed: the stroke model plans with the drive's force map (mean force at
-   constant speed per set point, lg_env.force_speed.force_map, computed once per plant data
+   constant speed per set point, lg_env.paper.force_speed.force_map, computed once per plant data
    and commutation), so a push at 5 m/s is credited with the half of its force it really gives.
    ``drive_map=False`` plans with the ideal current source (docs/guide/starters.md, ablations).
 
@@ -61,7 +61,7 @@ from freepistonstart.agents.base import ObservationDecoder, current_action
 from freepistonstart.agents.identification import GasSpringEstimator, MassFrictionEstimator
 from freepistonstart.agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig, load_plant_config
-from lg_env.force_speed import force_map
+from lg_env.paper.force_speed import force_map
 
 _FORCE_MAPS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 

@@ -1,7 +1,8 @@
 """An engineer's energy balance of one stroke: where will the translator turn?
 
 The energy-shaping starter's internal model, written from the plant's data sheet (its
-``PlantConfig``), independent of the simulator's code: leak-free gas springs, the commutated
+``PlantConfig``), independent of the simulator's code but for the cylinders' geometry and port
+timing, whose rules it shares (lg_env/plant/cylinder.py): leak-free gas springs, the commutated
 motor, Coulomb friction, cogging. Between the present position x0 and a position x ahead (same
 stroke, no turning point in between), the kinetic energy left is
 
@@ -23,7 +24,7 @@ point at a chosen x* is u = -K_0(x*) / W(x0, x*), K_0 being K at u = 0.
 
 The drive's force at speed. Above about 3 m/s a six-step drive cannot give the force its
 set point asks for: every commutation's incoming phase current builds up against the back-EMF
-on what is left of the bus (lg_env/force_speed.py, docs/plant/index.md). With a force
+on what is left of the bus (lg_env/paper/force_speed.py, docs/plant/index.md). With a force
 map (``force_map``: mean force at constant speed over the standstill force, per set point and
 speed, as a drive test bench measures it), the motor's work becomes
 
@@ -56,6 +57,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig
+from lg_env.plant.cylinder import cylinder_closed
 
 _SECTOR = math.pi / 3.0   # one commutation sector, 60 electrical degrees
 # commutation -> (force-constant peak relative to the rated 24.2 N/A, angle of the first sector
@@ -91,7 +93,7 @@ def volume(p, x, side):
 
 @njit(cache=True)
 def is_closed(p, x, side):
-    return side * x > p[X_PORT]
+    return cylinder_closed(x, side, p[X_PORT])
 
 
 @njit(cache=True)
@@ -161,10 +163,10 @@ def _gas_work_stored(p, m, x0, x, side, closed_now):
     xp = side * p[X_PORT]            # the cylinder is closed beyond xp (in side's direction)
     start, end = x0, x
     if not closed_now:
-        if side * x <= p[X_PORT]:    # stays open over the whole travel
+        if not is_closed(p, x, side):    # stays open over the whole travel
             return 0.0
         start = xp                   # closes on ambient gas at its port on the way
-    elif side * x <= p[X_PORT]:      # opens on the way: works only up to its port
+    elif not is_closed(p, x, side):      # opens on the way: works only up to its port
         end = xp
     return gas_energy(p, m, end, side) - gas_energy(p, m, start, side)
 

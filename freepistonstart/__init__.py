@@ -7,7 +7,7 @@ that use them, so that a wheel carries them too:
 * ``freepiston-evaluate`` (:mod:`freepistonstart.evaluate`; ``python evaluate.py`` in a checkout):
   every starter on every scenario, scored against the optimal reference;
 * ``freepiston-train`` (:mod:`freepistonstart.train`; ``python train.py``): train PPO;
-* ``freepiston-validate`` (:mod:`lg_env.validate`): reproduce the seed paper's figures;
+* ``freepiston-validate`` (:mod:`lg_env.paper.reproduction`): reproduce the seed paper's figures;
 * ``freepiston-oracle`` (:mod:`freepistonstart.oracle.cli`): the optimal start of one episode.
 """
 

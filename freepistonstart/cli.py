@@ -5,8 +5,8 @@ from __future__ import annotations
 
 
 def validate() -> int:
-    """``freepiston-validate``: the seed paper's figures and targets (lg_env.validate)."""
-    from lg_env.validate import main
+    """``freepiston-validate``: the seed paper's figures and targets (lg_env.paper.reproduction)."""
+    from lg_env.paper.reproduction import main
     return main(prog="freepiston-validate")
 
 

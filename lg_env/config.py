@@ -222,7 +222,7 @@ def _parsed_table(path: str, mtime_ns: int, size: int) -> Mapping[str, Parameter
 
 
 def markdown_table(config: PlantConfig) -> str:
-    """The parameter table as markdown (``python -m lg_env.parameter_table``)."""
+    """The parameter table as markdown (``python -m lg_env.paper.parameter_table``)."""
     rows = ["| parameter | value | unit | valid range | estimate | source |",
             "|---|---|---|---|---|---|"]
     for p in config.parameters.values():

@@ -6,7 +6,7 @@ For each phase inductance L in 0.5-4 mH (the estimate is 2 mH):
   * the best starter's time to start: energy shaping on the nominal plant, reset seeds
     0-19, median;
   * the lowest bus voltage (5 V steps) at which the bus no longer limits the force at the peak
-    speed of a start (5.5 m/s; lg_env.force_speed), and at 150 V the mean force there as a
+    speed of a start (5.5 m/s; lg_env.paper.force_speed), and at 150 V the mean force there as a
     share of the low-speed one.
 For the shipped L, the mean force at 5.5 m/s against the bus voltage.
 """
@@ -23,7 +23,7 @@ import gymnasium as gym
 import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.catalogue import DriveSettings, make_starter
 from lg_env.config import load_plant_config
-from lg_env.force_speed import force_at_speed
+from lg_env.paper.force_speed import force_at_speed
 from lg_env.run_record import run_record
 
 INDUCTANCES_MH = (0.5, 1.0, 2.0, 3.0, 4.0)

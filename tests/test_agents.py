@@ -324,7 +324,7 @@ def test_force_map_is_the_drive_force_at_speed_and_the_model_plans_with_it(nomin
     34 A and 5 m/s: under half the standstill force, braking: almost all of it); with it the
     model credits a fast push with less work than the ideal current source, a slow one with the
     same, and its planned current lands on the aim by its own balance (K(x*) = 0)."""
-    from lg_env.force_speed import force_at_speed, force_map
+    from lg_env.paper.force_speed import force_at_speed, force_map
     fractions, speeds, ratio = force_map(nominal)
     ideal = StrokeModel(nominal)
     mapped = StrokeModel(nominal, force_map=(fractions, speeds, ratio))

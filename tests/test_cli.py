@@ -86,7 +86,7 @@ def test_importing_a_shim_gives_the_package_module():
 def help_text(name: str, capsys) -> str:
     """``--help`` of a console script, in this process (the main its entry point calls)."""
     from freepistonstart.oracle.cli import main as oracle_main
-    from lg_env.validate import main as validate_main
+    from lg_env.paper.reproduction import main as validate_main
     mains = {"freepiston-evaluate": evaluate.main, "freepiston-train": train.main,
              "freepiston-validate": lambda argv: validate_main(argv, prog=name),
              "freepiston-oracle": lambda argv: oracle_main(argv, prog=name)}

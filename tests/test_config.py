@@ -35,7 +35,7 @@ def test_paper_values_and_fitted_sources(cfg):
     for name, fig in (("leak_area", "Fig. 9"), ("translator_mass", "sec. V"),
                       ("coulomb_friction", "Fig. 13")):
         src = cfg.parameters[name].source
-        assert "python -m lg_env.calibrate" in src and fig in src, name
+        assert "python -m lg_env.paper.calibrate" in src and fig in src, name
         assert cfg.parameters[name].estimate
 
 
@@ -130,7 +130,7 @@ def test_replace_keeps_the_source_trail(cfg):
     assert np.isfinite(c.pack()).all()
 
 
-@pytest.mark.parametrize("module", ["lg_env.validate", "lg_env.calibrate"])
+@pytest.mark.parametrize("module", ["lg_env.paper.reproduction", "lg_env.paper.calibrate"])
 def test_scripts_fail_with_one_line_and_exit_2(tmp_path, module):
     bad = _write(tmp_path, lambda r: r["parameters"]["leak_area"].update(value=-3.0))
     res = subprocess.run([sys.executable, "-m", module, "--out", str(tmp_path / "out"),
@@ -142,7 +142,7 @@ def test_scripts_fail_with_one_line_and_exit_2(tmp_path, module):
 
 
 def test_calibration_writes_only_the_fitted_value_and_source_lines(tmp_path):
-    from lg_env.calibrate import write_config
+    from lg_env.paper.calibrate import write_config
     path = tmp_path / "plant.yaml"
     path.write_text(PAPER_YAML.read_text())
     write_config(path, {"leak_area": 3.0, "translator_mass": 6.0, "coulomb_friction": 100.0})

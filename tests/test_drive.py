@@ -11,7 +11,7 @@ from lg_env.config import load_plant_config
 from lg_env.drive_checks import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE
 from lg_env.drive_checks import command_rule as _commands   # the property test's source names it
 from lg_env.drive_checks import energy_residual as _energy_residual
-from lg_env.force_speed import averaged_force, force_at_speed
+from lg_env.paper.force_speed import averaged_force, force_at_speed
 from lg_env.plant import layout
 from lg_env.plant.commutation import PATTERN, force_constant, phase_constants
 from lg_env.plant.model import Plant, pack
@@ -189,11 +189,11 @@ def test_force_speed_agrees_with_an_independent_three_phase_model(cfg, speed):
 
 
 def test_force_speed_command_writes_its_record(tmp_path, monkeypatch, capsys):
-    """`python -m lg_env.force_speed --json FILE`: every documented field in every row, a plot, and
+    """`python -m lg_env.paper.force_speed --json FILE`: every documented field in every row, a plot, and
     the printed table (each row against its own commutation's slowest row)."""
     import json
 
-    import lg_env.force_speed as fs
+    import lg_env.paper.force_speed as fs
     monkeypatch.setattr(fs, "SPEEDS_M_S", (0.5, 3.0))
     out = tmp_path / "fs.json"
     assert fs.main(["--json", str(out)]) == 0
@@ -210,7 +210,7 @@ def test_force_speed_command_writes_its_record(tmp_path, monkeypatch, capsys):
 def test_outgoing_phase_freewheels_to_zero_then_floats(cfg):
     """At 3 m/s every sector starts with the outgoing leg clamped by its diode (S_OFF != 0) and
     its current falling to exactly zero, after which it floats (S_OFF = 0, i_f = 0)."""
-    from lg_env.force_speed import drive_params
+    from lg_env.paper.force_speed import drive_params
     from lg_env.plant.integrator import advance, reset_state
     P = drive_params(cfg, "six_step", True)
     S = np.zeros(layout.N_STATE)

@@ -160,7 +160,7 @@ def test_peak_force_bounds_the_plant_motor(commutation):
     over the whole hexagon, whose peak is six-step's)."""
     from itertools import permutations
 
-    from lg_env.force_speed import force_at_speed
+    from lg_env.paper.force_speed import force_at_speed
     from lg_env.plant.commutation import force_constant, phase_constants
     env = gym.make("FreePistonStart-v0", commutation=commutation)
     u = env.unwrapped

@@ -1,6 +1,6 @@
-"""The calibrated plant against the seed paper's targets (the functions behind lg_env.validate).
+"""The calibrated plant against the seed paper's targets (the functions behind lg_env.paper.reproduction).
 
-Each test asserts one paper target with the tolerance of lg_env/validate.py. One target is not
+Each test asserts one paper target with the tolerance of lg_env/paper/reproduction.py. One target is not
 met by the model and is marked as a strict expected failure with the reason: if a change ever
 makes it pass, the marker must go (strict=True turns an unexpected pass into a failure).
 """
@@ -10,8 +10,8 @@ import math
 
 import pytest
 
-from lg_env import calibrate as C
-from lg_env import validate as V
+from lg_env.paper import calibrate as C
+from lg_env.paper import reproduction as V
 from lg_env.config import load_plant_config
 
 
@@ -108,7 +108,7 @@ def test_validate_without_matplotlib_says_what_to_do(monkeypatch, tmp_path, caps
     """No matplotlib (the environment-only install): one line naming the extra, exit 2; with
     --no-plots the targets are still written."""
     import importlib.util
-    from lg_env import validate as V
+    from lg_env.paper import reproduction as V
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "matplotlib" else real(name, *a))

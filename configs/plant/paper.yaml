@@ -5,7 +5,7 @@
 # and whether it is an estimate (not stated in the paper). The loader (lg_env/config.py) converts
 # to SI; nothing here is changed silently: an override outside the range is an error.
 #
-# "fitted to Fig. N" means: chosen by `python -m lg_env.calibrate` so that the model reproduces
+# "fitted to Fig. N" means: chosen by `python -m lg_env.paper.calibrate` so that the model reproduces
 # that figure of the paper; the fit and its result are in docs/plant/validation.md.
 schema: freepiston-plant/1
 parameters:
@@ -45,7 +45,7 @@ parameters:
     value: 4.523
     unit: kg
     range: [1.0, 20.0]
-    source: "estimate, fitted to sec. V by python -m lg_env.calibrate (mean cyclic frequency at full amplitude 25 Hz over the Fig. 13 forces); similar machines 4.8-7 kg"
+    source: "estimate, fitted to sec. V by python -m lg_env.paper.calibrate (mean cyclic frequency at full amplitude 25 Hz over the Fig. 13 forces); similar machines 4.8-7 kg"
     estimate: true
   # --- gas springs and blow-by ----------------------------------------------------------------
   polytropic_index:
@@ -82,7 +82,7 @@ parameters:
     value: 2.165
     unit: mm^2
     range: [0.0, 50.0]
-    source: "estimate, fitted to Fig. 9 by python -m lg_env.calibrate (peak pressure 28 % below the leak-free ideal, cranked over the full stroke at 440 cycles/min)"
+    source: "estimate, fitted to Fig. 9 by python -m lg_env.paper.calibrate (peak pressure 28 % below the leak-free ideal, cranked over the full stroke at 440 cycles/min)"
     estimate: true
   discharge_coefficient:
     value: 0.8
@@ -95,7 +95,7 @@ parameters:
     value: 159.4
     unit: N
     range: [0.0, 1000.0]
-    source: "paper sec. IV-A: 200 N measured, 'adjusted in later stages'; fitted to Fig. 13 by python -m lg_env.calibrate (280 N reaches 34.5 mm at 0.75 s, the middle of its 1.0-s plot) after leak_area (Fig. 9) and mass (sec. V)"
+    source: "paper sec. IV-A: 200 N measured, 'adjusted in later stages'; fitted to Fig. 13 by python -m lg_env.paper.calibrate (280 N reaches 34.5 mm at 0.75 s, the middle of its 1.0-s plot) after leak_area (Fig. 9) and mass (sec. V)"
     estimate: true
   static_friction_ratio:
     value: 1.0

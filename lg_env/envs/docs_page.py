@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 from lg_env import atomic_files
+from lg_env.envs import TRAINING_VARIANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
@@ -218,6 +219,15 @@ def env_page(env_id: str) -> str:
                 if scenario.held_out else "")
         out += [f"Scenario `{scenario.name}` (seed index {scenario.seed_index}): "
                 f"{scenario.description}.{held}", ""]
+    variant = TRAINING_VARIANTS.get(env_id)
+    if variant is not None:
+        out += [f"Training variant of [`{variant.report_on}`]({_file_name(variant.report_on)}): "
+                f"{variant.description}. **Train on this id; report on `{variant.report_on}` "
+                "and the held-out scenarios** (`evaluate.py --model`, "
+                "`freepistonstart.benchmark.evaluate`): its shaped reward and short limit are "
+                "what learning needs, not the task's score. It has no scenario, seeds or "
+                "oracle references of its own ([standard algorithms]"
+                "(../benchmark/standard-algorithms.md)).", ""]
     out += ["```python", "import gymnasium as gym", "import lg_env  # registers the ids", "",
             f'env = gym.make("{env_id}")', f'envs = gym.make_vec("{env_id}", num_envs=256)  '
             "# batched", "```", ""]
@@ -304,13 +314,17 @@ def index_page() -> str:
     by_id = {s.env_id: s for s in scenarios.SCENARIOS.values()}
     out = ["# Environments", "", GENERATED_NOTE, "",
            "Every registered id is `FreePistonStartEnv` with the keyword arguments of one "
-           "scenario of `lg_env/scenarios.py`; each has the batched `vector_entry_point` "
-           "(`gym.make_vec`). One page per id:", "",
+           "scenario of `lg_env/scenarios.py`, or of a training variant of "
+           "`lg_env/envs/__init__.py` (an id to train on, reported on the id it is made "
+           "from); each has the batched `vector_entry_point` (`gym.make_vec`). One page per "
+           "id:", "",
            "| id | scenario | what it varies | held out |", "|---|---|---|---|"]
     for env_id in lg_env.ENV_IDS:
-        s = by_id.get(env_id)
-        out.append(f"| [`{env_id}`]({_file_name(env_id)}) | {s.name if s else ''} | "
-                   f"{_cell(s.description) if s else ''} | {'yes' if s and s.held_out else 'no'} |")
+        s, v = by_id.get(env_id), TRAINING_VARIANTS.get(env_id)
+        name = s.name if s else "(training variant)" if v else ""
+        what = _cell(s.description) if s else _cell(v.description) if v else ""
+        out.append(f"| [`{env_id}`]({_file_name(env_id)}) | {name} | {what} | "
+                   f"{'yes' if s and s.held_out else 'no'} |")
     out.append("")
     import gymnasium as gym
     override = {"tdc_amplitude": 40.0, "current_limit": 40.0}
@@ -334,7 +348,7 @@ def parameters_page() -> str:
         "Every parameter of `configs/plant/paper.yaml`, the shipped plant: its value in "
         "engineers' units, the valid range (an override outside it is an error that names the "
         "parameter and the range), whether it is an estimate (not stated in the paper), and "
-        "its source. `python -m lg_env.parameter_table [FILE]` prints the same table for any "
+        "its source. `python -m lg_env.paper.parameter_table [FILE]` prints the same table for any "
         "plant file.", "",
         markdown_table(load_plant_config()), "",
         "Besides each range, the config refuses combinations that cannot be integrated "

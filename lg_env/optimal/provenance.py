@@ -38,7 +38,7 @@ CODE_FILES: tuple[str, ...] = (
     "lg_env/optimal/search.py", "lg_env/optimal/bound.py", "lg_env/optimal/global_search.py",
     "lg_env/optimal/solve.py", "agents/energy_shaping.py", "agents/stroke_model.py",
     "agents/identification.py", "agents/base.py", "freepistonstart/oracle/starts.py",
-    "lg_env/force_speed.py",     # the energy-shaping starter's force map
+    "lg_env/paper/force_speed.py",     # the energy-shaping starter's force map
 )
 
 

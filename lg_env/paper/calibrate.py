@@ -1,6 +1,6 @@
 """Fit the plant parameters the paper does not give to the paper's own evidence.
 
-    python -m lg_env.calibrate [--out DIR] [--seed N] [--write-config]
+    python -m lg_env.paper.calibrate [--out DIR] [--seed N] [--write-config]
 
 Three parameters are not stated in the paper (Zulkifli, Karsiti & Aziz, IEEE VPPC 2008) but are
 pinned by its figures. Each is fitted to one piece of evidence, in this order:
@@ -38,7 +38,7 @@ from scipy.optimize import brentq
 
 from lg_env.config import PlantConfig, configs_dir, load_plant_config, DEFAULT_PLANT_FILE
 from lg_env.plant.cranking import cranked_peak_pressure, ideal_peak_pressure
-from lg_env.resonance import constant_force_run
+from lg_env.paper.resonance import constant_force_run
 from lg_env.run_record import package_versions
 from lg_env import atomic_files
 
@@ -165,13 +165,13 @@ def calibrate(cfg: PlantConfig, log=print, max_iterations: int = 8) -> dict:
 
 
 SOURCES = {
-    "leak_area": "estimate, fitted to Fig. 9 by python -m lg_env.calibrate (peak pressure 28 % "
+    "leak_area": "estimate, fitted to Fig. 9 by python -m lg_env.paper.calibrate (peak pressure 28 % "
                  "below the leak-free ideal, cranked over the full stroke at 440 cycles/min)",
-    "translator_mass": "estimate, fitted to sec. V by python -m lg_env.calibrate (mean cyclic "
+    "translator_mass": "estimate, fitted to sec. V by python -m lg_env.paper.calibrate (mean cyclic "
                        "frequency at full amplitude 25 Hz over the Fig. 13 forces); similar "
                        "machines 4.8-7 kg",
     "coulomb_friction": "paper sec. IV-A: 200 N measured, 'adjusted in later stages'; fitted to "
-                        "Fig. 13 by python -m lg_env.calibrate (280 N reaches 34.5 mm at 0.75 s, "
+                        "Fig. 13 by python -m lg_env.paper.calibrate (280 N reaches 34.5 mm at 0.75 s, "
                         "the middle of its 1.0-s plot) after leak_area (Fig. 9) and mass (sec. V)",
 }
 

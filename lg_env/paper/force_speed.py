@@ -1,6 +1,6 @@
 """Force-speed curve of the drive: mean force, ripple and peak phase current at constant speed.
 
-    python -m lg_env.force_speed --json docs/results/force_speed.json [--png FILE]
+    python -m lg_env.paper.force_speed --json docs/results/force_speed.json [--png FILE]
         [--plant KEY=VALUE ...] [--feed-forward on|off]
 
 The translator is moved at a prescribed constant speed (the plant's P_PRESCRIBED mode: the same
@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     from lg_env.run_record import run_record
     rows = curve(config, args.feed_forward == "on", SPEEDS_M_S)
     record = {**run_record(config=config.to_dict(), seed=None,
-                           command=" ".join(["python -m lg_env.force_speed", *(argv or sys.argv[1:])])),
+                           command=" ".join(["python -m lg_env.paper.force_speed", *(argv or sys.argv[1:])])),
               "rows": rows}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     atomic_files.write_text(args.json, json.dumps(record, indent=1))

@@ -1,4 +1,4 @@
-"""Print the plant parameter table as markdown: ``python -m lg_env.parameter_table [FILE]``.
+"""Print the plant parameter table as markdown: ``python -m lg_env.paper.parameter_table [FILE]``.
 
 docs/plant/parameters.md's table is this command's output for configs/plant/paper.yaml.
 """

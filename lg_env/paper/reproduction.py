@@ -1,6 +1,6 @@
 """Reproduce the seed paper's evidence with the calibrated plant, as figures and a target table.
 
-    python -m lg_env.validate --out DIR [--seed N] [--config PLANT.yaml]
+    python -m lg_env.paper.reproduction --out DIR [--seed N] [--config PLANT.yaml]
 
 Writes DIR/fig09_pressure_volume.png, DIR/fig12_starting_force.png,
 DIR/fig13_constant_force.png and DIR/validation.json (every target: what the paper says, what
@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from lg_env.calibrate import (FIG9_CPM, FIG9_REDUCTION, FIG13_FORCES, FIG13_WINDOWS,
+from lg_env.paper.calibrate import (FIG9_CPM, FIG9_REDUCTION, FIG13_FORCES, FIG13_WINDOWS,
                               TARGET_FREQUENCY_HZ)
-from lg_env.resonance import FULL_AMPLITUDE_MM, ResonanceRun, constant_force_run
+from lg_env.paper.resonance import FULL_AMPLITUDE_MM, ResonanceRun, constant_force_run
 from lg_env.run_record import package_versions
 from lg_env.config import PlantConfig, load_plant_config
 from lg_env.plant import layout
@@ -117,7 +117,7 @@ def fig12_targets(cfg: PlantConfig, data: dict | None = None) -> list[dict]:
     notes = ""
     if peak240 <= FIG12_MIN_PEAK_N:
         a5 = leak_area_for_fig12(cfg)
-        from lg_env.calibrate import leak_reduction
+        from lg_env.paper.calibrate import leak_reduction
         red = leak_reduction(cfg.replace(leak_area=a5)) if math.isfinite(a5) else math.nan
         notes = (f"short by {FIG12_MIN_PEAK_N - peak240:.0f} N "
                  f"({100 * (1 - peak240 / FIG12_MIN_PEAK_N):.1f} %). With this blow-by law 5 kN at "
@@ -260,9 +260,9 @@ def validate(cfg: PlantConfig, out: Path | None = None) -> list[dict]:
 
 
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
-    """``python -m lg_env.validate``; ``prog``: the console script's name (freepiston-validate)."""
+    """``python -m lg_env.paper.reproduction``; ``prog``: the console script's name (freepiston-validate)."""
     from lg_env import __version__
-    ap = argparse.ArgumentParser(prog=prog or "python -m lg_env.validate",
+    ap = argparse.ArgumentParser(prog=prog or "python -m lg_env.paper.reproduction",
                                  description="Reproduce the seed paper's figures and targets")
     ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     ap.add_argument("--out", type=Path, required=True, metavar="DIR",

@@ -2,8 +2,8 @@
 
 An ideal force source (drive="force", no motor electrics) pushes the translator from rest at
 x = 0 with a constant force in its direction of motion; the amplitude grows stroke by stroke.
-The calibration (lg_env.calibrate) fits the translator mass and the friction to it and the
-validation (lg_env.validate) redraws the figure from it, so it lives here, apart from both.
+The calibration (lg_env.paper.calibrate) fits the translator mass and the friction to it and the
+validation (lg_env.paper.reproduction) redraws the figure from it, so it lives here, apart from both.
 """
 
 from __future__ import annotations
