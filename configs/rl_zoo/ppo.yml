@@ -23,3 +23,24 @@ FreePistonStart-v0:
   max_grad_norm: 0.5
   learning_rate: lin_3e-4
   policy_kwargs: "dict(net_arch=[64, 64])"
+
+# The training variant FreePistonStartShaped-v0 is FreePistonStart-v0 with the env_kwargs above
+# registered (lg_env/envs/__init__.py), so a tool that does not pass env_kwargs trains on what
+# train.py trains on. Its budget is the one of the standard-algorithms table
+# (python -m freepistonstart.standard_algorithms, docs/benchmark/standard-algorithms.md): PPO
+# starts over 90 % of its training episodes by 100k steps, about 35 s on a free core.
+FreePistonStartShaped-v0:
+  n_envs: 8
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  learning_rate: lin_3e-4
+  policy_kwargs: "dict(net_arch=[64, 64])"

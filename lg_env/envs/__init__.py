@@ -30,9 +30,8 @@ TRAINING_VARIANTS: Mapping[str, TrainingVariant] = MappingProxyType({v.env_id: v
     # about twice the slowest start (0.1-0.3 s), so stuck episodes cost fewer steps.
     TrainingVariant(
         "FreePistonStartShaped-v0", "FreePistonStart-v0",
-        "training variant of FreePistonStart-v0: the same plant, seeds and success rule, plus "
-        "the potential-based energy shaping (weight 1, undiscounted) and a 0.6 s time limit; "
-        "train on it, report on FreePistonStart-v0 and the held-out scenarios",
+        "the nominal task (its plant, start states and success rule) with the potential-based "
+        "energy shaping (weight 1, undiscounted) and a 0.6 s time limit, as train.py trains",
         {"shaping": 1.0, "shaping_gamma": 1.0, "time_limit_s": 0.6}),
 )})
 
