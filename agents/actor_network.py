@@ -3,7 +3,8 @@
 
 An actor is an optional LSTM (RecurrentPPO), linear layers each followed by an activation
 (torch.nn's, with their default arguments, as SB3 instantiates ``activation_fn()``), then the
-action: the argmax of the logits (a Discrete action space), or the output squashed by tanh and
+action: the argmax of the logits or Q-values (a Discrete action space; QR-DQN's quantiles
+averaged first), or the output squashed by tanh and
 rescaled from [-1, 1] to the action bounds (SAC, TQC, TD3, DDPG: ``squash``), or clipped to the
 bounds (PPO, A2C). Arithmetic is float32 as in torch; the LSTM's state is the caller's
 (:meth:`ActorNetwork.initial_state`), so that copies of one starter do not share it.
@@ -109,6 +110,12 @@ class ActorNetwork:
     low: np.ndarray | None = None         # the action bounds (a Box action space)
     high: np.ndarray | None = None
     lstm: list[LstmLayer] = field(default_factory=list)
+    quantiles: int = 0                    # QR-DQN: outputs are n_quantiles x n_actions, averaged
+
+    @property
+    def n_actions(self) -> int:
+        outputs = self.layers[-1][0].shape[0]
+        return outputs // self.quantiles if self.quantiles else outputs
 
     def initial_state(self) -> LstmState:
         """The LSTM's state at an episode start (zeros); () for a feed-forward actor."""
@@ -125,6 +132,8 @@ class ActorNetwork:
             h = hidden
         for w, b, activation in self.layers:
             h = apply(activation, w @ h + b)
+        if self.quantiles:
+            h = h.reshape(self.quantiles, -1).mean(axis=0)
         if self.discrete:
             return np.asarray(np.argmax(h)), tuple(new_state)
         if self.mean_clip is not None:

@@ -208,11 +208,11 @@ def _bound(starter: PPOStarter, config: PlantConfig | None,
 
 def make_model_starter(path: str | Path, config: PlantConfig | None = None,
                        drive: DriveSettings | None = None) -> Starter:
-    """A stable-baselines3 policy from a user's file (``--model``: PPO, A2C, SAC, TD3, DDPG, TQC,
-    RecurrentPPO; read without unpickling, docs/guide/policy-files.md), named ``model:<stem>``;
-    train.py's generic stems (final_model, best_model, ...) get their run folder:
-    ``model:<run>/<stem>``. The config and drive bind a policy with stroke-prediction inputs, as
-    in make_starter."""
+    """A stable-baselines3 policy from a user's file (``--model``: PPO, A2C, SAC, TD3, DDPG, DQN,
+    TQC, QR-DQN, RecurrentPPO; read without unpickling, docs/guide/policy-files.md), named
+    ``model:<stem>``; train.py's generic stems (final_model, best_model, ...) get their run
+    folder: ``model:<run>/<stem>``. The config and drive bind a policy with stroke-prediction
+    inputs, as in make_starter."""
     path = Path(path)
     generic = path.stem in ("final_model", "best_model") or path.stem.startswith("rl_model")
     label = f"{path.parent.name}/{path.stem}" if generic and path.parent.name else path.stem

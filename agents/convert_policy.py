@@ -69,6 +69,10 @@ def load_trusted(path: Path):
         from sb3_contrib import TQC as cls
     elif kind.actor == "sac":
         from stable_baselines3 import SAC as cls
+    elif kind.actor == "q_values":
+        from stable_baselines3 import DQN as cls
+    elif kind.actor == "quantiles":
+        from sb3_contrib import QRDQN as cls
     else:
         from stable_baselines3 import TD3 as cls      # DDPG is a TD3: the same load
     return cls.load(path, device="cpu")

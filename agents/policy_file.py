@@ -9,9 +9,9 @@ code. Here:
 * :func:`read_policy` reads ``data`` as JSON and uses only its plain entries and the readable
   text SB3 writes next to each pickle (agents/sb3_policies.py), never decoding a pickle; the
   weights are read with ``torch.load(..., weights_only=True)`` (tensors only). It rebuilds the
-  deterministic actor in numpy (agents/actor_network.py) of PPO, A2C, SAC, TD3, DDPG, TQC and
-  RecurrentPPO MlpPolicies with any of torch.nn's plain activations, and refuses anything else
-  with :class:`PolicyLoadError`.
+  deterministic actor in numpy (agents/actor_network.py) of PPO, A2C, SAC, TD3, DDPG, DQN,
+  TQC, QR-DQN and RecurrentPPO MlpPolicies with any of torch.nn's plain activations, and refuses
+  anything else with :class:`PolicyLoadError`.
 * Observation-normalisation statistics travel as JSON, ``<stem>_vecnormalize.json``
   (:class:`ObsNormalizer`). A ``<stem>_vecnormalize.pkl`` is never opened.
 * :func:`save_policy` (used by train.py) writes SB3's own zip, which ``PPO.load`` opens, and the
@@ -38,7 +38,7 @@ import numpy as np
 from freepistonstart.agents import sb3_policies
 from freepistonstart.agents.actor_network import ActorNetwork, Layer
 from freepistonstart.agents.stroke_features import feature_count
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 NORMALIZER_FORMAT = "freepistonstart-vecnormalize/1"
 # The most read of each file (bytes), far above what any MlpPolicy here needs (data ~6 kB,
@@ -157,7 +157,7 @@ def read_policy(path: str | Path, action_space: Any = None) -> PolicyFile:
                               "could run code)") from None
     input_size = (network.lstm[0].w_ih.shape[1] if network.lstm
                   else network.layers[0][0].shape[1])
-    n_outputs = network.layers[-1][0].shape[0]
+    n_outputs = network.n_actions
     features = data.get("student_features")
     try:
         n_features = feature_count(features)
@@ -182,7 +182,7 @@ def save_policy(model, path: Path) -> None:
     """``model.save(path)``: stable-baselines3's own zip (``PPO.load`` opens it; read_policy
     reads it without its pickles), and the VecNormalize statistics of the model's environment
     (if any) as ``<stem>_vecnormalize.json``; each file appears whole or not at all
-    (lg_env.atomic_files)."""
+    (lg_env.tools.atomic_files)."""
     path = Path(path)
     with atomic_files.replaced(path) as tmp:
         model.save(tmp)
@@ -209,7 +209,7 @@ def _actor(data: Mapping[str, Any], state: Mapping[str, np.ndarray],
         high = np.asarray(action_space.high, np.float32)
     network = sb3_policies.build_actor(kind, data, kwargs, state, activation, discrete, low,
                                        high)
-    outputs = network.layers[-1][0].shape[0]
+    outputs = network.n_actions
     if outputs != n_actions:
         raise sb3_policies.UnreadablePolicy(
             f"the actor has {outputs} outputs but its action space "

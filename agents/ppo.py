@@ -3,13 +3,14 @@
     starter = PPOStarter("agents/policies/ppo_default.zip")
 
 reads the policy zip written by ``train.py`` (or by any stable-baselines3 ``model.save``: PPO,
-A2C, SAC, TD3, DDPG, TQC, RecurrentPPO MlpPolicies, docs/guide/policy-files.md) and, if a file
-``<stem>_vecnormalize.json`` lies next to it, the observation-normalisation statistics it was
-trained with (frozen). Reading runs nothing from the files (:mod:`freepistonstart.agents.policy_file`:
-the weights as tensors only, no unpickling), so a policy from anyone can be evaluated. It acts as
-the policy's ``predict(obs, deterministic=True)`` does (the Gaussian's mean, squashed and
-rescaled or clipped as the algorithm does it, then clipped to [-1, 1]) with a numpy copy of the
-actor (stable-baselines3's ``predict`` costs ~0.6 ms per call, more than the plant); a recurrent
+A2C, SAC, TD3, DDPG, DQN, TQC, QR-DQN, RecurrentPPO MlpPolicies, docs/guide/policy-files.md)
+and, if a file ``<stem>_vecnormalize.json`` lies next to it, the observation-normalisation
+statistics it was trained with (frozen). Reading runs nothing from the files
+(:mod:`freepistonstart.agents.policy_file`: the weights as tensors only, no unpickling), so a
+policy from anyone can be evaluated. It acts as the policy's ``predict(obs, deterministic=True)``
+does (the Gaussian's mean, squashed and rescaled or clipped as the algorithm does it, or the
+best discrete action; then clipped to [-1, 1]) with a numpy copy of the actor
+(stable-baselines3's ``predict`` costs ~0.6 ms per call, more than the plant); a recurrent
 actor's LSTM state starts from zeros at each reset. A policy trained on the discrete action space
 (-I_max, 0, +I_max) is mapped onto the same fractions of the continuous one. A policy trained
 with ``frame_stack: k`` (train.py writes k into the zip) gets the last k observations, oldest

@@ -20,6 +20,8 @@ sb3_contrib RecurrentActorCriticPolicy             RecurrentPPO lstm_actor, then
 stable_baselines3 SACPolicy (MlpPolicy)            SAC          latent_pi, mu; tanh, rescaled
 sb3_contrib TQCPolicy (MlpPolicy)                  TQC          as SAC
 stable_baselines3 TD3Policy (MlpPolicy)            TD3, DDPG    mu (tanh last); rescaled
+stable_baselines3 DQNPolicy (MlpPolicy)            DQN          q_net; argmax
+sb3_contrib QRDQNPolicy (MlpPolicy)                QR-DQN       quantile_net; argmax of the mean
 =================================================  ===========  ==================================
 """
 
@@ -42,7 +44,7 @@ class UnreadablePolicy(ValueError):
 @dataclass(frozen=True)
 class PolicyKind:
     algorithms: str             # for messages
-    actor: str                  # "actor_critic", "recurrent", "sac", "td3"
+    actor: str                  # "actor_critic", "recurrent", "sac", "td3", "q_values", "quantiles"
     default_activation: str     # the policy class's default activation_fn
     parameter_prefixes: tuple[str, ...]   # every parameter of the policy's state dict
 
@@ -62,6 +64,10 @@ POLICY_KINDS: dict[str, PolicyKind] = {
     "stable_baselines3.td3.policies.TD3Policy":
         PolicyKind("TD3 or DDPG", "td3", "ReLU",
                    ("actor.", "actor_target.", "critic.", "critic_target.")),
+    "stable_baselines3.dqn.policies.DQNPolicy":
+        PolicyKind("DQN", "q_values", "ReLU", ("q_net.", "q_net_target.")),
+    "sb3_contrib.qrdqn.policies.QRDQNPolicy":
+        PolicyKind("QR-DQN", "quantiles", "ReLU", ("quantile_net.", "quantile_net_target.")),
 }
 # policy_kwargs that do not change the deterministic actor, or that are read below.
 KNOWN_POLICY_KWARGS = frozenset((
@@ -190,6 +196,8 @@ def build_actor(kind: PolicyKind, data: Mapping[str, Any], kwargs: Mapping[str, 
                                f"{kind.algorithms} MlpPolicy")
     if discrete and kind.actor in ("sac", "td3"):
         raise UnreadablePolicy(f"a {kind.algorithms} policy with a Discrete action space")
+    if not discrete and kind.actor in ("q_values", "quantiles"):
+        raise UnreadablePolicy(f"a {kind.algorithms} policy without a Discrete action space")
     if kind.actor in ("actor_critic", "recurrent"):
         layers = _chain(state, "mlp_extractor.policy_net", activation, "action_net", LINEAR)
         squash = bool(kwargs.get("squash_output", False))
@@ -208,12 +216,19 @@ def build_actor(kind: PolicyKind, data: Mapping[str, Any], kwargs: Mapping[str, 
                                    "use_sde with clip_mean > 0")
         return ActorNetwork(_chain(state, "actor.latent_pi", activation, mu, LINEAR),
                             False, True, clip, low, high)
-    indices = _linear_indices(state, "actor.mu")
+    prefix = {"td3": "actor.mu", "q_values": "q_net.q_net",
+              "quantiles": "quantile_net.quantile_net"}[kind.actor]
+    indices = _linear_indices(state, prefix)    # create_mlp: the last Linear is the output
     if not indices:
-        raise UnreadablePolicy("no actor.mu layers: not a TD3 or DDPG actor")
-    last = f"actor.mu.{indices[-1]}"
-    hidden = _chain(state, "actor.mu", activation, last, LINEAR, indices[:-1])
-    return ActorNetwork(hidden, False, True, None, low, high)
+        raise UnreadablePolicy(f"no {prefix} layers: not a {kind.algorithms} network")
+    layers = _chain(state, prefix, activation, f"{prefix}.{indices[-1]}", LINEAR, indices[:-1])
+    if kind.actor == "td3":
+        return ActorNetwork(layers, False, True, None, low, high)
+    quantiles = int(kwargs.get("n_quantiles", 200)) if kind.actor == "quantiles" else 0
+    if quantiles and layers[-1][0].shape[0] % quantiles:
+        raise UnreadablePolicy(f"{layers[-1][0].shape[0]} outputs are not n_quantiles "
+                               f"{quantiles} per action")
+    return ActorNetwork(layers, True, quantiles=quantiles)
 
 
 def _linear_indices(state: Mapping[str, np.ndarray], prefix: str) -> list[int]:

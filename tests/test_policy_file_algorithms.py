@@ -56,9 +56,10 @@ def box(low=-1.0, high=1.0) -> spaces.Box:
 
 
 def _algorithm(name: str):
-    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
-    return {"PPO": PPO, "A2C": A2C, "SAC": SAC, "TD3": TD3, "DDPG": DDPG,
-            "TQC": sb3_contrib.TQC, "RecurrentPPO": sb3_contrib.RecurrentPPO}[name]
+    from stable_baselines3 import A2C, DDPG, DQN, PPO, SAC, TD3
+    return {"PPO": PPO, "A2C": A2C, "SAC": SAC, "TD3": TD3, "DDPG": DDPG, "DQN": DQN,
+            "TQC": sb3_contrib.TQC, "QRDQN": sb3_contrib.QRDQN,
+            "RecurrentPPO": sb3_contrib.RecurrentPPO}[name]
 
 
 OFF_POLICY = {"buffer_size": 100, "learning_starts": 0}
@@ -84,13 +85,17 @@ CASES = {
         "activation_fn": nn.LeakyReLU, "net_arch": [16, 16]}}),
     "tqc": ("TQC", "MlpPolicy", box(*WIDE), {**OFF_POLICY, "policy_kwargs": {
         "net_arch": [16, 16], "n_quantiles": 5}}),
+    "dqn_tanh": ("DQN", "MlpPolicy", spaces.Discrete(3), {**OFF_POLICY, "policy_kwargs": {
+        "activation_fn": nn.Tanh, "net_arch": [16, 16]}}),
+    "qrdqn": ("QRDQN", "MlpPolicy", spaces.Discrete(3), {**OFF_POLICY, "policy_kwargs": {
+        "net_arch": [16], "n_quantiles": 7}}),
     "recurrent_ppo_mish": ("RecurrentPPO", "MlpLstmPolicy", box(), {"n_steps": 32, "batch_size": 32,
                            "policy_kwargs": {"activation_fn": nn.Mish, "net_arch": [16],
                                              "lstm_hidden_size": 8, "n_lstm_layers": 2}}),
 }
 # One of each algorithm, for the malicious files.
-KINDS = ("ppo_tanh", "a2c_elu", "sac_relu_wide", "td3_silu_wide", "ddpg_leaky_relu", "tqc",
-         "recurrent_ppo_mish")
+KINDS = ("ppo_tanh", "a2c_elu", "sac_relu_wide", "td3_silu_wide", "ddpg_leaky_relu", "dqn_tanh",
+         "tqc", "qrdqn", "recurrent_ppo_mish")
 
 
 def build(case: str, env: gym.Env | None = None):
@@ -292,12 +297,17 @@ def test_a_features_extractor_of_one_s_own_is_refused(tmp_path):
 
 
 def test_another_policy_class_is_refused_naming_the_supported(tmp_path):
-    from stable_baselines3 import DQN
-    path = tmp_path / "dqn.zip"
-    DQN("MlpPolicy", SpacesOnly(spaces.Discrete(3)), device="cpu", buffer_size=100,
-        policy_kwargs={"net_arch": [8]}).save(path)
+    from stable_baselines3 import PPO
+    path = tmp_path / "cnn.zip"
+    image = spaces.Box(0, 255, (36, 36, 3), np.uint8)
+
+    class Images(SpacesOnly):
+        observation_space = image
+    env = Images(box())
+    env.observation_space = image
+    PPO("CnnPolicy", env, device="cpu", n_steps=8, batch_size=8).save(path)
     message = _refusal(path)
-    assert "policy class stable_baselines3.dqn.policies.DQNPolicy is not read" in message
+    assert "policy class stable_baselines3.common.policies.ActorCriticCnnPolicy is not read" in message
     assert "SAC (SACPolicy)" in message and "RecurrentPPO" in message
 
 

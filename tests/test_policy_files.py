@@ -10,7 +10,6 @@ import builtins
 import io
 import json
 import pickle
-import shutil
 import zipfile
 from pathlib import Path
 
