@@ -45,7 +45,7 @@ import numpy as np
 
 from freepistonstart.agents.policy_file import (PolicyLoadError, read_data, read_policy,
                                                 vecnormalize_path)
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 REMOVED = ":removed:"          # 1.0.0's marker of an entry whose pickled object was dropped
 _POLICY_CLASS = "stable_baselines3.common.policies.ActorCriticPolicy"

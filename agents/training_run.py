@@ -21,10 +21,10 @@ A run folder holds:
     record.json                       config, seed, package versions, evaluations, wall time;
                                       "status": "finished", or "interrupted" (then
                                       interrupted_model.zip holds the policy so far)
-    manifest.txt                      every path above that the run wrote (lg_env.run_folder):
+    manifest.txt                      every path above that the run wrote (lg_env.tools.run_folder):
                                       what --overwrite removes
 
-Every file is written atomically (lg_env.atomic_files). A SIGINT or SIGTERM (``stop``) ends
+Every file is written atomically (lg_env.tools.atomic_files). A SIGINT or SIGTERM (``stop``) ends
 training between two environment steps: a checkpoint, interrupted_model.zip and an interrupted
 record are written and :class:`RunInterrupted` is raised. A folder holding an unfinished run is
 refused unless ``resume`` (continue from its last checkpoint) or ``overwrite`` (remove what it
@@ -53,10 +53,10 @@ from freepistonstart.agents.policy_file import save_policy as save_policy_file
 from freepistonstart.agents.policy_file import vecnormalize_path
 from freepistonstart.agents.training import (ConfigError, SuccessEval, make_eval_env, make_model,
                              make_training_env)
-from lg_env import run_folder
-from lg_env.atomic_files import CorruptFile, read_json, read_yaml
-from lg_env.interruption import Interrupted
-from lg_env.run_record import git_commit, package_versions
+from lg_env.tools import run_folder
+from lg_env.tools.atomic_files import CorruptFile, read_json, read_yaml
+from lg_env.tools.interruption import Interrupted
+from lg_env.tools.run_record import git_commit, package_versions
 
 SETUP_ERRORS = (ConfigError, ValueError, TypeError, AssertionError, gym.error.Error)
 
@@ -260,7 +260,7 @@ def train_run(cfg: dict[str, Any], run_dir: Path, name: str, t_launch: float,
     to run_dir/record.json). ``t_launch`` / ``cpu_launch``: the wall clock and process CPU time
     the run's totals count from. Setup errors (env arguments, PPO arguments, the folder) raise
     before anything is written, as ConfigError. ``resume`` / ``overwrite``: see
-    open_run_folder. ``stop``: true once training should end (lg_env.interruption.StopRequest);
+    open_run_folder. ``stop``: true once training should end (lg_env.tools.interruption.StopRequest);
     the run so far is then saved and RunInterrupted raised."""
     manifest, checkpoint = open_run_folder(run_dir, resume, overwrite)
     if checkpoint is not None:

@@ -45,8 +45,8 @@ import numpy as np
 
 import lg_env  # noqa: F401  (registers the environments)
 from lg_env.plant import layout
-from lg_env.run_record import machine_info
-from lg_env import atomic_files
+from lg_env.tools.run_record import machine_info
+from lg_env.tools import atomic_files
 
 PARTS = ("single", "vector", "ppo", "oracle")
 # PPO runs read their hyperparameters from the training configs (default: the repository's).
@@ -343,8 +343,8 @@ def success_rate(model, episodes: int, seed: int) -> dict[str, Any]:
 
 # --- record and report ------------------------------------------------------------------------
 def versions() -> dict[str, str | None]:
-    """Package versions and the code commit (lg_env.run_record, as every result file)."""
-    from lg_env.run_record import git_commit, package_versions
+    """Package versions and the code commit (lg_env.tools.run_record, as every result file)."""
+    from lg_env.tools.run_record import git_commit, package_versions
     return {**package_versions(), "git_commit": git_commit()}
 
 

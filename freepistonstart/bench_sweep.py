@@ -42,8 +42,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from lg_env.run_record import run_record
-from lg_env import atomic_files
+from lg_env.tools.run_record import run_record
+from lg_env.tools import atomic_files
 
 ROOT = Path(__file__).resolve().parent.parent
 PARTS = ("startup", "evaluate", "sweep")
@@ -193,7 +193,7 @@ def bench_evaluate(workers: int, episodes: int | None, out: Path,
             "rows_equal": all(p["rows_equal"] for p in pairs)}
 
 
-WARM = ("import json, time; t = time.perf_counter(); from lg_env import compiled_cache; "
+WARM = ("import json, time; t = time.perf_counter(); from lg_env.tools import compiled_cache; "
         "i = time.perf_counter() - t; print(json.dumps({**compiled_cache.warm(), 'import_s': i}))")
 WORKERS = """
 import json, os, sys, time
@@ -202,7 +202,7 @@ t0 = time.perf_counter()
 import ray
 ray.init(num_cpus={workers}, include_dashboard=False, log_to_driver=False)
 t_init = time.perf_counter() - t0
-from lg_env import distributed
+from lg_env.tools import distributed
 from freepistonstart.workers import STARTER_WARM_UPS
 task = ray.remote(num_cpus=1)(distributed._warm)
 t1 = time.perf_counter()

@@ -6,7 +6,7 @@
                       name=None, observation=None, against=None, verbose=False)
     result.rows                 # evaluate.py's rows: the privileged optimal row, then yours
     result.row("nominal")       # your row of one scenario (a dict, as in evaluate.py --json)
-    result.record()             # the record evaluate.py --json writes (lg_env.leaderboard --add)
+    result.record()             # the record evaluate.py --json writes (lg_env.tools.leaderboard --add)
     print(result.table())       # the markdown table evaluate.py prints
     for d in compare(result, "energy_shaping"):   # paired against a shipped starter
         print(d.scenario, d.iqm_difference, d.iqm_ci95, d.sooner, d.same, d.later)
@@ -67,7 +67,7 @@ from lg_env import scenarios as scenario_registry
 from lg_env.optimal.replay_starter import ReplayStarter
 from lg_env.optimal.scores import (TIE_TOLERANCE, episode_score, iqm_ci95,
                                    paired_difference_ci95, success_ci95)
-from lg_env.run_record import package_versions
+from lg_env.tools.run_record import package_versions
 from freepistonstart.agents.catalogue import (ALL_NAMES, HAND_DESIGNED, LEARNED, DriveSettings,
                                               make_model_starter, make_starter)
 from freepistonstart.agents.episode import play_episode
@@ -245,7 +245,7 @@ def scenario_record(sc: str, env: gym.Env) -> dict:
             "control_period_s": u.control_period_s}
 
 
-# --- Ray workers (lg_env.distributed) ---------------------------------------------------------
+# --- Ray workers (lg_env.tools.distributed) ---------------------------------------------------------
 _WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model, mtime) -> (env, starter)
 
 
@@ -419,12 +419,12 @@ class SuiteRun:
     def start_workers(self, workers: int | None, address: str | None,
                       fallback: bool = False) -> str | None:
         """Every scenario's oracle references and every contender's episodes, in chunks from
-        one queue, run by ``workers`` workers (lg_env.distributed.ScriptChunks); returns a note
+        one queue, run by ``workers`` workers (lg_env.tools.distributed.ScriptChunks); returns a note
         or None. In an embedded local cluster this process is one of the workers (from the
         start, while Ray starts) and Ray runs the others; on a cluster (``address``) Ray runs
         them all. ``fallback``: if Ray does not start, this process runs everything (with a
         note) instead of failing."""
-        from lg_env import distributed
+        from lg_env.tools import distributed
 
         jobs = {}    # in the order run() takes them up: each scenario's oracle, then its cells
         for sc in self.scenarios:
@@ -571,7 +571,7 @@ class Result:
         return markdown_table(self.rows)
 
     def record(self, partial: dict | None = None) -> dict:
-        """The record ``evaluate.py --json`` writes (lg_env.leaderboard --add reads it)."""
+        """The record ``evaluate.py --json`` writes (lg_env.tools.leaderboard --add reads it)."""
         out = {"command": self.command, "seed": self.seed, "episodes": self.episodes,
                "seeds": self.seeds, "scenarios": self.scenarios, "agents": self.agents,
                "policies": self.policies, "optimal": self.oracle,

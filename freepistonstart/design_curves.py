@@ -38,7 +38,7 @@ from lg_env.optimal.episode import make_episode
 from lg_env.optimal.provenance import ROOT, code_hash, fingerprint, versions
 from lg_env.optimal.solve import DEFAULT_BUDGET
 from freepistonstart.oracle import solve_episode
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 ENV_ID = "FreePistonStart-v0"
 SWEEPS: dict[str, tuple[str, list[float]]] = {

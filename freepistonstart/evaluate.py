@@ -75,8 +75,8 @@ import numpy as np
 import lg_env  # noqa: F401  (registers the FreePistonStart environments)
 from lg_env import __version__
 from lg_env import scenarios as scenario_registry
-from lg_env.atomic_files import NotWritable, check_writable, write_json
-from lg_env.interruption import exit_code, raising, signal_name
+from lg_env.tools.atomic_files import NotWritable, check_writable, write_json
+from lg_env.tools.interruption import exit_code, raising, signal_name
 from lg_env.optimal.search import MissingOptimiser
 from freepistonstart.agents.catalogue import (ALL_NAMES, DEFAULT_NAMES, HAND_DESIGNED, LEARNED,
                                               make_model_starter, make_starter)

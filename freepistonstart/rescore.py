@@ -30,7 +30,7 @@ from typing import Any
 import gymnasium as gym
 
 from lg_env import scenarios as scenario_registry
-from lg_env.atomic_files import CorruptFile, NotWritable, check_writable, read_json, write_text
+from lg_env.tools.atomic_files import CorruptFile, NotWritable, check_writable, read_json, write_text
 from lg_env.optimal.provenance import code_hash
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, load_file
 

@@ -47,12 +47,12 @@ import numpy as np
 
 import lg_env  # noqa: F401  (registers the FreePistonStart environments)
 from lg_env import scenarios as scenario_registry
-from lg_env.atomic_files import CorruptFile, NotWritable, check_writable, read_json, write_json
+from lg_env.tools.atomic_files import CorruptFile, NotWritable, check_writable, read_json, write_json
 from lg_env.envs.freepiston_start import SENSING_RANGES
-from lg_env.interruption import exit_code, raising, signal_name
+from lg_env.tools.interruption import exit_code, raising, signal_name
 from lg_env.optimal.provenance import code_hash
 from freepistonstart.oracle.references import References
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 from freepistonstart.agents.catalogue import ALL_NAMES, HAND_DESIGNED, LEARNED, make_starter
 from freepistonstart.benchmark import Episode, drive_settings, run_episode, runs_on, summarise
 from freepistonstart.evaluate import build_agent_list
@@ -236,9 +236,9 @@ def cell_row(agent: str, sensing: dict[str, Any], episodes: list[dict],
 
 
 def cells_on_workers(workers: int, jobs: list[tuple], seeds: list[int]):
-    """Every (agent, sensing) job as chunks of seeds over Ray (lg_env.distributed), this
+    """Every (agent, sensing) job as chunks of seeds over Ray (lg_env.tools.distributed), this
     process one of the workers; ``.results(index)`` waits for one job."""
-    from lg_env import distributed
+    from lg_env.tools import distributed
     chunks = distributed.ScriptChunks(
         "freepistonstart.sensing_table",
         {k: distributed.Job("run_cell", job, seeds) for k, job in enumerate(jobs)},

@@ -1,7 +1,7 @@
 """Seed and config sweeps of train.py on Ray:
 ``python train.py [--config A.yaml [B.yaml ...]] --seeds 0 1 2 3 [--workers N]``.
 
-One training run per seed, each a Ray task (lg_env.distributed) running
+One training run per seed, each a Ray task (lg_env.tools.distributed) running
 agents/training_run.py's ``train_run`` (what ``python train.py`` runs) with the seed set: the
 run folder OUT/NAME/seed<N>/ is what ``python train.py --seed N --out OUT/NAME --run-name
 seed<N>`` writes, with the same weights and the same validations. With several configs every config runs every seed, each config's runs
@@ -22,7 +22,7 @@ summary.json is rewritten (atomically) after every finished run; a SIGINT or SIG
 runs not finished "interrupted" in it. A sweep stopped half-way is picked up with ``--resume``
 (finished runs kept, unfinished ones continued from their last checkpoints). An existing
 OUT/NAME/ is refused without ``--resume`` or ``--overwrite``; ``--overwrite`` removes only what
-the sweep and its runs wrote (their manifest.txt files, lg_env.run_folder).
+the sweep and its runs wrote (their manifest.txt files, lg_env.tools.run_folder).
 """
 
 from __future__ import annotations
@@ -38,13 +38,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from lg_env.distributed import RayUnavailable, TaskOutcome, call_script, run_tasks, start
+from lg_env.tools.distributed import RayUnavailable, TaskOutcome, call_script, run_tasks, start
 from freepistonstart.agents.training import ConfigError, load_config
 from lg_env.optimal.scores import iqm_ci95
-from lg_env import run_folder
-from lg_env.atomic_files import CorruptFile, read_json
-from lg_env.interruption import Interrupted, exit_code, raising, signal_name
-from lg_env.run_record import check_run_name, run_record
+from lg_env.tools import run_folder
+from lg_env.tools.atomic_files import CorruptFile, read_json
+from lg_env.tools.interruption import Interrupted, exit_code, raising, signal_name
+from lg_env.tools.run_record import check_run_name, run_record
 from freepistonstart.workers import STARTER_WARM_UPS
 
 PROG = "train.py"
@@ -96,7 +96,7 @@ def check_folder(sweep_dir: Path, resume: bool, overwrite: bool) -> None:
 
 def prepare_folder(sweep_dir: Path, overwrite: bool, out: Path | None = None) -> None:
     """After check_folder and once Ray is up: --overwrite removes what the sweep and its runs
-    wrote (their manifests, lg_env.run_folder), only in a real folder directly inside ``out``
+    wrote (their manifests, lg_env.tools.run_folder), only in a real folder directly inside ``out``
     (never a link, never anything outside); what else is there stays."""
     if overwrite and sweep_dir.exists():
         if out is not None and (sweep_dir.is_symlink()
@@ -418,7 +418,7 @@ def run_again(runner: str, cfg: dict[str, Any], run_dir: str, name: str,
     """In a worker: a sweep run whose worker died under it, from its start, as the serial run
     is. The lost attempt's folder (a real folder the sweep gave that run, never a link) is
     removed first: its checkpoints and policy files belong to no finished run. Only what the
-    attempt wrote goes (its manifest, lg_env.run_folder)."""
+    attempt wrote goes (its manifest, lg_env.tools.run_folder)."""
     folder = Path(run_dir)
     if run_folder.has_manifest(folder) and not folder.is_symlink():
         run_folder.remove_written(folder)

@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
               'pip install torch==2.13.0 -e ".[train]"; see README, "Install")', file=sys.stderr)
         return 2
     if args.run_name is not None:
-        from lg_env.run_record import check_run_name
+        from lg_env.tools.run_record import check_run_name
         try:
             check_run_name(args.run_name)
         except ValueError as err:
@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume and args.overwrite:
         print("train.py: error: --resume and --overwrite exclude each other", file=sys.stderr)
         return 2
-    from lg_env.atomic_files import NotWritable, check_writable
+    from lg_env.tools.atomic_files import NotWritable, check_writable
     try:       # before any work: a run of hours must not fail at its first write
         check_writable(args.out, "--out", folder=True)
     except NotWritable as err:
@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     # 1. Config, environments and model: any error here is the config's, reported in one line.
     # A SIGINT / SIGTERM ends training between two steps with the run so far saved.
-    from lg_env.interruption import StopRequest, exit_code, signal_name
+    from lg_env.tools.interruption import StopRequest, exit_code, signal_name
     from freepistonstart.agents.training_run import RunInterrupted
     name = args.run_name
     try:

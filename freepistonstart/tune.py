@@ -28,10 +28,10 @@ from pathlib import Path
 from typing import Any
 
 from lg_env.config import read_yaml
-from lg_env.distributed import RayUnavailable, import_ray, start
-from lg_env.run_record import check_run_name, run_record
+from lg_env.tools.distributed import RayUnavailable, import_ray, start
+from lg_env.tools.run_record import check_run_name, run_record
 from freepistonstart.workers import STARTER_WARM_UPS
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SPACE = ROOT / "configs" / "tune" / "ppo_space.yaml"

@@ -1,6 +1,6 @@
 """What every Ray worker of the programs has compiled before its first task, beside the plant's
-core (lg_env.compiled_cache): the energy-shaping starter's compiled balance and fits, which
-every evaluation, sweep and search runs. Passed to ``lg_env.distributed.start`` (which imports
+core (lg_env.tools.compiled_cache): the energy-shaping starter's compiled balance and fits, which
+every evaluation, sweep and search runs. Passed to ``lg_env.tools.distributed.start`` (which imports
 no starter), so that each machine compiles them once and no two workers race to write the same
 cache::
 

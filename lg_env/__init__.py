@@ -12,7 +12,7 @@ from importlib import metadata as _metadata
 from gymnasium.envs.registration import register, registry
 
 from lg_env import scenarios as _scenarios
-from lg_env.compiled_cache import configure as _configure_compiled_cache
+from lg_env.tools.compiled_cache import configure as _configure_compiled_cache
 from lg_env.envs import training_env_ids as _training_env_ids
 
 _configure_compiled_cache()        # before any compiled module is imported

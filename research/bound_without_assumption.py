@@ -24,7 +24,7 @@ from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE
 from lg_env.optimal.episode import make_episode
 from freepistonstart.oracle.restamp import same
 from freepistonstart.oracle.references import References
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 from freepistonstart.benchmark import SCENARIOS, episode_seeds
 
 

@@ -28,7 +28,7 @@ import numpy as np
 import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.catalogue import make_starter
 from freepistonstart.benchmark import drive_settings
-from lg_env.run_record import package_versions
+from lg_env.tools.run_record import package_versions
 
 ENV_ID = "FreePistonStartRandomized-v0"
 SEEDS = range(20000, 20200)

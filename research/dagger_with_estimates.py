@@ -57,7 +57,7 @@ from freepistonstart.agents.frame_stack import FrameStack
 from freepistonstart.agents.imitation import DaggerSettings, fit, student_mean
 from freepistonstart.agents.stroke_features import turning_point_features
 from lg_env import scenarios
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "train" / "dagger_robust_gas.yaml"

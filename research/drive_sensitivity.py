@@ -24,7 +24,7 @@ import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.catalogue import DriveSettings, make_starter
 from lg_env.config import load_plant_config
 from lg_env.paper.force_speed import force_at_speed
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 INDUCTANCES_MH = (0.5, 1.0, 2.0, 3.0, 4.0)
 PEAK_SPEED_M_S = 5.5

@@ -58,7 +58,7 @@ from lg_env.drive_checks import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE, command_r
 from lg_env.plant import layout
 from lg_env.plant.integrator import begin_period, end_period, substep
 from lg_env.plant.model import Plant
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 from research.energy_balance_search import draw
 

@@ -39,7 +39,7 @@ from lg_env.plant import layout
 from lg_env.plant.commutation import pattern
 from lg_env.plant.drive import phase_electrics
 from lg_env.plant.model import Plant
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 from research.energy_balance_search import motion_rule
 

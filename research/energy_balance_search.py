@@ -45,7 +45,7 @@ from lg_env.config import load_plant_config
 from lg_env.drive_checks import BOTH_LEGS_CLIP
 from lg_env.plant import layout
 from lg_env.plant.model import Plant
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 RANGES = {"phase_inductance": (0.05, 50.0), "phase_resistance": (0.01, 10.0),
           "current_loop_time_constant": (0.05, 5.0), "bus_voltage": (12.0, 600.0),

@@ -59,7 +59,7 @@ from freepistonstart.agents.frame_stack import FrameStack
 from freepistonstart.agents.ppo import PPOStarter
 from freepistonstart.agents.stroke_features import StrokeFeatures, feature_count
 from freepistonstart.benchmark import run_episode
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 ROOT = Path(__file__).resolve().parents[1]
 

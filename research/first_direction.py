@@ -31,7 +31,7 @@ import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.energy_shaping import EnergyShapingStarter
 from freepistonstart.benchmark import Episode, drive_settings, run_episode, summarise
 from lg_env import scenarios
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 ROOT = Path(__file__).resolve().parents[1]
 

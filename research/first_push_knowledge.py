@@ -30,7 +30,7 @@ import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.energy_shaping import EnergyShapingStarter, plan_first_push
 from freepistonstart.benchmark import drive_settings, run_episode
 from lg_env.config import load_plant_config
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 ENV_ID = "FreePistonStartRandomized-v0"
 SEEDS = range(20000, 20200)

@@ -29,7 +29,7 @@ import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.base import current_action
 from freepistonstart.agents.energy_shaping import EnergyShapingStarter
 from freepistonstart.benchmark import run_episode
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 from research.first_push_knowledge import ENV_ID, SEEDS, _env_and_starter, episodes, plans
 
 PROBE_PERIODS = (1, 2, 3, 4)

@@ -24,7 +24,7 @@ import numpy as np
 import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.catalogue import DriveSettings, make_starter
 from lg_env import scenarios
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 GROUPS = {
     "nothing": [],

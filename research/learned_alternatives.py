@@ -35,7 +35,7 @@ import yaml
 
 import lg_env  # noqa: F401  (registers the environments)
 from lg_env.envs.sb3_vec import make_sb3_vec_env
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 ROOT = Path(__file__).resolve().parents[1]
 WIDE = yaml.safe_load((ROOT / "configs/train/ppo_wide_randomized.yaml").read_text())["env_kwargs"]

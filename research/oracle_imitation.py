@@ -49,7 +49,7 @@ import torch
 import yaml
 
 import lg_env  # noqa: F401  (registers the environments)
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 from research.learned_alternatives import STUDENT_FRAMES, WIDE, student_ppo, validate_student
 

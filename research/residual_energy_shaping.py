@@ -45,7 +45,7 @@ import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.catalogue import make_starter
 from lg_env import scenarios
 from freepistonstart.oracle.references import References
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 from freepistonstart.benchmark import drive_settings, episode_seeds, run_episode, summarise
 

@@ -27,9 +27,9 @@ from freepistonstart.agents.episode import play_episode
 from freepistonstart.agents.rig_identification import PARTS
 from freepistonstart.benchmark import drive_settings
 from lg_env import scenarios
-from lg_env.atomic_files import write_json
+from lg_env.tools.atomic_files import write_json
 from lg_env.config import load_plant_config
-from lg_env.run_record import package_versions
+from lg_env.tools.run_record import package_versions
 
 BASE_SEED = 7
 ESTIMATES = {"mass": ("translator_mass", 1.0), "friction": ("coulomb_friction", 1.0),

@@ -28,7 +28,7 @@ import lg_env  # noqa: F401  (registers the environments)
 from freepistonstart.agents.catalogue import DriveSettings, make_starter
 from freepistonstart.agents.energy_shaping import EnergyShapingStarter
 from freepistonstart.benchmark import run_episode
-from lg_env.run_record import run_record
+from lg_env.tools.run_record import run_record
 
 
 def main() -> None:

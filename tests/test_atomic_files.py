@@ -1,6 +1,6 @@
-"""Writes that cannot be half done (lg_env.atomic_files), output locations tried before any
+"""Writes that cannot be half done (lg_env.tools.atomic_files), output locations tried before any
 work, corrupt records reported in one line, and --overwrite removing only what the project
-wrote (lg_env.run_folder's manifest)."""
+wrote (lg_env.tools.run_folder's manifest)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from lg_env import atomic_files, run_folder
+from lg_env.tools import atomic_files, run_folder
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))

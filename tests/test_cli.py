@@ -41,7 +41,7 @@ def test_one_version_everywhere():
     freepistonstart.egg-info, a by-product of building there, may be older), lg_env's
     __version__, freepistonstart's and the one every result file records."""
     from freepistonstart import __version__ as programs_version
-    from lg_env.run_record import package_versions
+    from lg_env.tools.run_record import package_versions
     declared = PYPROJECT["project"]["version"]
     installed = [d.version for d in md.distributions(name="freepistonstart")
                  if d.read_text("INSTALLER") is not None]

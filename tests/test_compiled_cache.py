@@ -9,7 +9,7 @@ import time
 import numba
 import pytest
 
-from lg_env import compiled_cache as C
+from lg_env.tools import compiled_cache as C
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""The embedded Ray cluster as the project starts it (lg_env.distributed.start): every port its
+"""The embedded Ray cluster as the project starts it (lg_env.tools.distributed.start): every port its
 processes listen on is a loopback one, and a worker killed in the middle of an evaluation or a
 sweep costs a rerun of its chunk or run, not the results (they equal the serial run's). One
 cluster for the module, 2 CPUs; sockets and processes read from /proc (Linux)."""
@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 import train  # noqa: E402
 from freepistonstart import benchmark  # noqa: E402
 from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
-from lg_env import distributed  # noqa: E402
+from lg_env.tools import distributed  # noqa: E402
 from tiny_configs import TINY_PPO  # noqa: E402  (tests/, on the path under pytest)
 
 TINY = {**TINY_PPO, "checkpoint_every_steps": 512}

@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 import train  # noqa: E402
 from freepistonstart.agents import training_run  # noqa: E402
 from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
-from lg_env import run_folder  # noqa: E402
+from lg_env.tools import run_folder  # noqa: E402
 
 TINY = {
     "env_id": "FreePistonStart-v0",
@@ -200,8 +200,8 @@ def test_an_interrupted_sweep_records_which_runs_finished(tmp_path, monkeypatch,
     """A sweep stopped by a signal ended in a traceback with its unfinished runs "pending"."""
     pytest.importorskip("ray")
     from freepistonstart import sweep as sweep_module
-    from lg_env.distributed import Cluster, TaskOutcome
-    from lg_env.interruption import Interrupted
+    from lg_env.tools.distributed import Cluster, TaskOutcome
+    from lg_env.tools.interruption import Interrupted
     from test_train import write_config
 
     def fake_start(address, workers):

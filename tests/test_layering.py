@@ -73,7 +73,7 @@ SCRIPTS = ("freepistonstart", "train", "evaluate")   # the programs and the chec
 def test_the_benchmark_and_the_starters_do_not_import_the_programs(path):
     """freepistonstart is the layer above lg_env and agents: it may import both, neither of them
     imports it (nor the shims), not even the tools that compare starters. A worker that runs a
-    program's function imports it by name at run time (lg_env.distributed.load_script)."""
+    program's function imports it by name at run time (lg_env.tools.distributed.load_script)."""
     bad = {m for m in imported_modules(path) if layer(m) in SCRIPTS}
     assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
 
@@ -100,7 +100,7 @@ def test_the_first_compile_is_announced_on_a_terminal_only(tmp_path, monkeypatch
     it says nothing."""
     import sys
 
-    from lg_env.compiled_cache import announce_first_compile
+    from lg_env.tools.compiled_cache import announce_first_compile
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
     announce_first_compile(tmp_path / "numba-empty")
     assert "compiles the physics core" in capsys.readouterr().err

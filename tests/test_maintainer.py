@@ -255,7 +255,7 @@ def test_evaluate_trace_notes_every_task_of_the_run(monkeypatch, capsys):
     """evaluate.main replaced by a run whose two tasks finish in a ScriptChunks: the tool's
     wrapper sees both, in the order they arrive, and restores ScriptChunks afterwards."""
     from freepistonstart import evaluate
-    from lg_env import distributed
+    from lg_env.tools import distributed
     original = distributed.ScriptChunks._store
 
     def fake_run(argv):

@@ -1,6 +1,6 @@
 """The README is the front page: its leaderboard is its result file, its code runs, its links hold.
 
-* The leaderboard block is what ``python -m lg_env.leaderboard`` makes of
+* The leaderboard block is what ``python -m lg_env.tools.leaderboard`` makes of
   docs/results/evaluate.json (a table pasted from an older run, or edited by hand, fails), and
   ``--check`` reports a stale block in one line with exit code 1.
 * Each markdown table in docs/results/ is rebuilt from its JSON with evaluate.py's table code.
@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import evaluate  # noqa: E402
-from lg_env import leaderboard  # noqa: E402
+from lg_env.tools import leaderboard  # noqa: E402
 
 RESULTS = ROOT / "docs" / "results"
 README_PATH = ROOT / "README.md"
@@ -76,7 +76,7 @@ def test_check_reports_a_stale_leaderboard_in_one_line(tmp_path: Path, capsys) -
     args = ["--check", "--readme", str(stale), "--results", str(RESULTS / "evaluate.json")]
     assert leaderboard.main(args) == 1
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "python -m lg_env.leaderboard" in err
+    assert err.count("\n") == 1 and "python -m lg_env.tools.leaderboard" in err
     assert leaderboard.main(args[1:]) == 0          # rewriting it mends it
     assert leaderboard.main(args) == 0
     assert stale.read_text() == README

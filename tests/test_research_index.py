@@ -20,8 +20,8 @@ INDEX = ROOT / "docs" / "research" / "index.md"
 STUDIES = sorted(p.stem for p in (ROOT / "research").glob("*.py") if p.stem != "__init__")
 OPTIONAL = {"torch", "stable_baselines3", "sb3_contrib", "ray"}     # the train / parallel extras
 # Loads a script by file path by design; its owner's to change (a worker's script given as a
-# path, lg_env.distributed.load_script). Listed here so that a new one anywhere else fails.
-BY_PATH_KNOWN = {"lg_env/distributed.py": {"spec_from_file_location"}}
+# path, lg_env.tools.distributed.load_script). Listed here so that a new one anywhere else fails.
+BY_PATH_KNOWN = {"lg_env/tools/distributed.py": {"spec_from_file_location"}}
 
 
 def index_commands() -> list[str]:

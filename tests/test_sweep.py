@@ -25,7 +25,7 @@ import evaluate  # noqa: E402
 import train  # noqa: E402
 from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
 from freepistonstart import tune as lg_tune  # noqa: E402
-from lg_env import compiled_cache, distributed  # noqa: E402
+from lg_env.tools import compiled_cache, distributed  # noqa: E402
 from tiny_configs import TINY_DAGGER, TINY_PPO  # noqa: E402  (tests/, on the path under pytest)
 
 TINY = TINY_PPO

@@ -4,7 +4,7 @@
     python -m freepistonstart.maintainer.evaluate_trace --workers 2 -- --scenarios nominal --episodes 20
 
 Runs ``freepistonstart.evaluate.main`` in this process with ``--workers W --no-plots --json TMP``
-and the evaluate.py arguments given after ``--``, with ``lg_env.distributed.ScriptChunks``
+and the evaluate.py arguments given after ``--``, with ``lg_env.tools.distributed.ScriptChunks``
 wrapped to note when each task's result arrives and its wall time (submission to result: since
 tasks are queued one round deep in Ray, a task's wall includes its wait in that queue, so walls
 sum to up to twice the work). Prints, after evaluate.py's own output, the time to the first
@@ -35,7 +35,7 @@ class Task:
 def traced_run(evaluate_argv: list[str]) -> tuple[int, float, list[Task]]:
     """(evaluate's exit code, the run's wall time, every task) of one evaluate run."""
     from freepistonstart import evaluate
-    from lg_env import distributed
+    from lg_env.tools import distributed
 
     tasks: list[Task] = []
     store = distributed.ScriptChunks._store

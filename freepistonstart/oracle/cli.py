@@ -18,7 +18,7 @@ from lg_env.optimal.bound import DEFAULT_LEAK_ALLOWANCE
 from lg_env.optimal.episode import OracleInputError, check_env_id, check_seed, parse_env_kwargs
 from lg_env.optimal.search import MissingOptimiser
 from lg_env.optimal.solve import DEFAULT_BUDGET
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 
 class _OneLine(argparse.ArgumentParser):

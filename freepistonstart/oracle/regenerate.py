@@ -32,7 +32,7 @@ from pathlib import Path
 
 from lg_env.optimal.provenance import code_hash, versions
 from lg_env.optimal.solutions import DATA_FILE, entry_is_current, entry_of, load_file
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 DEFAULT_EPISODES = 100
 

@@ -62,7 +62,7 @@ from lg_env.optimal.solutions import DATA_FILE, ENTRY_KEYS, entry_of, load_file
 from lg_env.optimal.solve import replay_in_env
 from freepistonstart.oracle import energy_shaping_actions, solve_episode
 from lg_env.plant import layout
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 SAME_REL = 1e-12    # rounding across CPUs, module docstring
 

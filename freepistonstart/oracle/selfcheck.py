@@ -60,7 +60,7 @@ from gymnasium.vector import AutoresetMode
 
 import lg_env  # noqa: F401  (registers the environments)
 from lg_env import scenarios
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 DEFAULT_BASE_SEED = 1000          # validation episodes; evaluate.py's test sets use 0, 1, 2
 TEST_BASE_SEEDS = (0, 1, 2)
@@ -614,7 +614,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(line)
     if args.json:
         from lg_env.optimal.provenance import code_hash, versions
-        from lg_env.run_record import git_commit
+        from lg_env.tools.run_record import git_commit
         out = {"command": "python -m freepistonstart.oracle.selfcheck " + shlex.join(sys.argv[1:]
                                                                              if argv is None
                                                                              else list(argv)),

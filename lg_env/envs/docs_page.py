@@ -26,7 +26,7 @@ import re
 import sys
 from pathlib import Path
 from typing import Any, Mapping
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 from lg_env.envs import TRAINING_VARIANTS
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -46,7 +46,7 @@ import numpy as np
 
 import lg_env
 from lg_env.envs import fields
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 DATA_FILE = Path(__file__).resolve().parent / "data" / "fingerprints.json"
 

@@ -119,7 +119,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 DEFAULT_LEAK_ALLOWANCE = 0.30
 GRID_M = 2e-5               # quadrature step of tau, m (the integrand is bounded: see _tau)

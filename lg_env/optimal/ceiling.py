@@ -43,7 +43,7 @@ import numpy as np
 
 from lg_env.optimal.bound import (DEFAULT_LEAK_ALLOWANCE, RelaxedPlant, _free_distance,
                                   power_cap_w)
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 GRID_M = 1e-6               # resolution of the turning-point ceiling, m
 
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--leak-allowance", type=float, default=DEFAULT_LEAK_ALLOWANCE)
     ap.add_argument("--json", type=Path, help="write the result here")
     args = ap.parse_args(argv)
-    from lg_env.run_record import run_record
+    from lg_env.tools.run_record import run_record
     from lg_env.scenarios import SCENARIOS
     names = list(SCENARIOS)
     if args.scenario not in names:

@@ -124,6 +124,6 @@ def fingerprint(env_id: str, env_kwargs: dict[str, Any], S0, P, T) -> dict[str, 
 
 
 def versions() -> dict[str, str]:
-    """The package versions every result file records (lg_env.run_record)."""
-    from lg_env.run_record import package_versions
+    """The package versions every result file records (lg_env.tools.run_record)."""
+    from lg_env.tools.run_record import package_versions
     return package_versions()

@@ -39,8 +39,8 @@ from scipy.optimize import brentq
 from lg_env.config import PlantConfig, configs_dir, load_plant_config, DEFAULT_PLANT_FILE
 from lg_env.plant.cranking import cranked_peak_pressure, ideal_peak_pressure
 from lg_env.paper.resonance import constant_force_run
-from lg_env.run_record import package_versions
-from lg_env import atomic_files
+from lg_env.tools.run_record import package_versions
+from lg_env.tools import atomic_files
 
 FIG9_CPM = 440.0                    # cycles/min of the paper's cranking test
 FIG9_REDUCTION = 0.28               # leakage model vs ideal, peak pressure

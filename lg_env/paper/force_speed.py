@@ -28,7 +28,7 @@ from lg_env.plant import layout
 from lg_env.plant.commutation import force_constant, pattern_norm, phase_constants
 from lg_env.plant.integrator import advance, reset_state
 from lg_env.plant.model import pack
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 SPEEDS_M_S = tuple(np.round(np.arange(0.25, 6.0001, 0.25), 2))
 SAMPLE_S = 2e-6          # force sample spacing (and integrator substep) of the curve, s
@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    from lg_env.run_record import run_record
+    from lg_env.tools.run_record import run_record
     rows = curve(config, args.feed_forward == "on", SPEEDS_M_S)
     record = {**run_record(config=config.to_dict(), seed=None,
                            command=" ".join(["python -m lg_env.paper.force_speed", *(argv or sys.argv[1:])])),

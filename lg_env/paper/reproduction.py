@@ -34,12 +34,12 @@ from scipy.optimize import brentq
 from lg_env.paper.calibrate import (FIG9_CPM, FIG9_REDUCTION, FIG13_FORCES, FIG13_WINDOWS,
                               TARGET_FREQUENCY_HZ)
 from lg_env.paper.resonance import FULL_AMPLITUDE_MM, ResonanceRun, constant_force_run
-from lg_env.run_record import package_versions
+from lg_env.tools.run_record import package_versions
 from lg_env.config import PlantConfig, load_plant_config
 from lg_env.plant import layout
 from lg_env.plant.cranking import (cranked_pressures, ideal_peak_pressure,
                                    required_starting_force, single_stroke, sinusoid)
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 FIG12_CPM = (6.0, 60.0, 120.0, 240.0)
 FIG12_MIN_PEAK_N = 5000.0

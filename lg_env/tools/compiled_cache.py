@@ -7,7 +7,7 @@ source file compiled into it (``lg_env``'s and the starters') makes any edit sta
 cache. A user's own NUMBA_CACHE_DIR wins.
 
 The folder is lg_env/__pycache__/numba-<hash>, or $FREEPISTONSTART_NUMBA_CACHE_ROOT/numba-<hash>
-if that is set: lg_env.distributed sets it to a local temporary folder for the workers of a
+if that is set: lg_env.tools.distributed sets it to a local temporary folder for the workers of a
 Ray cluster, so that a checkout shared between machines does not share one cache between them.
 """
 
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numba
 
-PACKAGE = Path(__file__).resolve().parent
+PACKAGE = Path(__file__).resolve().parents[1]     # lg_env/
 
 
 # The starters compile into the same cache (their stroke model and fits); their folder is the

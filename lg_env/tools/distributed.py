@@ -12,7 +12,7 @@ local cluster of ``workers`` CPUs (default: every core) started in this process 
 with it, every port of it on 127.0.0.1 (:func:`init_on_loopback`). A process that already
 called ``ray.init`` (a test module, a notebook) keeps its cluster.
 
-numba: the compiled core's cache is a folder per source hash (lg_env.compiled_cache). In the
+numba: the compiled core's cache is a folder per source hash (lg_env.tools.compiled_cache). In the
 embedded local cluster the workers share the driver's (lg_env/__pycache__/numba-<hash>); on a
 cluster every node's workers use a node-local one, $TMPDIR/freepistonstart-numba-USER/numba-<hash>
 (set through the job's runtime_env, FREEPISTONSTART_NUMBA_CACHE_ROOT), so that a checkout on a
@@ -20,7 +20,7 @@ shared filesystem does not share a cache between machines. :func:`start` connect
 core compiled before any work is submitted: each machine compiles once, and no two workers race
 to write the same cache (measured by freepistonstart.bench_sweep: without it, every fresh worker
 on a cold cache compiled for itself). On a cluster, :func:`warm_every_node` runs
-:func:`lg_env.compiled_cache.warm` and the caller's ``warm_ups`` (functions of the layers above,
+:func:`lg_env.tools.compiled_cache.warm` and the caller's ``warm_ups`` (functions of the layers above,
 such as the energy-shaping starter's compiled balance and fits: freepistonstart.workers) once on
 every alive node, one task per node, and waits for all of them; in the embedded cluster the
 driver warms the shared folder itself while Ray starts.
@@ -41,7 +41,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable, Sequence
 
-from lg_env.compiled_cache import CACHE_ROOT_VARIABLE
+from lg_env.tools.compiled_cache import CACHE_ROOT_VARIABLE
 
 INSTALL_HINT = ('pip install -e ".[parallel]" (Ray alone; the hyperparameter search, '
                 'freepistonstart.tune, needs ".[sweep]")')
@@ -193,7 +193,7 @@ def _warm(warm_ups: Sequence[WarmUp] = ()) -> dict[str, Any]:
     """Runs in a worker: warm the compiled core and the caller's warm-ups; what it cost, and
     the worker's age after it (for a fresh worker: its whole start-up, interpreter, Ray, imports
     and numba)."""
-    from lg_env import compiled_cache
+    from lg_env.tools import compiled_cache
     warmed = compiled_cache.warm()
     t0 = time.perf_counter()
     for warm_up in warm_ups:

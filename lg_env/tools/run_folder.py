@@ -7,7 +7,7 @@ file listed). A line ending in ``/`` is a folder the project made (removed once 
 ending in ``/**`` is a folder whose whole content the project's libraries wrote (TensorBoard's
 log folder of a run); a listed folder holding its own manifest (a sweep's run) is cleared by
 that one. :func:`remove_written` removes exactly the listed paths, with the temporary files an
-interrupted atomic write left of them (lg_env.atomic_files), never through a symbolic link and
+interrupted atomic write left of them (lg_env.tools.atomic_files), never through a symbolic link and
 never outside the folder; whatever else is there stays. A folder without a manifest was not
 written by this project and is never cleared.
 """
@@ -20,7 +20,7 @@ import shutil
 from pathlib import Path, PurePosixPath
 from typing import Any, Iterator
 
-from lg_env import atomic_files
+from lg_env.tools import atomic_files
 
 MANIFEST = "manifest.txt"
 HEADER = ("# Paths freepistonstart wrote into this folder (relative to it); --overwrite removes "

@@ -42,7 +42,7 @@ def package_versions() -> dict[str, str]:
 def git_commit(*paths: str) -> str | None:
     """Short hash of the last commit touching paths (all of the repository if none); a '+' is
     appended when those paths have uncommitted changes; None outside a git checkout."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     try:
         run = dict(cwd=root, text=True, capture_output=True, timeout=10)
         commit = subprocess.run(["git", "log", "-1", "--format=%h", "--", *paths], **run)
