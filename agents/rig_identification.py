@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from freepistonstart.agents.stroke_model import StrokeModel
+from lg_env.plant.cylinder import cylinder_closed
 
 # Prior standard deviations (estimates: a data sheet's plausible error) and the force noise
 # they are weighed against. Their ratios set the ridge weights.
@@ -132,7 +133,7 @@ class RigIdentifier:
         return m.area * (m.x_tdc + c - side * np.asarray(x))
 
     def closed_for_sure(self, x: float, side: int) -> bool:
-        return side * x > self.model.x_port + self.delta
+        return cylinder_closed(x, side, self.model.x_port + self.delta)
 
     def open_for_sure(self, x: float, side: int) -> bool:
         return side * x < self.model.x_port - self.delta

@@ -119,6 +119,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig
+from lg_env.plant.cylinder import cylinder_closed
 from lg_env.tools import atomic_files
 
 DEFAULT_LEAK_ALLOWANCE = 0.30
@@ -200,7 +201,7 @@ class RelaxedPlant:
         x = np.asarray(x, dtype=float)
         f = np.full(x.shape, self.cog_peak)
         for s, m in zip((1.0, -1.0), m_low):
-            closed = s * x > self.x_port
+            closed = cylinder_closed(x, s, self.x_port)
             p = self.p_a * (m / (self.rho_a * self.volume(x, s))) ** self.k
             f = f + np.where(closed, self.area * np.abs(p - self.p_a), 0.0)
         return f
@@ -211,7 +212,7 @@ class RelaxedPlant:
         phi = self.cogging_energy(x)
         for s, m in zip((1.0, -1.0), m_low):
             vol = self.volume(x, s)
-            closed = s * x > self.x_port
+            closed = cylinder_closed(x, s, self.x_port)
             dense = m / vol >= self.rho_a
             phi = phi + np.where(closed & dense, self.exergy(m, np.where(dense, vol, 1.0)), 0.0)
         return phi
@@ -426,7 +427,8 @@ def _relaxation(config: PlantConfig, commutation: str, x0: float, window: tuple[
     mid = 0.5 * (xl + xr)
     n_c = len(h)
     m_port = rho_a * float(rp.volume(xp, 1.0))
-    m_reset = [rho_a * float(rp.volume(x0, s)) if s * x0 > xp else m_port for s in (1.0, -1.0)]
+    m_reset = [rho_a * float(rp.volume(x0, s)) if cylinder_closed(x0, s, xp) else m_port
+               for s in (1.0, -1.0)]
     keep = 1.0 - leak_allowance
 
     def floors(flags: int) -> list[float]:
@@ -445,7 +447,7 @@ def _relaxation(config: PlantConfig, commutation: str, x0: float, window: tuple[
         """max over [a, b] of sign A (p - p_a) of cylinder s on mass m (0 where it is open):
         the pressure is monotone in x on the closed part, so its ends bound it."""
         part = closed_part(s, a, b)
-        vals = [] if (s * a > xp and s * b > xp) else [0.0]
+        vals = [] if (cylinder_closed(a, s, xp) and cylinder_closed(b, s, xp)) else [0.0]
         if part is not None:
             vals += [sign * area * (pressure(m, float(rp.volume(v, s))) - p_a) for v in part]
         return max(vals) if vals else 0.0
@@ -466,7 +468,7 @@ def _relaxation(config: PlantConfig, commutation: str, x0: float, window: tuple[
         slope = rp.cog_peak * np.sin(k_cog * mid)              # dU_cog/dx
         for j, s in enumerate((1.0, -1.0)):
             vol = rp.volume(mid, s)
-            dense = (s * mid > xp) & (ml[j] / vol >= rho_a)
+            dense = cylinder_closed(mid, s, xp) & (ml[j] / vol >= rho_a)
             slope = slope + np.where(dense, s * area * (p_a * (ml[j] / (rho_a * vol)) ** k
                                                          - p_a), 0.0)
         # the tangent at the middle: below the convex gas part; below U_cog less its curvature
@@ -507,7 +509,8 @@ def _relaxation(config: PlantConfig, commutation: str, x0: float, window: tuple[
         two = h[c] + (h[c - 1] if c > 0 else 0.0)
         # 1/2 M v^2 <= (g^ + c_v v) 2h on a pass of at most two cells from or to rest
         v_h = max(v_h, (c_v * two + math.sqrt((c_v * two) ** 2 + 2.0 * mass * gc * two)) / mass)
-    flags0 = (1 if x0 <= xp else 0) | (2 if x0 >= -xp else 0)
+    flags0 = ((1 if not cylinder_closed(x0, 1.0, xp) else 0)
+              | (2 if not cylinder_closed(x0, -1.0, xp) else 0))
     return _Relaxation(x=x, h=h, credit=credit, c_up=c_up, c_dn=c_dn, phi_l=phi_l,
                        phi_r=phi_r, phi_min=phi_min, cap=cap, g_pos=np.maximum(g, 0.0),
                        stop_up=stop_up, stop_down=stop_down,
@@ -657,9 +660,9 @@ def _search(x, e0, flags0, x0_node, n0, e_lo, de, n_e, eps_lo, n_eps, c_up, c_dn
             f = flags0
             for extra in range(2):
                 if extra == 1:       # the cell's far edge is a port: it may have opened
-                    if a == 0 and x[b + 1] >= -xp:
+                    if a == 0 and not cylinder_closed(x[b + 1], -1.0, xp):
                         f = flags0 | 2
-                    elif a == 1 and x[b] <= xp:
+                    elif a == 1 and not cylinder_closed(x[b], 1.0, xp):
                         f = flags0 | 1
                     else:
                         break
@@ -744,9 +747,9 @@ def _search(x, e0, flags0, x0_node, n0, e_lo, de, n_e, eps_lo, n_eps, c_up, c_dn
             if tw >= best:
                 break
             n = n + 1 if dd == 0 else n - 1
-            if x[n] <= xp:
+            if not cylinder_closed(x[n], 1.0, xp):
                 fw |= 1
-            if x[n] >= -xp:
+            if not cylinder_closed(x[n], -1.0, xp):
                 fw |= 2
             en = INF if e == INF else eps + (c_up[n] if dd == 0 else c_dn[n])
             bt = n if dd == 0 else n - 1
@@ -757,9 +760,9 @@ def _search(x, e0, flags0, x0_node, n0, e_lo, de, n_e, eps_lo, n_eps, c_up, c_dn
             for extra in range(2):
                 fa = fw
                 if extra == 1:           # a turning point in a port's cell may open it
-                    if dd == 0 and x[bt + 1] >= -xp:
+                    if dd == 0 and not cylinder_closed(x[bt + 1], -1.0, xp):
                         fa = fw | 2
-                    elif dd == 1 and x[bt] <= xp:
+                    elif dd == 1 and not cylinder_closed(x[bt], 1.0, xp):
                         fa = fw | 1
                     if fa == fw:
                         break

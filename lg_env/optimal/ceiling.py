@@ -44,6 +44,7 @@ import numpy as np
 from lg_env.optimal.bound import (DEFAULT_LEAK_ALLOWANCE, RelaxedPlant, _free_distance,
                                   power_cap_w)
 from lg_env.tools import atomic_files
+from lg_env.plant.cylinder import cylinder_closed
 
 GRID_M = 1e-6               # resolution of the turning-point ceiling, m
 
@@ -102,7 +103,7 @@ def ceiling(config, commutation: str, x0_m: float, time_limit_s: float, window_l
     head = rp.x_tdc + rp.clearance
     reach = 0.0
     for s, m in zip((1.0, -1.0), m_low):
-        xs = x[(s * x > rp.x_port) & (s * x < head)]
+        xs = x[cylinder_closed(x, s, rp.x_port) & (s * x < head)]
         vol = rp.volume(xs, s)
         dense = m / vol >= rp.rho_a
         gas = np.where(dense, rp.exergy(m, np.where(dense, vol, 1.0)), 0.0) if m > 0 else 0 * xs

@@ -36,6 +36,7 @@ from numba import njit
 
 from lg_env.plant import layout
 from lg_env.plant.cogging import cogging_force
+from lg_env.plant.cylinder import cylinder_closed
 from lg_env.plant.gas_spring import pressure, pressure_and_leak, volume
 
 DEFAULT_DT = 20e-6     # s, sample spacing of the prescribed motion
@@ -78,11 +79,6 @@ def single_stroke(amplitude_m: float, cycles_per_min: float, dt: float = DEFAULT
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _closed(x: float, side: float, P) -> bool:
-    return side * x > P[layout.P_XPORT]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def _rk4_mass(m: float, xa: float, xb: float, h: float, side: float, P) -> float:
     """RK4 for dm/dt = mdot_leak(m, V(x(t))) over h, with x linear from xa to xb."""
     xm = 0.5 * (xa + xb)
@@ -96,7 +92,8 @@ def _rk4_mass(m: float, xa: float, xb: float, h: float, side: float, P) -> float
 @njit(cache=True, error_model="numpy", inline="always")
 def _step_mass(m: float, xa: float, xb: float, dt: float, side: float, P) -> float:
     """Trapped mass of one cylinder after the motion xa -> xb in dt (port events included)."""
-    ca, cb = _closed(xa, side, P), _closed(xb, side, P)
+    ca = cylinder_closed(xa, side, P[layout.P_XPORT])
+    cb = cylinder_closed(xb, side, P[layout.P_XPORT])
     if not cb:                       # open at the end (stayed open, or opened: blow-down)
         return P[layout.P_RHO_A] * volume(xb, side, P)
     if ca:                           # closed throughout
@@ -116,13 +113,13 @@ def crank_pressures(P, x, dt, m1_0, m2_0, p1, p2):
     """
     m1 = m1_0 if m1_0 >= 0.0 else P[layout.P_RHO_A] * volume(x[0], 1.0, P)
     m2 = m2_0 if m2_0 >= 0.0 else P[layout.P_RHO_A] * volume(x[0], -1.0, P)
-    pa = P[layout.P_PA]
+    pa, xp = P[layout.P_PA], P[layout.P_XPORT]
     for k in range(x.shape[0]):
         if k > 0:
             m1 = _step_mass(m1, x[k - 1], x[k], dt, 1.0, P)
             m2 = _step_mass(m2, x[k - 1], x[k], dt, -1.0, P)
-        p1[k] = pressure(m1, volume(x[k], 1.0, P), P) if _closed(x[k], 1.0, P) else pa
-        p2[k] = pressure(m2, volume(x[k], -1.0, P), P) if _closed(x[k], -1.0, P) else pa
+        p1[k] = pressure(m1, volume(x[k], 1.0, P), P) if cylinder_closed(x[k], 1.0, xp) else pa
+        p2[k] = pressure(m2, volume(x[k], -1.0, P), P) if cylinder_closed(x[k], -1.0, xp) else pa
 
 
 @njit(cache=True, error_model="numpy")

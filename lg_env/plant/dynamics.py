@@ -20,6 +20,7 @@ from numba import njit
 
 from lg_env.plant import layout
 from lg_env.plant.cogging import cogging_force
+from lg_env.plant.cylinder import cylinder_closed
 from lg_env.plant.drive import phase_electrics
 from lg_env.plant.gas_spring import pressure, pressure_and_leak, volume
 
@@ -61,8 +62,8 @@ def external_force(x: float, v: float, m1: float, m2: float, ia: float, ib: floa
                    P) -> float:
     """All forces but friction, N (what stiction must hold)."""
     xp, pa = P[layout.P_XPORT], P[layout.P_PA]
-    p1 = pressure(m1, volume(x, 1.0, P), P) if x > xp else pa
-    p2 = pressure(m2, volume(x, -1.0, P), P) if x < -xp else pa
+    p1 = pressure(m1, volume(x, 1.0, P), P) if cylinder_closed(x, 1.0, xp) else pa
+    p2 = pressure(m2, volume(x, -1.0, P), P) if cylinder_closed(x, -1.0, xp) else pa
     f_mot = motor(x, v, ia, ib, ic, z, command, sector, off_state, tripped, P)[0]
     return P[layout.P_AREA] * (p2 - p1) + cogging_force(x, P) + f_mot
 

@@ -39,6 +39,7 @@ from lg_env.plant import layout
 from lg_env.plant.borrowed import borrowed
 from lg_env.plant.commutation import (pattern, pattern_norm, phase_constants, sector_boundary,
                                       sector_index)
+from lg_env.plant.cylinder import cylinder_closed
 from lg_env.plant.dynamics import derivatives, external_force
 from lg_env.plant.gas_spring import volume
 from lg_env.plant.observables import pressures
@@ -92,7 +93,8 @@ def _rk4(S, P, command: float, h: float):
           S[layout.S_WFRIC], S[layout.S_WMOT])
     st, d, tr = S[layout.S_STUCK] > 0.5, S[layout.S_DIR], S[layout.S_TRIPPED] > 0.5
     sec, off = S[layout.S_SECTOR], S[layout.S_OFF]
-    c1, c2 = y0[0] > P[layout.P_XPORT], y0[0] < -P[layout.P_XPORT]
+    c1 = cylinder_closed(y0[0], 1.0, P[layout.P_XPORT])
+    c2 = cylinder_closed(y0[0], -1.0, P[layout.P_XPORT])
     a = derivatives(y0[0], y0[1], y0[2], y0[3], y0[4], y0[5], y0[6], y0[7], command, c1, c2,
                     st, d, tr, sec, off, P)
     hh = 0.5 * h
@@ -341,9 +343,9 @@ def _sync_open_cylinders(S, P):
     if P[layout.P_PRESCRIBED] > 0.5:
         return
     x = S[layout.S_X]
-    if not x > P[layout.P_XPORT]:
+    if not cylinder_closed(x, 1.0, P[layout.P_XPORT]):
         S[layout.S_M1] = P[layout.P_RHO_A] * volume(x, 1.0, P)
-    if not x < -P[layout.P_XPORT]:
+    if not cylinder_closed(x, -1.0, P[layout.P_XPORT]):
         S[layout.S_M2] = P[layout.P_RHO_A] * volume(x, -1.0, P)
 
 

@@ -1,0 +1,29 @@
+"""The engine cylinders' geometry and port timing: each rule written once, for every user.
+
+Cylinder 1 sits on the +x side (``side = +1``), cylinder 2 on the -x side (``side = -1``); x = 0
+is mid-stroke, the nominal TDCs are at +-x_tdc and each head lies a clearance length c beyond
+its TDC. The plant's compiled core, the lower bound of the optimal reference and the starters'
+own models (which read the same rules off the data sheet) all call these functions, so that one
+convention holds everywhere:
+
+* closed: a cylinder holds a trapped charge while its piston is beyond its exhaust port towards
+  its head, ``side * x > x_port``; exactly at the port it is open. (Blow-by past the rings then
+  changes the charge: gas_spring.py.)
+
+They are compiled functions (numba), callable from the compiled core and from plain Python
+alike; on numpy arrays they work element by element, with numpy's broadcasting. The
+expressions keep one order of operations, so every caller gets the same bits.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def cylinder_closed(x, side, x_port):
+    """Whether cylinder ``side`` (+1: cylinder 1 on +x, -1: cylinder 2) holds a trapped charge
+    at position x (m): its piston is beyond the port, ``side * x > x_port``; at the port itself
+    it is open. x_port (m, signed as for cylinder 1) is the data sheet's exhaust port position
+    above BDC less the TDC amplitude."""
+    return side * x > x_port
