@@ -26,7 +26,7 @@ import os
 import subprocess
 import sys
 
-from lg_env.drive_checks import BOTH_LEGS_CLIP
+from lg_env.envs.drive_checks import BOTH_LEGS_CLIP
 
 # numba reads NUMBA_DISABLE_JIT once, when it is first imported: a process that has not set it
 # runs the study in a child that has (the wrappers below see only plain-Python calls).

@@ -1,13 +1,13 @@
 """Would redoing a substep that misses the energy balance meet the drive's 1e-3 spec, and at what cost?
 
     git worktree add /tmp/before-exact 83d3272
-    git show HEAD:lg_env/drive_checks.py > /tmp/before-exact/lg_env/drive_checks.py
+    git show HEAD:lg_env/envs/drive_checks.py > /tmp/before-exact/lg_env/envs/drive_checks.py
     cd /tmp/before-exact && PYTHONPATH=/path/to/this/checkout python -m \
         research.energy_balance_control --draws 400 --json /tmp/energy_balance_control.json
 
 Written against the integrator of 0.3.0 (CHANGELOG.md), before the exact regulated currents,
 checked out as above (the working folder's lg_env comes first on sys.path, this study and
-research.energy_balance_search from PYTHONPATH; lg_env.drive_checks, which 0.3.0 lacks, is
+research.energy_balance_search from PYTHONPATH; lg_env.envs.drive_checks, which 0.3.0 lacks, is
 copied in): the present integrator itself redoes a substep that misses the balance,
 so run on the present code this script checks a checked integrator and measures nothing new.
 
@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from lg_env.config import load_plant_config
-from lg_env.drive_checks import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE, command_rule
+from lg_env.envs.drive_checks import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE, command_rule
 from lg_env.plant import layout
 from lg_env.plant.integrator import begin_period, end_period, substep
 from lg_env.plant.model import Plant

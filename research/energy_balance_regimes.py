@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from lg_env.config import load_plant_config
-from lg_env.drive_checks import MISSES_ENERGY_BALANCE, command_rule, energy_residual
+from lg_env.envs.drive_checks import MISSES_ENERGY_BALANCE, command_rule, energy_residual
 from lg_env.plant import layout
 from lg_env.plant.commutation import pattern
 from lg_env.plant.drive import phase_electrics
@@ -43,7 +43,7 @@ from lg_env.tools.run_record import run_record
 
 from research.energy_balance_search import motion_rule
 
-# The two sets that missed with the split rule alone (lg_env.drive_checks, as tests/test_drive.py
+# The two sets that missed with the split rule alone (lg_env.envs.drive_checks, as tests/test_drive.py
 # checks them); the search's worst log-uniform set and the shipped plant.
 CASES = {
     **MISSES_ENERGY_BALANCE,

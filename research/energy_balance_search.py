@@ -21,7 +21,7 @@ stuck     the shipped plant's electrics (so h lambda = 0.45) with the translator
           friction (coulomb_friction 1000 N): every joule goes into the regulator's transients
 
 --split-factor K runs every set with K times the RK4 steps the split rule gives (STIFF_HL / K),
-which is what a tighter rule would cost. --order instead runs lg_env.drive_checks.BOTH_LEGS_CLIP
+which is what a tighter rule would cost. --order instead runs lg_env.envs.drive_checks.BOTH_LEGS_CLIP
 (a bang-bang start at 200 us), the same with square-wave commutation, and
 the shipped plant, each at 1, 2, 4 and 8 times the RK4 steps, and prints the miss and its ratio
 to the previous one (16 for a fourth-order method, 4 for second order). --scenarios N instead
@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from lg_env.config import load_plant_config
-from lg_env.drive_checks import BOTH_LEGS_CLIP
+from lg_env.envs.drive_checks import BOTH_LEGS_CLIP
 from lg_env.plant import layout
 from lg_env.plant.model import Plant
 from lg_env.tools.run_record import run_record

@@ -16,7 +16,7 @@ import argparse
 import gymnasium as gym
 
 import lg_env  # noqa: F401  (registers the environments)
-from lg_env.drive_checks import peak_current_under_random_actions
+from lg_env.envs.drive_checks import peak_current_under_random_actions
 
 LIMIT = 34.0 * (1 + 1e-9)
 

@@ -8,9 +8,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lg_env.config import load_plant_config
-from lg_env.drive_checks import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE
-from lg_env.drive_checks import command_rule as _commands   # the property test's source names it
-from lg_env.drive_checks import energy_residual as _energy_residual
+from lg_env.envs.drive_checks import BOTH_LEGS_CLIP, MISSES_ENERGY_BALANCE
+from lg_env.envs.drive_checks import command_rule as _commands   # the property test's source names it
+from lg_env.envs.drive_checks import energy_residual as _energy_residual
 from lg_env.paper.force_speed import averaged_force, force_at_speed
 from lg_env.plant import layout
 from lg_env.plant.commutation import PATTERN, force_constant, phase_constants
@@ -248,7 +248,7 @@ ELECTRICAL = {
 
 # The property test below keeps its text as shipped (``L`` for layout): Hypothesis derives a
 # derandomized test's examples from its source, so a reformatted copy draws other parameter
-# sets; one reformat drew the corner recorded in lg_env.drive_checks.MISSES_ENERGY_BALANCE.
+# sets; one reformat drew the corner recorded in lg_env.envs.drive_checks.MISSES_ENERGY_BALANCE.
 L = layout
 
 

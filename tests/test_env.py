@@ -11,7 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import lg_env
-from lg_env.drive_checks import peak_current_under_random_actions as _peak_current
+from lg_env.envs.drive_checks import peak_current_under_random_actions as _peak_current
 from lg_env.envs.freepiston_start import FreePistonStartEnv
 
 VARIANTS = list(lg_env.ENV_IDS)
