@@ -153,8 +153,9 @@ def read_policy(path: str | Path, action_space: Any = None) -> PolicyFile:
     try:
         network, algorithm = _actor(data, state, action_space)
     except sb3_policies.UnreadablePolicy as err:
-        raise PolicyLoadError(f"cannot load policy {path}: {err}; it is not unpickled (that "
-                              "could run code)") from None
+        raise PolicyLoadError(f"cannot load policy {path}: {err}; not unpickled (that could "
+                              "run code): a file you trust can be loaded by your own code and "
+                              "given as --policy MODULE:ATTRIBUTE") from None
     input_size = (network.lstm[0].w_ih.shape[1] if network.lstm
                   else network.layers[0][0].shape[1])
     n_outputs = network.n_actions
