@@ -1,7 +1,25 @@
 """The layout shows the architecture: each layer imports only from the layers below it.
 
-    lg_env.plant (physics)  <-  lg_env.config, lg_env.envs (API, reward)  <-  agents
-        <-  freepistonstart (the programs: evaluate, train)  <-  evaluate.py, train.py (shims)
+    lg_env (the benchmark)  <-  agents (the starters, installed as freepistonstart.agents)
+        <-  freepistonstart (the programs)  <-  evaluate.py, train.py (shims)
+
+lg_env's top level holds only its role groups (:data:`LG_ENV_GROUPS`), so the folder reads as
+the architecture and a new module has to choose one:
+
+    lg_env/plant/      the physics, importing nothing above it
+    lg_env/config.py, scenarios.py, envs/
+                       the environment core: the plant's parameters, the scenarios, the
+                       Gymnasium environments, their reward and sensing
+    lg_env/optimal/    the optimal reference: oracle, lower bound, scores, shipped solutions
+    lg_env/paper/      the seed paper's reproduction: reproduction, calibrate, resonance,
+                       force_speed, parameter_table
+    lg_env/tools/      what the commands share: compiled cache, Ray, atomic files, run folders
+                       and records, interruption, leaderboard
+
+The oracle takes the starter's episode it searches from as actions from its caller, so lg_env
+imports no starter; the programs that play energy shaping for it, regenerate and re-stamp its
+solutions, and run sweeps, tuning and benchmarks sit in freepistonstart (freepistonstart.oracle,
+.sweep, .tune, .bench, .bench_sweep, .design_curves).
 
 Checked on the source (every import statement, also those inside functions), so a shortcut
 taken in a hurry fails here rather than in a reader's head.
@@ -62,6 +80,41 @@ def test_the_package_does_not_import_the_agents_or_the_scripts(path):
     rel = path.relative_to(ROOT / "lg_env")
     bad = {m for m in imported_modules(path) if layer(m) in ("agents", "train", "evaluate")}
     assert not bad, f"lg_env/{rel} imports {sorted(bad)}"
+
+
+# lg_env's top level: the package's own module, the environment core's two modules, the groups.
+LG_ENV_MODULES = {"__init__.py", "config.py", "scenarios.py"}
+LG_ENV_GROUPS = {"plant", "envs", "optimal", "paper", "tools"}
+
+
+def test_the_top_level_of_lg_env_holds_only_the_role_groups():
+    """A new module goes into the group whose role it has (module docstring), not beside them."""
+    top = {p.name for p in (ROOT / "lg_env").iterdir()
+           if p.suffix == ".py" or (p.is_dir() and (p / "__init__.py").exists())}
+    assert top - LG_ENV_MODULES - LG_ENV_GROUPS == set(), (
+        f"lg_env/ holds {sorted(top - LG_ENV_MODULES - LG_ENV_GROUPS)} beside its groups "
+        f"{sorted(LG_ENV_GROUPS)}: move each into the group of its role")
+    assert LG_ENV_GROUPS <= top, f"groups missing: {sorted(LG_ENV_GROUPS - top)}"
+    stray = [p.name for p in (ROOT / "lg_env").iterdir() if p.is_dir()
+             and p.name not in LG_ENV_GROUPS | {"__pycache__"} and any(p.rglob("*.py"))]
+    assert not stray, f"lg_env/ holds Python folders that are no group: {stray}"
+
+
+def lg_env_group(module: str) -> str | None:
+    """The group of an lg_env module (``lg_env.paper.calibrate`` -> ``paper``); None outside."""
+    parts = module.split(".")
+    return parts[1] if parts[0] == "lg_env" and len(parts) > 1 else None
+
+
+@pytest.mark.parametrize("group", ["envs", "optimal", "paper"])
+def test_the_optimal_reference_and_the_papers_reproduction_stand_apart(group):
+    """The environment core imports neither the optimal reference nor the paper's reproduction,
+    and those two do not import each other: each is a consumer of the environment alone."""
+    forbidden = {"envs": {"optimal", "paper"}, "optimal": {"paper"}, "paper": {"optimal"}}[group]
+    core = [ROOT / "lg_env" / name for name in LG_ENV_MODULES] if group == "envs" else []
+    for path in sorted((ROOT / "lg_env" / group).rglob("*.py")) + core:
+        bad = {m for m in imported_modules(path) if lg_env_group(m) in forbidden}
+        assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
 
 
 SCRIPTS = ("freepistonstart", "train", "evaluate")   # the programs and the checkout's shims
