@@ -117,7 +117,7 @@ def test_no_result_file_named_after_a_session_or_machine() -> None:
 @pytest.mark.parametrize("line", [
     "measured in session 12 on the new host", "the session-18 learned_robust",
     "sessions 19-20 chose it", "Issue 13's target", "as in issue #10", "fixed in #42",
-    "on the AMD EPYC machine", "bench_epyc_s23.json", "python -m lg_env.bench --json x_s19.json",
+    "on the AMD EPYC machine", "bench_epyc_s23.json", "python -m freepistonstart.bench --json x_s19.json",
     "the record of 6689ccc", "until recently", "round 3 of the project",
     "held out 42 -> 99 %", "0.943 -> 0.982",
 ])
