@@ -19,9 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 INDEX = ROOT / "docs" / "research" / "index.md"
 STUDIES = sorted(p.stem for p in (ROOT / "research").glob("*.py") if p.stem != "__init__")
 OPTIONAL = {"torch", "stable_baselines3", "sb3_contrib", "ray"}     # the train / parallel extras
-# Loads a script by file path by design; its owner's to change (a worker's script given as a
-# path, lg_env.tools.distributed.load_script). Listed here so that a new one anywhere else fails.
-BY_PATH_KNOWN = {"lg_env/tools/distributed.py": {"spec_from_file_location"}}
+# Code that loads a module by file path, by design: none (a Ray worker's task module is named
+# by its import name, lg_env.tools.distributed.load_script). An entry here must say why.
+BY_PATH_KNOWN: dict[str, set[str]] = {}
 
 
 def index_commands() -> list[str]:
