@@ -19,9 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 INDEX = ROOT / "docs" / "research" / "index.md"
 STUDIES = sorted(p.stem for p in (ROOT / "research").glob("*.py") if p.stem != "__init__")
 OPTIONAL = {"torch", "stable_baselines3", "sb3_contrib", "ray"}     # the train / parallel extras
-# Code that loads a module by file path, by design: none (a Ray worker's task module is named
-# by its import name, lg_env.tools.distributed.load_script). An entry here must say why.
-BY_PATH_KNOWN: dict[str, set[str]] = {}
 
 
 def index_commands() -> list[str]:
@@ -109,13 +106,9 @@ CODE = sorted(p for folder in ("research", "freepistonstart", "lg_env", "agents"
 
 @pytest.mark.parametrize("path", CODE, ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_code_reaches_a_module_by_file_path(path):
-    rel = path.relative_to(ROOT).as_posix()
-    assert by_path_loading(path) <= BY_PATH_KNOWN.get(rel, set()), rel
-
-
-def test_the_known_exceptions_are_still_needed():
-    for rel, kinds in BY_PATH_KNOWN.items():
-        assert by_path_loading(ROOT / rel) == kinds, f"{rel} no longer does {kinds}: drop it"
+    """Every import by module name (a Ray worker's task module too:
+    lg_env.tools.distributed.load_script)."""
+    assert not by_path_loading(path), path.relative_to(ROOT).as_posix()
 
 
 def test_the_checker_sees_each_way(tmp_path):
