@@ -44,11 +44,9 @@ plugins:
             filters: ["!^_"]
             heading_level: 2
 
-# Everything under docs/ that is not a page of the site: result files, experiment scripts,
-# policies, and the history notes that CHANGELOG.md folds in.
+# Everything under docs/ that is not a page of the site: result files, policies, and the history notes that CHANGELOG.md folds in.
 exclude_docs: |
   results/
-  experiments/
   policies/
   results_history.md
   timing_history.md
