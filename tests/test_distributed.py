@@ -31,6 +31,7 @@ from freepistonstart import benchmark  # noqa: E402
 from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
 from lg_env.tools import distributed  # noqa: E402
 from tiny_configs import TINY_PPO  # noqa: E402  (tests/, on the path under pytest)
+import ray_tasks  # noqa: E402  (the tasks the workers run, by module name)
 
 TINY = {**TINY_PPO, "checkpoint_every_steps": 512}
 
@@ -40,6 +41,7 @@ def cluster():
     if ray.is_initialized():          # another module's cluster: this one is started here
         ray.shutdown()
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    ray_tasks.on_the_workers_path()
     started, _ = distributed.start(None, 2)
     yield started
     ray.shutdown()
@@ -106,11 +108,9 @@ def is_loopback(address: str) -> bool:
                                   and ip.ipv4_mapped.is_loopback)
 
 
-def test_the_embedded_cluster_listens_on_loopback_only(tmp_path) -> None:
+def test_the_embedded_cluster_listens_on_loopback_only() -> None:
     """Sampled while tasks run on both workers: the GCS, the raylet, the workers, the driver
     and Ray's agents listen on 127.0.0.1 (or its IPv4-mapped form) and nowhere else."""
-    script = tmp_path / "slow.py"
-    script.write_text("import os, time\ndef f(x):\n    time.sleep(1.0)\n    return os.getpid()\n")
     seen: set[tuple[str, int, str]] = set()
     done = threading.Event()
 
@@ -123,7 +123,8 @@ def test_the_embedded_cluster_listens_on_loopback_only(tmp_path) -> None:
     sampler.start()
     try:
         outcomes = distributed.run_tasks(distributed.call_script,
-                                         [(str(script), "f", x) for x in range(4)], workers=2)
+                                         [(ray_tasks.MODULE, "slow_pid", x) for x in range(4)],
+                                         workers=2)
     finally:
         done.set()
         sampler.join()

@@ -27,6 +27,7 @@ from freepistonstart.agents.policy_file import read_state_dict  # noqa: E402
 from freepistonstart import tune as lg_tune  # noqa: E402
 from lg_env.tools import compiled_cache, distributed  # noqa: E402
 from tiny_configs import TINY_DAGGER, TINY_PPO  # noqa: E402  (tests/, on the path under pytest)
+import ray_tasks  # noqa: E402  (the tasks the workers run, by module name)
 
 TINY = TINY_PPO
 
@@ -34,6 +35,7 @@ TINY = TINY_PPO
 @pytest.fixture(scope="module", autouse=True)
 def local_ray():
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    ray_tasks.on_the_workers_path()
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
@@ -116,27 +118,12 @@ def test_existing_sweep_is_refused_and_resume_keeps_finished_runs(sweep: Path, t
     assert "another config" in capsys.readouterr().err
 
 
-FLAKY_TRAIN = """
-import os, sys
-sys.path.insert(0, {root!r})
-from freepistonstart.agents.training_run import sweep_run as real_run
-
-def sweep_run(cfg, run_dir, name):
-    if cfg["seed"] == 5:
-        os._exit(1)                                   # the worker dies
-    if cfg["seed"] == 6:
-        cfg = dict(cfg, env_kwargs={{"shaping": -1.0}})   # a config the env refuses
-    return real_run(cfg, run_dir, name)
-"""
-
-
 def test_a_failed_run_is_reported_and_the_others_kept(tiny_config, tmp_path) -> None:
-    script = tmp_path / "flaky_train.py"
-    script.write_text(FLAKY_TRAIN.format(root=str(ROOT)))
+    """ray_tasks.sweep_run: seed 5 kills its worker, seed 6 has a config the env refuses."""
     args = train.parse_args(["--config", str(tiny_config), "--seeds", "3", "5", "6",
                              "--workers", "2", "--out", str(tmp_path), "--run-name", "f"])
     from freepistonstart.sweep import main as sweep_main
-    assert sweep_main(args, str(script)) == 1
+    assert sweep_main(args, ray_tasks.MODULE) == 1
     summary = json.loads((tmp_path / "f" / "summary.json").read_text())
     by_seed = {r["seed"]: r for r in summary["runs"]}
     assert by_seed[3]["status"] == "ok" and (tmp_path / "f" / "seed3" / "record.json").is_file()
@@ -240,18 +227,16 @@ def test_evaluate_in_a_fresh_process_starts_its_own_cluster_and_gives_the_serial
     assert rows[0] == rows[1]
 
 
-def test_no_more_than_workers_tasks_run_at_once_on_a_larger_cluster(tmp_path) -> None:
+def test_no_more_than_workers_tasks_run_at_once_on_a_larger_cluster() -> None:
     """The module's cluster has 2 CPUs: with workers=1 the tasks run one after another (a
     second round is queued in Ray only where Ray itself holds them to the workers' count)."""
-    script = tmp_path / "spans.py"
-    script.write_text("import time\ndef f(x):\n    t = time.time()\n    time.sleep(0.3)\n"
-                      "    return t, time.time()\n")
     outcomes = distributed.run_tasks(distributed.call_script,
-                                     [(str(script), "f", x) for x in range(4)], workers=1)
+                                     [(ray_tasks.MODULE, "interval", x) for x in range(4)],
+                                     workers=1)
     spans = sorted(o.value for o in outcomes)
     assert all(later[0] >= earlier[1] for earlier, later in zip(spans, spans[1:]))
     both = distributed.run_tasks(distributed.call_script,
-                                 [(str(script), "f", x) for x in range(4)], workers=2)
+                                 [(ray_tasks.MODULE, "interval", x) for x in range(4)], workers=2)
     assert [o.index for o in both] == [0, 1, 2, 3] and all(o.error is None for o in both)
 
 
@@ -269,32 +254,32 @@ def test_compiled_core_is_warm_on_every_node_before_work() -> None:
     assert warm[0]["cache_dir"] == str(compiled_cache.cache_folder())   # the driver's own
 
 
-def test_failed_tasks_keep_their_error_and_order(tmp_path) -> None:
-    script = tmp_path / "tasks.py"
-    script.write_text("import os\ndef f(x):\n    if x == 1:\n        raise ValueError('bad x')\n"
-                      "    if x == 2:\n        os._exit(3)\n    return x * 10\n")
+def test_failed_tasks_keep_their_error_and_order() -> None:
     outcomes = distributed.run_tasks(distributed.call_script,
-                                     [(str(script), "f", x) for x in range(4)], workers=2)
+                                     [(ray_tasks.MODULE, "tenfold_or_fail", x) for x in range(4)],
+                                     workers=2)
     assert [o.value for o in outcomes] == [0, None, None, 30]
     assert outcomes[1].error == "ValueError: bad x"
     assert outcomes[2].error.startswith("worker died")
 
 
-CHUNK_SCRIPT = ("import os, time\n"
-                "def f(tag, items):\n"
-                "    time.sleep(0.05)\n"
-                "    if tag == 'bad':\n"
-                "        raise ValueError('bad chunk')\n"
-                "    return [(tag, x * 10, os.getpid()) for x in items]\n")
+def test_a_task_module_is_named_not_given_by_path(tmp_path) -> None:
+    """A worker imports the task's module by name; a file path is refused in one line, before
+    any file is read (its code would otherwise pass for part of the package)."""
+    script = tmp_path / "tasks.py"
+    script.write_text("raise SystemExit('ran')\n")
+    for given in (str(script), "tasks.py", "sub/tasks"):
+        with pytest.raises(ValueError, match="import name .* not a file path"):
+            distributed.load_script(given)
+    assert distributed.call_script(ray_tasks.MODULE, "tenfold_or_fail", 4) == 40
 
 
-def test_script_chunks_share_one_queue_between_this_process_and_ray(tmp_path) -> None:
+def test_script_chunks_share_one_queue_between_this_process_and_ray() -> None:
     """ScriptChunks(local=True): this process takes chunks from the start, Ray's workers from
     attach() on, from one queue; every job's results in item order, each chunk run once."""
-    script = tmp_path / "chunks.py"
-    script.write_text(CHUNK_SCRIPT)
-    jobs = {k: distributed.Job("f", (k,), list(range(12)), chunk=2) for k in ("a", "b", "c")}
-    chunks = distributed.ScriptChunks(script, jobs, workers=2, local=True)
+    jobs = {k: distributed.Job("tagged_chunk", (k,), list(range(12)), chunk=2)
+            for k in ("a", "b", "c")}
+    chunks = distributed.ScriptChunks(ray_tasks.MODULE, jobs, workers=2, local=True)
     chunks.attach(1)
     results = {k: chunks.results(k) for k in jobs}
     for k in jobs:
@@ -303,13 +288,12 @@ def test_script_chunks_share_one_queue_between_this_process_and_ray(tmp_path) ->
     assert os.getpid() in pids and len(pids) == 2      # both consumers ran chunks
 
 
-def test_script_chunks_in_this_process_alone_and_a_failing_chunk(tmp_path) -> None:
+def test_script_chunks_in_this_process_alone_and_a_failing_chunk() -> None:
     """Without attach() (Ray did not start) this process runs every chunk; a chunk that raises
     fails its own job's results() with the job's name, and the other jobs still complete."""
-    script = tmp_path / "chunks.py"
-    script.write_text(CHUNK_SCRIPT)
-    jobs = {k: distributed.Job("f", (k,), list(range(5)), chunk=2) for k in ("a", "bad", "c")}
-    chunks = distributed.ScriptChunks(script, jobs, workers=2, local=True)
+    jobs = {k: distributed.Job("tagged_chunk", (k,), list(range(5)), chunk=2)
+            for k in ("a", "bad", "c")}
+    chunks = distributed.ScriptChunks(ray_tasks.MODULE, jobs, workers=2, local=True)
     assert [v for _, v, _ in chunks.results("c")] == [0, 10, 20, 30, 40]
     assert {pid for _, _, pid in chunks.results("a")} == {os.getpid()}
     with pytest.raises(RuntimeError, match="bad: ValueError: bad chunk"):

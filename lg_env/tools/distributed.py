@@ -28,7 +28,7 @@ driver warms the shared folder itself while Ray starts.
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import os
 import socket
 import sys
@@ -323,32 +323,20 @@ def run_tasks(fn: Callable[..., Any], args: Sequence[tuple], workers: int,
     return [o for o in outcomes if o is not None]
 
 
-# Script files loaded by path in a worker, once per worker process.
-_SCRIPTS: dict[str, ModuleType] = {}
-
-
-def load_script(path: str | Path) -> ModuleType:
-    """For a dotted name without ".py" (``freepistonstart.evaluate``, ``freepistonstart.agents.training_run``),
-    that module of the installed package, the same on every node that has the package; for a
-    file path ending in ".py" (a test's or an experiment's script, which names the same checkout
-    on every node), the module of that file."""
-    if not str(path).endswith(".py"):
-        return importlib.import_module(str(path))
-    key = str(Path(path).resolve())
-    if key not in _SCRIPTS:
-        name = f"_script_{Path(key).stem}"
-        spec = importlib.util.spec_from_file_location(name, key)
-        if spec is None or spec.loader is None:
-            raise ImportError(f"cannot load {key}")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-        _SCRIPTS[key] = module
-    return _SCRIPTS[key]
+def load_script(module: str) -> ModuleType:
+    """The module a task runs, imported by its name (``freepistonstart.benchmark``,
+    ``freepistonstart.agents.training_run``): the same on every node that has the package
+    installed, or the module's folder on its PYTHONPATH. A file path is refused: loading code by
+    path would make a file outside the installed package look like part of it."""
+    name = str(module)
+    if name.endswith(".py") or "/" in name or "\\" in name:
+        raise ValueError(f"a task's module is given by its import name (such as "
+                         f"freepistonstart.benchmark), not a file path: {name!r}")
+    return importlib.import_module(name)
 
 
 def call_script(path: str, function: str, *args: Any) -> Any:
-    """Runs in a worker: ``function(*args)`` from the script at ``path`` (or the module named)."""
+    """Runs in a worker: ``function(*args)`` from the module named ``path`` (load_script)."""
     return getattr(load_script(path), function)(*args)
 
 
@@ -370,14 +358,15 @@ class Job:
 
 
 class ScriptChunks:
-    """Jobs (key -> :class:`Job`) from ``script`` in chunks of items, taken in job order from one
-    queue by Ray tasks (at most ``workers`` at a time, once :meth:`attach` is called) and, with
+    """Jobs (key -> :class:`Job`) from the module named ``script`` (load_script) in chunks of
+    items, taken in job order from one queue by Ray tasks (at most ``workers`` at a time, once
+    :meth:`attach` is called) and, with
     ``local``, by a thread of this process, which starts at once: in the embedded local cluster
     this process is one of the workers (it would otherwise only wait), and it works while Ray is
     still starting. :meth:`results` waits for one job's chunks only, so the caller can work
     through finished jobs while the rest run."""
 
-    def __init__(self, script: str | Path, jobs: dict[Any, Job], workers: int,
+    def __init__(self, script: str, jobs: dict[Any, Job], workers: int,
                  local: bool = False) -> None:
         auto = chunk_sizes(len(jobs), max((len(j.items) for j in jobs.values()), default=1),
                            workers)
