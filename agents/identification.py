@@ -21,6 +21,8 @@ import math
 import numpy as np
 from numba import njit
 
+from lg_env.plant.cylinder import gas_column
+
 
 class MassFrictionEstimator:
     """Least-squares (M, F_c) from (force without friction, velocity) samples at a fixed period."""
@@ -200,7 +202,7 @@ def _residual(sides, ends, xs, yc, x_tdc, c, k_nominal):
     for j in range(ends.size):
         n = ends[j] - start
         for i in range(start, ends[j]):
-            zc[i] = math.log(x_tdc + c - sides[j] * xs[i])
+            zc[i] = math.log(gas_column(xs[i], sides[j], x_tdc, c))
         mean = _pairwise_sum(zc, start, n) / n
         for i in range(start, ends[j]):
             zc[i] -= mean

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from freepistonstart.agents.stroke_model import StrokeModel
-from lg_env.plant.cylinder import cylinder_closed
+from lg_env.plant.cylinder import cylinder_closed, gas_column, gas_volume
 
 # Prior standard deviations (estimates: a data sheet's plausible error) and the force noise
 # they are weighed against. Their ratios set the ridge weights.
@@ -76,7 +76,8 @@ def _charge_force(model: StrokeModel, xq: np.ndarray, side, x_ref, c: float,
     """Per row, s_j A p_a <(V_j(x_ref) / V_j(x))^k> over its quadrature points xq (rows, 9):
     the force of a charge beta = 1, N (side and x_ref per row, or one for all rows)."""
     side, x_ref = np.asarray(side, dtype=np.float64), np.asarray(x_ref, dtype=np.float64)
-    ratio = (model.x_tdc + c - side * x_ref)[..., None] / (model.x_tdc + c - side[..., None] * xq)
+    ratio = (np.asarray(gas_column(x_ref, side, model.x_tdc, c))[..., None]
+             / gas_column(xq, side[..., None], model.x_tdc, c))
     return side * model.area * model.p_a * (ratio ** k @ _WEIGHT)
 
 
@@ -130,7 +131,7 @@ class RigIdentifier:
     # --- the geometry -----------------------------------------------------------------------
     def _volume(self, x, side, c):
         m = self.model
-        return m.area * (m.x_tdc + c - side * np.asarray(x))
+        return gas_volume(np.asarray(x), side, m.x_tdc, c, m.area)
 
     def closed_for_sure(self, x: float, side: int) -> bool:
         return cylinder_closed(x, side, self.model.x_port + self.delta)

@@ -57,7 +57,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig
-from lg_env.plant.cylinder import cylinder_closed
+from lg_env.plant.cylinder import cylinder_closed, gas_volume
 
 _SECTOR = math.pi / 3.0   # one commutation sector, 60 electrical degrees
 # commutation -> (force-constant peak relative to the rated 24.2 N/A, angle of the first sector
@@ -88,7 +88,7 @@ def _min(a, b):
 @njit(cache=True)
 def volume(p, x, side):
     """Gas volume of cylinder ``side`` at position x, m^3."""
-    return p[AREA] * (p[X_TDC] + p[CLEARANCE] - side * x)
+    return gas_volume(x, side, p[X_TDC], p[CLEARANCE], p[AREA])
 
 
 @njit(cache=True)

@@ -119,7 +119,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig
-from lg_env.plant.cylinder import cylinder_closed
+from lg_env.plant.cylinder import cylinder_closed, gas_volume
 from lg_env.tools import atomic_files
 
 DEFAULT_LEAK_ALLOWANCE = 0.30
@@ -182,7 +182,7 @@ class RelaxedPlant:
                    cog_period=si["cogging_period"], f_max=peak_force_n(config, commutation))
 
     def volume(self, x, s: float):
-        return self.area * (self.x_tdc + self.clearance - s * np.asarray(x))
+        return gas_volume(x, s, self.x_tdc, self.clearance, self.area)
 
     def exergy(self, m: float, vol):
         """X(m, V) = m w(m / V), J; 0 for ambient density."""

@@ -9,6 +9,8 @@ convention holds everywhere:
 * closed: a cylinder holds a trapped charge while its piston is beyond its exhaust port towards
   its head, ``side * x > x_port``; exactly at the port it is open. (Blow-by past the rings then
   changes the charge: gas_spring.py.)
+* volume: the gas column between the piston and the head is x_tdc + c - side * x long, and the
+  volume is the piston area times that length (A c at the TDC, zero at the head).
 
 They are compiled functions (numba), callable from the compiled core and from plain Python
 alike; on numpy arrays they work element by element, with numpy's broadcasting. The
@@ -27,3 +29,18 @@ def cylinder_closed(x, side, x_port):
     it is open. x_port (m, signed as for cylinder 1) is the data sheet's exhaust port position
     above BDC less the TDC amplitude."""
     return side * x > x_port
+
+
+@njit(cache=True, inline="always")
+def gas_column(x, side, x_tdc, clearance):
+    """Length of cylinder ``side``'s gas column at position x, m: from the piston to the head,
+    which lies the clearance length beyond the TDC, ``x_tdc + clearance - side * x`` (the
+    volume over the piston area; ``clearance`` at the TDC, zero at the head)."""
+    return x_tdc + clearance - side * x
+
+
+@njit(cache=True, inline="always")
+def gas_volume(x, side, x_tdc, clearance, area):
+    """Gas volume of cylinder ``side`` at position x, m^3: the piston area times the gas
+    column, ``area * (x_tdc + clearance - side * x)``."""
+    return area * gas_column(x, side, x_tdc, clearance)

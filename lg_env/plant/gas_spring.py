@@ -29,12 +29,14 @@ import math
 from numba import njit
 
 from lg_env.plant import layout
+from lg_env.plant.cylinder import gas_volume
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def volume(x: float, side: float, P) -> float:
-    """Cylinder volume, m^3; side = +1 for cylinder 1 (+x), -1 for cylinder 2."""
-    return P[layout.P_AREA] * (P[layout.P_XTDC] + P[layout.P_CLEAR] - side * x)
+    """Cylinder volume, m^3; side = +1 for cylinder 1 (+x), -1 for cylinder 2 (the rule of
+    cylinder.py on the packed parameters)."""
+    return gas_volume(x, side, P[layout.P_XTDC], P[layout.P_CLEAR], P[layout.P_AREA])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
