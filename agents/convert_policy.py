@@ -1,6 +1,6 @@
 """Convert the pickled normalisation statistics of trusted policy files to JSON:
 
-    python -m agents.convert_policy --trust runs/ppo_seed0/final_model.zip [more.zip ...]
+    python -m freepistonstart.agents.convert_policy --trust runs/ppo_seed0/final_model.zip [more.zip ...]
 
 ``--model`` reads a stable-baselines3 zip as it is, without its pickles
 (:mod:`freepistonstart.agents.policy_file`), but not a ``<stem>_vecnormalize.pkl``: VecNormalize
@@ -111,7 +111,7 @@ def check_same_policy(model, vn, new: PolicyFile, n: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m agents.convert_policy",
+    parser = argparse.ArgumentParser(prog="python -m freepistonstart.agents.convert_policy",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="+", type=Path, metavar="FILE.zip")
     parser.add_argument("--trust", action="store_true",

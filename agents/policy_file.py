@@ -19,7 +19,7 @@ code. Here:
 * ``data`` may name extra inputs after the stack (``student_features``, agents/stroke_features.py);
   :class:`PolicyFile` carries the name and their count, and an unknown name is refused.
 
-A pickled ``_vecnormalize.pkl`` of your own: ``python -m agents.convert_policy --trust FILE.zip``
+A pickled ``_vecnormalize.pkl`` of your own: ``python -m freepistonstart.agents.convert_policy --trust FILE.zip``
 (it unpickles: trusted files only).
 """
 
@@ -308,7 +308,7 @@ def _read_normalizer(path: Path, data: Mapping[str, Any]) -> ObsNormalizer | Non
     if pickled.is_file():
         raise PolicyLoadError(
             f"{pickled} is a pickle and is not loaded (unpickling a file can run any code); "
-            f"if you trust it, convert it: python -m agents.convert_policy --trust {path}")
+            f"if you trust it, convert it: python -m freepistonstart.agents.convert_policy --trust {path}")
     if data.get("vecnormalize") is True:
         raise PolicyLoadError(f"{path} was trained with VecNormalize but {stats.name} is missing "
                               "next to it")

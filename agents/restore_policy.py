@@ -2,7 +2,7 @@
 
 A zip that freepistonstart 1.0.0 wrote opens with stable-baselines3's ``PPO.load`` again after
 
-    python -m agents.restore_policy runs/ppo_seed0/final_model.zip [more.zip ...]
+    python -m freepistonstart.agents.restore_policy runs/ppo_seed0/final_model.zip [more.zip ...]
 
 Version 1.0.0's train.py (and convert_policy) replaced each pickled entry of a zip's ``data`` by a
 plain description (the spaces, the policy class) or by a ``:removed:`` marker (schedules,
@@ -170,7 +170,7 @@ def _check(path: Path, before) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m agents.restore_policy",
+    parser = argparse.ArgumentParser(prog="python -m freepistonstart.agents.restore_policy",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="+", type=Path, metavar="FILE.zip")
     args = parser.parse_args(argv)
