@@ -143,7 +143,7 @@ def test_bad_input_is_one_line(argv, message, capsys):
 
 
 def test_bad_input_no_traceback_as_a_command():
-    proc = subprocess.run([sys.executable, "-m", "lg_env.optimal", "--env", "Nope-v0",
+    proc = subprocess.run([sys.executable, "-m", "freepistonstart.oracle", "--env", "Nope-v0",
                            "--seed", "0"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
