@@ -9,6 +9,11 @@ that use them, so that a wheel carries them too:
 * ``freepiston-train`` (:mod:`freepistonstart.train`; ``python train.py``): train PPO;
 * ``freepiston-validate`` (:mod:`lg_env.paper.reproduction`): reproduce the seed paper's figures;
 * ``freepiston-oracle`` (:mod:`freepistonstart.oracle.cli`): the optimal start of one episode.
+
+Beside them: :mod:`freepistonstart.oracle` (lg_env's oracle started from energy shaping's
+episode, its shipped solutions regenerated, re-stamped and self-checked), the sweeps and the
+search (:mod:`freepistonstart.sweep`, :mod:`freepistonstart.tune`), the benchmarks
+(:mod:`freepistonstart.bench`, :mod:`freepistonstart.bench_sweep`) and the design curves.
 """
 
 from lg_env import __version__

@@ -1,5 +1,5 @@
-"""Entry points of the console scripts whose code lives in ``lg_env`` (pyproject.toml,
-``[project.scripts]``): each runs that module's ``main`` under the script's own name."""
+"""Entry points of the console scripts whose module's ``main`` takes the name it reports under
+(pyproject.toml, ``[project.scripts]``): each runs it under the script's own name."""
 
 from __future__ import annotations
 
