@@ -15,7 +15,7 @@ Fixed before any run (nothing here is chosen on the results):
 1. Training plants: ``configs/train/dagger_robust.yaml``'s env (the wide randomisation:
    randomised scenario's ranges plus the winding and current loop, 0.6 s horizon), reset seeds
    3,000,000 + k for k < 144 (apart from every training, validation and test seed in use). Each
-   solved by ``lg_env.optimal.solve_episode`` with its defaults; written once to
+   solved by ``freepistonstart.oracle.solve_episode`` with its defaults; written once to
    docs/results/learned/oracle_bc_solutions.json (every solution, its fingerprint and the
    versions) and read by every seed.
 2. Behaviour cloning: every successful solution replayed through env.step; at each step the
