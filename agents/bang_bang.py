@@ -35,6 +35,7 @@ import numpy as np
 
 from freepistonstart.agents.base import ObservationDecoder, current_action
 from lg_env.config import PlantConfig, load_plant_config
+from lg_env.plant.cylinder import motion_direction
 
 
 # Stop rule -> share of the current kept once a turning point reached the window (None: no rule).
@@ -74,8 +75,9 @@ class BangBangStarter:
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         r = self.decode(obs)
-        if r.v_m_s != 0.0:
-            self._direction = 1.0 if r.v_m_s > 0.0 else -1.0
+        moving = motion_direction(r.v_m_s, 0.0)
+        if moving != 0.0:
+            self._direction = moving
             self._moving = True
         elif self._moving:           # it just stopped: push the other way, once
             self._direction = -self._direction

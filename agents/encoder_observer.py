@@ -68,6 +68,7 @@ from freepistonstart.agents.rig_identification import PARTS, RigIdentifier
 from freepistonstart.agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig
 from lg_env.envs import fields
+from lg_env.plant.cylinder import motion_direction
 
 _X = fields.obs_index("encoder", "position")
 _RIG_X = fields.obs_index("rig", "position")
@@ -207,8 +208,9 @@ class RigObserver(EncoderObserver):
         v = self._velocity()
         d = self._held
         if d == 0:
-            if v != 0.0:
-                self._held, self._extreme = (1 if v > 0.0 else -1), x
+            moving = int(motion_direction(v, 0))
+            if moving != 0:
+                self._held, self._extreme = moving, x
             return v
         if d * x > d * self._extreme:
             self._extreme = x

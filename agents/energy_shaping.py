@@ -62,6 +62,7 @@ from freepistonstart.agents.identification import GasSpringEstimator, MassFricti
 from freepistonstart.agents.stroke_model import StrokeModel
 from lg_env.config import PlantConfig, load_plant_config
 from lg_env.paper.force_speed import force_map
+from lg_env.plant.cylinder import motion_direction, moving_towards_head
 
 _FORCE_MAPS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
@@ -226,7 +227,8 @@ class EnergyShapingStarter:
         m = self.model
         if self.gas_estimator is not None:
             for side, p in ((+1, r.p1_pa), (-1, r.p2_pa)):
-                self.gas_estimator.add(x, p, side, m.is_closed(x, side) and side * v > 0.0)
+                self.gas_estimator.add(x, p, side,
+                                       m.is_closed(x, side) and moving_towards_head(v, side))
             m.clearance, m.k = self.gas_estimator.estimate()
         m1 = m.trapped_mass(x, +1, r.p1_pa)
         m2 = m.trapped_mass(x, -1, r.p2_pa)
@@ -236,13 +238,12 @@ class EnergyShapingStarter:
             if r.last_turning_point_m != 0.0:   # one stroke of data: use the estimates
                 m.mass, m.friction = self.estimator.estimate()
 
-        if v != 0.0:
-            d = 1 if v > 0.0 else -1
-        elif self._direction == 0:
+        d = int(motion_direction(v, 0))   # 0 at rest
+        if d == 0 and self._direction == 0:
             d = -1 if x > 0.0 else 1      # at rest: toward the farther head (longer first push)
             if self.nearer_first and abs(x) > OFF_CENTRE_M:
                 d = -d                    # ... or the nearer one, where the plan says so (7.)
-        else:
+        elif d == 0:
             d = -self._direction          # stopped: the stroke back
         self._direction = d
 

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from lg_env.plant.cylinder import gas_column
+from lg_env.plant.cylinder import gas_column, motion_direction
 
 
 class MassFrictionEstimator:
@@ -46,7 +46,7 @@ class MassFrictionEstimator:
         if prev is None or prev[1] * v_m_s <= 0.0:     # a turning point or rest in between
             return
         a = (v_m_s - prev[1]) / self.period_s
-        s = math.copysign(1.0, v_m_s)
+        s = motion_direction(v_m_s, 0.0)              # v != 0 here
         force = force_n + prev[0]                       # trapezoid: 0.5 (F_k + F_k+1)
         self._aa += a * a
         self._as += a * s

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from freepistonstart.agents.stroke_model import StrokeModel
-from lg_env.plant.cylinder import cylinder_closed, gas_column, gas_volume
+from lg_env.plant.cylinder import cylinder_closed, gas_column, gas_volume, motion_direction
 
 # Prior standard deviations (estimates: a data sheet's plausible error) and the force noise
 # they are weighed against. Their ratios set the ridge weights.
@@ -151,8 +151,8 @@ class RigIdentifier:
             return
         x0, x1, x2 = self._x
         v_back, v_fwd = (x1 - x0) / self.dt, (x2 - x1) / self.dt
-        if v_fwd != 0.0:
-            sign = 1 if v_fwd > 0.0 else -1
+        sign = int(motion_direction(v_fwd, 0))
+        if sign != 0:
             # A turning point: refit (if the stroke brought new samples; a slow start through
             # a quantised encoder shows many sign changes).
             if sign == -self._sign and len(self._rows) >= self._fitted_rows + 5:
@@ -182,7 +182,7 @@ class RigIdentifier:
         kf = np.array([self.model.force_constant(float(q)) for q in xq])
         motor = float(_WEIGHT @ (iq * kf))
         cog = float(_WEIGHT @ np.sin(2.0 * math.pi * xq / self.model.cog_period))
-        row = (x0, x1, x2, a, math.copysign(1.0, v), cog, motor, tuple(closures))
+        row = (x0, x1, x2, a, motion_direction(v, 0.0), cog, motor, tuple(closures))
         self._rows.append(row)
         self._update_charges(row)
 

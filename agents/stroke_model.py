@@ -57,7 +57,7 @@ import numpy as np
 from numba import njit
 
 from lg_env.config import PlantConfig
-from lg_env.plant.cylinder import cylinder_closed, gas_volume
+from lg_env.plant.cylinder import cylinder_closed, gas_volume, motion_direction
 
 _SECTOR = math.pi / 3.0   # one commutation sector, 60 electrical degrees
 # commutation -> (force-constant peak relative to the rated 24.2 N/A, angle of the first sector
@@ -321,7 +321,7 @@ def force_without_friction(p, x, m1, m2, current_a):
 def acceleration(p, x, v, m1, m2, current_a):
     """Present acceleration, sliding friction included, m/s^2."""
     f = force_without_friction(p, x, m1, m2, current_a)
-    f -= math.copysign(p[FRICTION], v) if v != 0.0 else 0.0
+    f -= p[FRICTION] * motion_direction(v, 0.0)      # against the motion; none at rest
     return f / p[MASS]
 
 

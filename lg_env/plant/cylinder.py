@@ -11,6 +11,9 @@ convention holds everywhere:
   changes the charge: gas_spring.py.)
 * volume: the gas column between the piston and the head is x_tdc + c - side * x long, and the
   volume is the piston area times that length (A c at the TDC, zero at the head).
+* direction of motion: the sign of the velocity, +1 towards +x (cylinder 1's head); at rest
+  (v = 0, either zero) whatever the caller holds: its previous direction, or 0. A piston moves
+  towards its own head (compresses its cylinder) when ``side * v > 0``.
 
 They are compiled functions (numba), callable from the compiled core and from plain Python
 alike; on numpy arrays they work element by element, with numpy's broadcasting. The
@@ -44,3 +47,22 @@ def gas_volume(x, side, x_tdc, clearance, area):
     """Gas volume of cylinder ``side`` at position x, m^3: the piston area times the gas
     column, ``area * (x_tdc + clearance - side * x)``."""
     return area * gas_column(x, side, x_tdc, clearance)
+
+
+@njit(cache=True, inline="always")
+def motion_direction(v, at_rest):
+    """The direction of motion at velocity v (m/s): 1.0 for v > 0 (towards +x), -1.0 for v < 0,
+    ``at_rest`` (as a float) for v = 0 of either sign. A NaN velocity gives -1.0, as the
+    ``1 if v > 0 else -1`` this replaces did."""
+    if v > 0.0:
+        return 1.0
+    if v == 0.0:
+        return float(at_rest)
+    return -1.0
+
+
+@njit(cache=True, inline="always")
+def moving_towards_head(v, side):
+    """Whether the piston of cylinder ``side`` moves towards that cylinder's head at velocity v
+    (compressing it, or covering its port): ``side * v > 0``; not at rest."""
+    return side * v > 0.0

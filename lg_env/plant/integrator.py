@@ -39,7 +39,7 @@ from lg_env.plant import layout
 from lg_env.plant.borrowed import borrowed
 from lg_env.plant.commutation import (pattern, pattern_norm, phase_constants, sector_boundary,
                                       sector_index)
-from lg_env.plant.cylinder import cylinder_closed
+from lg_env.plant.cylinder import cylinder_closed, moving_towards_head
 from lg_env.plant.dynamics import derivatives, external_force
 from lg_env.plant.gas_spring import volume
 from lg_env.plant.observables import pressures
@@ -413,14 +413,14 @@ def _enter_sector(S, P, direction: float) -> None:
 def _apply_event(S, P, command, kind):
     x, xp = S[layout.S_X], P[layout.P_XPORT]
     if kind == EV_PORT1:
-        if S[layout.S_V] > 0.0:       # piston 1 covers its port: trap ambient gas
+        if moving_towards_head(S[layout.S_V], 1.0):   # piston 1 covers its port: trap ambient gas
             S[layout.S_X] = xp + _SNAP
             S[layout.S_M1] = P[layout.P_RHO_A] * volume(xp, 1.0, P)
             S[layout.S_FRESH1] = 1.0
         else:
             S[layout.S_X] = xp
     elif kind == EV_PORT2:
-        if S[layout.S_V] < 0.0:
+        if moving_towards_head(S[layout.S_V], -1.0):
             S[layout.S_X] = -xp - _SNAP
             S[layout.S_M2] = P[layout.P_RHO_A] * volume(-xp, -1.0, P)
             S[layout.S_FRESH2] = 1.0
