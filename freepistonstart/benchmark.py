@@ -6,7 +6,7 @@
                       name=None, observation=None, against=None, verbose=False)
     result.rows                 # evaluate.py's rows: the privileged optimal row, then yours
     result.row("nominal")       # your row of one scenario (a dict, as in evaluate.py --json)
-    result.record()             # the record evaluate.py --json writes (lg_env.tools.leaderboard --add)
+    result.record()             # evaluate.py --json's record (lg_env.tools.leaderboard --add)
     print(result.table())       # the markdown table evaluate.py prints
     for d in compare(result, "energy_shaping"):   # paired against a shipped starter
         print(d.scenario, d.iqm_difference, d.iqm_ci95, d.sooner, d.same, d.later)
@@ -245,7 +245,7 @@ def scenario_record(sc: str, env: gym.Env) -> dict:
             "control_period_s": u.control_period_s}
 
 
-# --- Ray workers (lg_env.tools.distributed) ---------------------------------------------------------
+# --- Ray workers (lg_env.tools.distributed) ----------------------------------------------
 _WORKER_CELLS: dict[tuple, tuple] = {}   # (env_id, agent, model, mtime) -> (env, starter)
 
 
@@ -368,11 +368,16 @@ def policy_contender(policy: Any, name: str | None = None, observation: str | No
     def starter_for(u, drive, on_workers):
         return adapted.for_plant(u.base_config, drive) if hasattr(adapted, "for_plant") \
             else adapted
+    payloads: list[PolicyPayload] = []     # made once, for the first scenario's job
+
+    def job() -> tuple[str, tuple]:
+        if not payloads:
+            payloads.append(payload_of(policy, adapted, reference))
+        return "run_policy_chunk", (payloads[0],)
     kind = type(adapted).__name__.removesuffix("Starter").lower()
     what = f"your policy ({reference or kind}, on the {needs} observation)"
     return Contender(adapted.name, what, starter_for,
-                     lambda obs: policy_runs_on(needs, obs),
-                     lambda: ("run_policy_chunk", (payload_of(policy, adapted, reference),)),
+                     lambda obs: policy_runs_on(needs, obs), job,
                      lambda sc, obs: (f"note: {adapted.name} acts on the {needs} observation; "
                                       f"scenario {sc} observes {obs!r}: skipped"))
 
@@ -419,8 +424,8 @@ class SuiteRun:
     def start_workers(self, workers: int | None, address: str | None,
                       fallback: bool = False) -> str | None:
         """Every scenario's oracle references and every contender's episodes, in chunks from
-        one queue, run by ``workers`` workers (lg_env.tools.distributed.ScriptChunks); returns a note
-        or None. In an embedded local cluster this process is one of the workers (from the
+        one queue, run by ``workers`` workers (lg_env.tools.distributed.ScriptChunks); returns a
+        note or None. In an embedded local cluster this process is one of the workers (from the
         start, while Ray starts) and Ray runs the others; on a cluster (``address``) Ray runs
         them all. ``fallback``: if Ray does not start, this process runs everything (with a
         note) instead of failing."""

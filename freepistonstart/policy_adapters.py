@@ -200,7 +200,8 @@ ADAPTERS: dict[str, type] = {"sb3": SB3Starter, "torch": TorchStarter, "starter"
 
 def default_name(policy: Any) -> str:
     """``policy:<its name>``: apart from the shipped starters' names, so that a row of yours
-    ranked into the leaderboard (lg_env.tools.leaderboard --add) is never taken for a shipped one."""
+    ranked into the leaderboard (lg_env.tools.leaderboard --add) is never taken for a shipped
+    one."""
     label = getattr(policy, "name", None)
     if not isinstance(label, str) or not label:
         label = getattr(policy, "__name__", None) or type(policy).__name__
