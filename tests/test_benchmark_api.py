@@ -78,6 +78,11 @@ def test_a_shipped_starter_as_an_object_or_by_name_equals_its_evaluate_py_row(se
     assert as_object.row("nominal") == shipped | {"agent": "mine"}
     assert evaluate("energy_shaping", scenarios=["nominal"],
                     episodes=EPISODES).row("nominal") == shipped
+    # and its episodes are the leaderboard's first ones, scores and all
+    leaderboard = json.loads((ROOT / "docs" / "results" / "evaluate.json").read_text())
+    (board,) = [r for r in leaderboard["results"]
+                if (r["agent"], r["scenario"]) == ("energy_shaping", "nominal")]
+    assert as_object.row("nominal")["per_episode"] == board["per_episode"][:EPISODES]
 
 
 def test_a_starter_like_class_by_reference_is_built_and_reset_per_episode():
