@@ -204,7 +204,7 @@ def test_an_interrupted_sweep_records_which_runs_finished(tmp_path, monkeypatch,
     from lg_env.tools.interruption import Interrupted
     from test_train import write_config
 
-    def fake_start(address, workers):
+    def fake_start(address, workers, warm_ups=()):
         return Cluster(address=None, workers=2, nodes=1, cpus=2.0, connect_s=0.0), []
 
     record = {"final_validation": {"success_rate": 1.0, "median_start_s": 0.3,
