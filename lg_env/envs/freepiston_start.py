@@ -14,6 +14,7 @@ from lg_env.envs import fields
 from lg_env.envs import task
 from lg_env.envs.sensing import Sensors
 from lg_env.plant import layout
+from lg_env.plant.cylinder import gas_column
 from lg_env.plant.integrator import reset_state
 from lg_env.plant.observables import mechanical_energy
 from lg_env.plant.model import pack, substeps_for
@@ -396,8 +397,8 @@ def reference_energies(P: np.ndarray, window_mm: tuple[float, float]) -> tuple[f
     e_rest = mechanical_energy(S, P)
     x = 0.5 * (window_mm[0] + window_mm[1]) * 1e-3
     S[layout.S_X] = x
-    S[layout.S_M1] = P[layout.P_RHO_A] * P[layout.P_AREA] * (
-        P[layout.P_XTDC] + P[layout.P_CLEAR] - P[layout.P_XPORT])
+    S[layout.S_M1] = P[layout.P_RHO_A] * P[layout.P_AREA] * gas_column(
+        P[layout.P_XPORT], 1.0, P[layout.P_XTDC], P[layout.P_CLEAR])
     return e_rest, mechanical_energy(S, P)
 
 

@@ -37,6 +37,7 @@ from lg_env.paper.resonance import FULL_AMPLITUDE_MM, ResonanceRun, constant_for
 from lg_env.tools.run_record import package_versions
 from lg_env.config import PlantConfig, load_plant_config
 from lg_env.plant import layout
+from lg_env.plant.cylinder import gas_volume
 from lg_env.plant.cranking import (cranked_pressures, ideal_peak_pressure,
                                    required_starting_force, single_stroke, sinusoid)
 from lg_env.tools import atomic_files
@@ -61,7 +62,8 @@ def fig9_data(cfg: PlantConfig) -> dict:
     prof = sinusoid(cfg.si["tdc_amplitude"], FIG9_CPM, 2)
     last = prof.t >= prof.t[-1] - 60.0 / FIG9_CPM
     P = cfg.pack()
-    vol_cm3 = P[layout.P_AREA] * (P[layout.P_XTDC] + P[layout.P_CLEAR] - prof.x[last]) * 1e6
+    vol_cm3 = gas_volume(prof.x[last], 1.0, P[layout.P_XTDC], P[layout.P_CLEAR],
+                         P[layout.P_AREA]) * 1e6
     p_leak, _ = cranked_pressures(cfg, prof)
     p_ideal, _ = cranked_pressures(cfg.replace(leak_area=0.0), prof)
     return {"x_mm": prof.x[last] * 1e3, "volume_cm3": vol_cm3,

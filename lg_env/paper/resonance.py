@@ -16,6 +16,7 @@ from numba import njit
 
 from lg_env.config import PlantConfig
 from lg_env.plant import layout
+from lg_env.plant.cylinder import motion_direction
 from lg_env.plant.integrator import advance, reset_state
 from lg_env.plant.model import pack
 
@@ -38,7 +39,7 @@ def _run_constant_force(S, P, force, n_steps, ctl, x_out, tp_t, tp_x):
     for k in range(n_steps):
         v0, t0 = S[layout.S_V], S[layout.S_T]
         if v0 != 0.0:
-            d, moved = (1.0 if v0 > 0.0 else -1.0), True
+            d, moved = motion_direction(v0, -1.0), True
         elif moved:
             d = -d
         advance(S, P, force * d, 1)
