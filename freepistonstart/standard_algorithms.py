@@ -152,7 +152,11 @@ def run_one(algo: str, seed: int, n_timesteps: int | None, episodes: int, eval_s
     with atomic_files.replaced(policy_path) as tmp:
         model.save(tmp)
     t1 = time.perf_counter()
-    evaluation = evaluate_policy(model, f"{algo}_seed{seed}", scenarios, episodes, eval_seed)
+    # the same deterministic policy as model.predict, in numpy: predict's overhead is 95 % of
+    # an evaluation step (freepistonstart.sb3_actor)
+    from freepistonstart.sb3_actor import NumpyActor
+    evaluation = evaluate_policy(NumpyActor(model, f"{algo}_seed{seed}"), f"{algo}_seed{seed}",
+                                 scenarios, episodes, eval_seed)
     successes = sum(ok for _, ok in ends.ends)
     return {"algo": algo, "seed": seed, "hyperparameters": zoo.as_record(entry),
             "n_timesteps": budget, "steps": steps,
@@ -160,7 +164,10 @@ def run_one(algo: str, seed: int, n_timesteps: int | None, episodes: int, eval_s
             "evaluation_s": round(time.perf_counter() - t1, 1),
             "training_episodes": len(ends.ends), "training_successes": int(successes),
             "learning_curve": success_curve(ends.ends, budget),
-            "policy": str(policy_path), "evaluation": evaluation}
+            "policy": str(policy_path),
+            "evaluated": "the final policy, deterministic, as a numpy copy of its network "
+                         "(freepistonstart.sb3_actor, checked against model.predict)",
+            "evaluation": evaluation}
 
 
 # --- aggregates and outputs -------------------------------------------------------------------
@@ -191,9 +198,16 @@ def aggregates(runs: Sequence[dict[str, Any]], scenarios: Sequence[str], seed: i
                     point, ci = stratified_bootstrap_ci95(column, seed)
                     per[sc] = {"iqm": point, "ci95": ci, "per_seed": column.tolist()}
             entry[metric] = {"by_scenario": per}
-            complete = matrix[:, np.all(np.isfinite(matrix), axis=0)]
-            if complete.size:
-                point, ci = stratified_bootstrap_ci95(complete, seed)
+        # Over the scenarios where the oracle starts some episode of every run (a score is
+        # defined): one where nothing can start (bus_60v) would add the same zeros to every
+        # algorithm's success and leave its score undefined.
+        scored = [sc for sc in scenarios
+                  if all(r["evaluation"][sc]["score_mean"] is not None for r in mine)]
+        entry["all_scenarios"] = scored
+        for metric, key in (("success", "success_rate"), ("score", "score_mean")):
+            if scored:
+                matrix = np.array([[r["evaluation"][sc][key] for sc in scored] for r in mine])
+                point, ci = stratified_bootstrap_ci95(matrix, seed)
                 entry[metric]["all_scenarios"] = {"iqm": point, "ci95": ci}
         out[algo] = entry
     return out
@@ -214,8 +228,10 @@ def markdown(record: dict[str, Any]) -> str:
              f"test scenario (evaluate.py's seeds, `--seed {record['config']['eval_seed']}`). "
              "IQM across seeds with a 95 % stratified bootstrap interval; success: fraction of "
              "episodes started; score: mean of T_opt / T_agent (0 for a failure).", "",
+             "\"All\": the test scenarios where the oracle starts (a score is defined): "
+             + ", ".join(next(iter(agg.values()), {}).get("all_scenarios", [])) + ".", "",
              "| algorithm | seeds | steps | training time per run (median, range) | success "
-             "(all test scenarios) | score (all test scenarios) |", "|---|---|---|---|---|---|"]
+             "(all) | score (all) |", "|---|---|---|---|---|---|"]
     for algo, a in agg.items():
         t = a["training_s"]
         lines.append(f"| {algo.upper()} | {a['runs']} | {a['steps']:,} | {t['median']:.0f} s "
@@ -254,19 +270,20 @@ def plot_curves(runs: Sequence[dict[str, Any]], path: Path) -> Path | None:
         for r in runs:
             if r["algo"] != algo or not r.get("learning_curve"):
                 continue
-            x = np.array([p["steps"] for p in r["learning_curve"]])
+            x = np.array([p["steps"] for p in r["learning_curve"]]) / 1e3
             y = np.array([np.nan if p["success_rate"] is None else p["success_rate"]
                           for p in r["learning_curve"]])
-            ax.plot(x / 1e3, 100 * y, lw=0.7, alpha=0.5, color="C0")
+            seen = np.isfinite(y)        # a bin where no training episode ended has no rate
+            ax.plot(x[seen], 100 * y[seen], lw=0.7, alpha=0.5, color="C0", marker=".", ms=2)
             curves.append(y)
         if curves and len({len(c) for c in curves}) == 1:
-            with np.errstate(all="ignore"):
-                import warnings
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    median = np.nanmedian(np.array(curves), axis=0)
-            ax.plot(x / 1e3, 100 * median, lw=2, color="C0", label=f"median of {len(curves)}")
-            ax.legend(loc="lower right", fontsize=8)
+            stacked = np.array(curves)
+            seen = np.isfinite(stacked).any(axis=0)
+            median = np.array([np.median(c[np.isfinite(c)]) if ok else np.nan
+                               for c, ok in zip(stacked.T, seen)])
+            ax.plot(x[seen], 100 * median[seen], lw=2, color="C0",
+                    label=f"median of {len(curves)} seeds")
+            ax.legend(loc="upper left", fontsize=8)
         ax.set_title(f"{algo.upper()} on {TRAIN_ID}", fontsize=9)
         ax.set_xlabel("training steps (thousands)")
         ax.grid(alpha=0.3)
@@ -306,6 +323,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="learning-curve figure (default OUT/standard_algorithms.png)")
     p.add_argument("--policies", type=Path, default=Path("runs") / "standard_algorithms",
                    help="folder of the final models (default runs/standard_algorithms/)")
+    p.add_argument("--from-record", type=Path, default=None,
+                   help="train nothing: the aggregates, table and figure of the runs in this "
+                        "record again (written to --out and --figure)")
     args = p.parse_args(argv)
     from freepistonstart.zoo_hyperparameters import ALGORITHMS
     bad = [a for a in args.algos if a not in ALGORITHMS]
@@ -333,6 +353,22 @@ def write_outputs(record: dict[str, Any], out: Path) -> None:
         atomic_files.write_text(out / f"{RECORD_NAME}.md", markdown(record))
 
 
+def summarise_again(path: Path, out: Path, figure: Path) -> int:
+    """--from-record: the aggregates, table and figure of a record's finished runs."""
+    try:
+        record = atomic_files.read_json(path, "standard-algorithms record")
+        ok = [r for r in record["runs"] if r.get("status") == "ok"]
+        record["aggregates"] = aggregates(ok, record["config"]["scenarios"], seed=0)
+    except (atomic_files.CorruptFile, KeyError, TypeError) as err:
+        print(f"{PROG}: error: {path}: not a standard-algorithms record ({err})",
+              file=sys.stderr)
+        return 2
+    write_outputs(record, out)
+    plot_curves(ok, figure)
+    print(f"{PROG}: {len(ok)} runs of {path} summarised again into {out}", file=sys.stderr)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parse_args(argv)
@@ -341,6 +377,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, atomic_files.NotWritable) as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2
+    if args.from_record is not None:
+        return summarise_again(args.from_record, args.out, args.figure)
     jobs = [(algo, seed) for algo in args.algos for seed in args.seeds]
     config = {"train_id": TRAIN_ID, "report_on": REPORT_ID, "algos": args.algos,
               "seeds": args.seeds, "episodes": args.episodes, "eval_seed": args.eval_seed,
@@ -379,8 +417,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         record["cluster"] = {"workers": cluster.workers, "nodes": cluster.nodes,
                              "cpus": cluster.cpus, "address": cluster.address}
-        # longest first (the off-policy runs), so that the last to finish is a short one
-        order = sorted(range(len(jobs)), key=lambda k: jobs[k][0] == "ppo")
+        # seed by seed, every algorithm's run of a seed before the next seed's: a table
+        # stopped early has every algorithm with its first seeds
+        order = sorted(range(len(jobs)), key=lambda k: (args.seeds.index(jobs[k][1]),
+                                                        args.algos.index(jobs[k][0])))
         run_tasks(call_script, [call[k] for k in order], cluster.workers,
                   lambda o: finished(order[o.index], o.value, o.error), cpus_per_task=1)
     else:

@@ -67,6 +67,33 @@ def test_zoo_values_read_as_the_zoo_reads_them():
     np.testing.assert_allclose(kwargs["action_noise"]._sigma, [0.2])
 
 
+@pytest.mark.parametrize("algo", zoo.ALGORITHMS)
+def test_numpy_actor_gives_model_predicts_deterministic_action(algo):
+    import gymnasium as gym
+    import lg_env  # noqa: F401
+    from freepistonstart.sb3_actor import NumpyActor
+    env = gym.make(sa.TRAIN_ID)
+    model = zoo.algorithm_class(algo)("MlpPolicy", env, seed=1, device="cpu",
+                                      policy_kwargs={"net_arch": [64, 64]})
+    actor = NumpyActor(model, "x")
+    rng = np.random.default_rng(2)
+    for obs in rng.uniform(-3.0, 3.0, (200, 6)).astype(np.float32):   # past the bounds too
+        expected, _ = model.predict(obs, deterministic=True)
+        got = actor(obs, {})
+        assert got.shape == (1,) and got.dtype == np.float32
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5)
+
+
+def test_numpy_actor_refuses_what_it_cannot_copy():
+    import gymnasium as gym
+    import lg_env  # noqa: F401
+    from stable_baselines3 import SAC
+    from freepistonstart.sb3_actor import NumpyActor, UnsupportedModel
+    model = SAC("MlpPolicy", gym.make(sa.TRAIN_ID), use_sde=True, device="cpu")
+    with pytest.raises(UnsupportedModel, match="gSDE"):
+        NumpyActor(model)
+
+
 # --- aggregation ------------------------------------------------------------------------------
 
 
@@ -103,14 +130,18 @@ def test_success_curve_bins_episode_ends_by_step():
 
 def _run(algo, seed, sc_values):
     return {"algo": algo, "seed": seed, "training_s": 10.0 + seed, "steps": 100,
-            "evaluation": {sc: {"success_rate": s, "score_mean": s / 2}
-                           for sc, s in sc_values.items()}}
+            "evaluation": {sc: {"success_rate": s, "score_mean": None if sc == "bus_60v"
+                                else s / 2} for sc, s in sc_values.items()}}
 
 
 def test_aggregates_across_seeds_per_scenario_and_over_all():
-    runs = [_run("sac", k, {"nominal": v, "generalization": 0.5 * v})
+    # bus_60v: the oracle starts no episode, so no score is defined (as on the real bus)
+    runs = [_run("sac", k, {"nominal": v, "generalization": 0.5 * v, "bus_60v": 0.0})
             for k, v in enumerate([0.0, 0.2, 0.4, 0.6, 1.0])]
-    agg = sa.aggregates(runs, ["nominal", "generalization"])["sac"]
+    agg = sa.aggregates(runs, ["nominal", "generalization", "bus_60v"])["sac"]
+    assert agg["all_scenarios"] == ["nominal", "generalization"]
+    assert "bus_60v" not in agg["score"]["by_scenario"]
+    assert agg["success"]["by_scenario"]["bus_60v"]["iqm"] == 0.0
     nominal = agg["success"]["by_scenario"]["nominal"]
     assert nominal["iqm"] == pytest.approx(0.4)               # mean of 0.2, 0.4, 0.6
     assert nominal["per_seed"] == [0.0, 0.2, 0.4, 0.6, 1.0]
@@ -160,3 +191,9 @@ def test_tiny_table_end_to_end_writes_a_valid_record(tmp_path):
     table = (out / "standard_algorithms.md").read_text()
     assert "| SAC | nominal |" in table
     assert (out / "standard_algorithms.png").stat().st_size > 1000
+    # the same record summarised again, training nothing, gives the same aggregates
+    again = tmp_path / "again"
+    assert sa.main(["--from-record", str(out / "standard_algorithms.json"), "--out",
+                    str(again)]) == 0
+    assert json.loads((again / "standard_algorithms.json").read_text())["aggregates"] == \
+        record["aggregates"]
