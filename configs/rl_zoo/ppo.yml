@@ -27,11 +27,11 @@ FreePistonStart-v0:
 # The training variant FreePistonStartShaped-v0 is FreePistonStart-v0 with the env_kwargs above
 # registered (lg_env/envs/__init__.py), so a tool that does not pass env_kwargs trains on what
 # train.py trains on. Its budget is the one of the standard-algorithms table
-# (python -m freepistonstart.standard_algorithms, docs/benchmark/standard-algorithms.md): PPO
-# starts over 90 % of its training episodes by 100k steps, about 35 s on a free core.
+# (python -m freepistonstart.standard_algorithms, docs/benchmark/standard-algorithms.md): 300k
+# steps, about 100 s on a free core.
 FreePistonStartShaped-v0:
   n_envs: 8
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   n_steps: 256
   batch_size: 256
