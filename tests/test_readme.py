@@ -99,22 +99,20 @@ def python_blocks(text: str) -> list[str]:
     return re.findall(r"^```python\n(.*?)^```", text, flags=re.S | re.M)
 
 
-def test_the_readme_python_blocks_run(tmp_path: Path, monkeypatch) -> None:
+def test_the_readme_python_blocks_run(monkeypatch) -> None:
     blocks = python_blocks(README)
     assert len(blocks) >= 3, "the quick start's (a), (b) and (c)"
     code = "\n".join(blocks)
-    assert '"--episodes", "100"' in code and "out/mine.json" in code
-    mine = tmp_path / "mine.json"
-    code = code.replace('"--episodes", "100"', '"--episodes", "1"')
-    code = code.replace("out/mine.json", str(mine))
+    assert "episodes=100" in code
+    code = code.replace("episodes=100", "episodes=1")
     monkeypatch.chdir(ROOT)
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         exec(compile(code, "README.md", "exec"), {"__name__": "__readme__"})
     printed = out.getvalue()
-    assert "(yours)" in printed, printed[-2000:]
-    rows = json.loads(mine.read_text())["results"]
-    assert {r["agent"] for r in rows} >= {"optimal", "energy_shaping", "model:ppo_default"}
+    # (c): the policy's rows beside the oracle's, then one paired line per scenario
+    assert "| optimal" in printed and "nominal" in printed, printed[-2000:]
+    assert [line.split()[0] for line in printed.splitlines()[-2:]] == ["nominal", "randomized"]
 
 
 def test_the_extras_table_is_pyproject() -> None:
