@@ -6,17 +6,27 @@ from __future__ import annotations
 
 import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 MODULE = "ray_tasks"
 FOLDER = Path(__file__).resolve().parent
 
 
-def on_the_workers_path() -> None:
-    """tests/ on PYTHONPATH, which Ray's workers inherit from the process that starts Ray."""
-    paths = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
-    if str(FOLDER) not in paths:
-        os.environ["PYTHONPATH"] = os.pathsep.join([str(FOLDER), *paths])
+@contextmanager
+def on_the_workers_path() -> Iterator[None]:
+    """tests/ on PYTHONPATH while Ray runs (its workers inherit it from the process that starts
+    Ray); the variable as it was afterwards."""
+    before = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(FOLDER), *filter(None, [before])])
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = before
 
 
 def interval(x: int) -> tuple[float, float]:

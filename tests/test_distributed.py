@@ -41,10 +41,10 @@ def cluster():
     if ray.is_initialized():          # another module's cluster: this one is started here
         ray.shutdown()
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    ray_tasks.on_the_workers_path()
-    started, _ = distributed.start(None, 2)
-    yield started
-    ray.shutdown()
+    with ray_tasks.on_the_workers_path():
+        started, _ = distributed.start(None, 2)
+        yield started
+        ray.shutdown()
 
 
 # --- the process tree and its sockets, from /proc ------------------------------------------
