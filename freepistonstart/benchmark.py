@@ -72,6 +72,7 @@ from freepistonstart.agents.catalogue import (ALL_NAMES, HAND_DESIGNED, LEARNED,
                                               make_model_starter, make_starter)
 from freepistonstart.agents.episode import play_episode
 from freepistonstart.oracle.references import References, remember_solved
+from freepistonstart.workers import STARTER_WARM_UPS
 from freepistonstart.policy_adapters import (ANY_OBSERVATION, PolicyPayload, as_starter,
                                              load_reference, payload_of)
 
@@ -445,7 +446,7 @@ class SuiteRun:
                     jobs[("episodes", sc, c.name)] = distributed.Job(
                         function, (spec.env_id, *arguments, trace_seed), self.seeds[sc])
         if not distributed.will_embed(address):
-            cluster, _ = distributed.start(address, workers)
+            cluster, _ = distributed.start(address, workers, warm_ups=STARTER_WARM_UPS)
             chunks = distributed.ScriptChunks(WORKER_MODULE, jobs, cluster.workers)
             chunks.attach(cluster.workers)
             self.on_workers = chunks
@@ -453,7 +454,7 @@ class SuiteRun:
         chunks = distributed.ScriptChunks(WORKER_MODULE, jobs, workers, local=True)
         self.on_workers = chunks
         try:
-            cluster, _ = distributed.start(None, workers - 1)
+            cluster, _ = distributed.start(None, workers - 1, warm_ups=STARTER_WARM_UPS)
         except distributed.RayUnavailable as err:
             if not fallback:
                 raise

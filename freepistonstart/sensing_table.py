@@ -239,11 +239,12 @@ def cells_on_workers(workers: int, jobs: list[tuple], seeds: list[int]):
     """Every (agent, sensing) job as chunks of seeds over Ray (lg_env.tools.distributed), this
     process one of the workers; ``.results(index)`` waits for one job."""
     from lg_env.tools import distributed
+    from freepistonstart.workers import STARTER_WARM_UPS
     chunks = distributed.ScriptChunks(
         "freepistonstart.sensing_table",
         {k: distributed.Job("run_cell", job, seeds) for k, job in enumerate(jobs)},
         workers, local=True)
-    cluster, _ = distributed.start(None, workers - 1)
+    cluster, _ = distributed.start(None, workers - 1, warm_ups=STARTER_WARM_UPS)
     chunks.attach(cluster.workers)
     return chunks
 
