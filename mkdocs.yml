@@ -80,13 +80,16 @@ nav:
   - Benchmark:
       - benchmark/protocol.md
       - benchmark/optimal.md
+      - benchmark/standard-algorithms.md
   - Guide:
       - guide/starters.md
       - guide/learned.md
       - guide/training.md
+      - guide/policy-files.md
       - guide/sweeps.md
       - guide/performance.md
       - guide/extending.md
+      - guide/your-agent.md
       - guide/security.md
       - guide/limitations.md
   - Research notes:
