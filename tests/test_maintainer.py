@@ -141,13 +141,13 @@ def test_resolve_unchanged_solves_the_first_entries_that_still_replay(monkeypatc
 
     def resolve_matches(scenario, seed, entry):
         seen.append((scenario, seed))
-        return [] if len(seen) == 1 else ["t_opt 0.1 -> 0.2"]
+        return [] if len(seen) == 1 else ["t_opt moved"]
     monkeypatch.setattr(resolve_unchanged, "check_entry", check_entry)
     monkeypatch.setattr(resolve_unchanged, "resolve_matches", resolve_matches)
     assert resolve_unchanged.main(["--per-scenario", "2", "--scenarios", "nominal"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [s for _, s in seen] == checked[1:3]               # the moved first entry skipped
-    assert lines == [f"nominal {checked[1]}: as stored", f"nominal {checked[2]}: t_opt 0.1 -> 0.2"]
+    assert lines == [f"nominal {checked[1]}: as stored", f"nominal {checked[2]}: t_opt moved"]
     assert resolve_unchanged.main(["--per-scenario", "0"]) == 2
     one_line_error(capsys, "resolve_unchanged")
 
@@ -205,7 +205,9 @@ def test_starter_code_change_reports_an_action_or_a_length_that_moved():
            f"a/nominal/{second}": np.zeros((4, 1), np.float32)}
     lines, steps = starter_code_change.differing(old, new, "a", "nominal", 2)
     assert steps == 7
-    assert lines == [f"{first} (max |action difference| 2.50e-01)", f"{second} (length 4 -> 3)"]
+    lengths = (len(old[f"a/nominal/{second}"]), len(new[f"a/nominal/{second}"]))
+    assert lines == [f"{first} (max |action difference| 2.50e-01)",
+                     f"{second} (length {lengths[0]} -> {lengths[1]})"]
 
 
 def test_trajectory_fingerprint_says_whether_two_codes_hash_alike(monkeypatch, capsys):
