@@ -9,10 +9,10 @@
 # and MountainCarContinuous-v0's small network ([64, 64]); SAC's own defaults otherwise
 # (batch 256, tau 0.005, automatic entropy). gamma 0.99 as PPO's: 1 ms steps, a start is
 # 100-300 of them. Four envs with one gradient step per vector step (one per four transitions)
-# and a 20k-step budget: about 50 s of training per run on a free core (the table's budget: 15
+# and a 50k-step budget: about 75 s of training per run on a free core (the table's budget: 15
 # runs and their evaluation in about an hour on two shared cores).
 FreePistonStartShaped-v0:
-  n_timesteps: !!float 2e4
+  n_timesteps: !!float 5e4
   policy: 'MlpPolicy'
   n_envs: 4
   learning_rate: !!float 1e-3

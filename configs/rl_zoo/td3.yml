@@ -9,11 +9,11 @@
 # and its TD3 default): learning rate 1e-3, Gaussian action noise of std 0.1, one gradient step
 # per vector step; the small network of MountainCarContinuous-v0's SAC entry ([64, 64]) in
 # place of [400, 300], for the budget. gamma 0.99 as PPO's (1 ms steps, a start is 100-300).
-# Four envs (one gradient step per four transitions) and 20k steps: about 50 s of training per run
+# Four envs (one gradient step per four transitions) and 50k steps: about 35 s of training per run
 # on a free core (the table's budget: 15 runs and their evaluation in about an hour on two shared
 # cores).
 FreePistonStartShaped-v0:
-  n_timesteps: !!float 2e4
+  n_timesteps: !!float 5e4
   policy: 'MlpPolicy'
   n_envs: 4
   learning_rate: !!float 1e-3
