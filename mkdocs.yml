@@ -73,6 +73,7 @@ nav:
       - envs/FreePistonStartGeneralization-v0.md
       - envs/FreePistonStartRig-v0.md
       - envs/FreePistonStartGeneralizationRig-v0.md
+      - envs/FreePistonStartShaped-v0.md
   - Plant model:
       - plant/index.md
       - plant/parameters.md

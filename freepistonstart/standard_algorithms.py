@@ -152,10 +152,10 @@ def run_one(algo: str, seed: int, n_timesteps: int | None, episodes: int, eval_s
     with atomic_files.replaced(policy_path) as tmp:
         model.save(tmp)
     t1 = time.perf_counter()
-    # the same deterministic policy as model.predict, in numpy: predict's overhead is 95 % of
-    # an evaluation step (freepistonstart.sb3_actor)
-    from freepistonstart.sb3_actor import NumpyActor
-    evaluation = evaluate_policy(NumpyActor(model, f"{algo}_seed{seed}"), f"{algo}_seed{seed}",
+    # The saved file as `evaluate.py --model` reads it: the deterministic policy in numpy,
+    # unpickling nothing (model.predict's overhead would be 95 % of an evaluation step).
+    from freepistonstart.agents.catalogue import make_model_starter
+    evaluation = evaluate_policy(make_model_starter(policy_path), f"{algo}_seed{seed}",
                                  scenarios, episodes, eval_seed)
     successes = sum(ok for _, ok in ends.ends)
     return {"algo": algo, "seed": seed, "hyperparameters": zoo.as_record(entry),
@@ -165,8 +165,8 @@ def run_one(algo: str, seed: int, n_timesteps: int | None, episodes: int, eval_s
             "training_episodes": len(ends.ends), "training_successes": int(successes),
             "learning_curve": success_curve(ends.ends, budget),
             "policy": str(policy_path),
-            "evaluated": "the final policy, deterministic, as a numpy copy of its network "
-                         "(freepistonstart.sb3_actor, checked against model.predict)",
+            "evaluated": "the final policy, deterministic, read from its zip as evaluate.py "
+                         "--model reads it",
             "evaluation": evaluation}
 
 

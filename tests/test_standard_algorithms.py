@@ -67,33 +67,6 @@ def test_zoo_values_read_as_the_zoo_reads_them():
     np.testing.assert_allclose(kwargs["action_noise"]._sigma, [0.2])
 
 
-@pytest.mark.parametrize("algo", zoo.ALGORITHMS)
-def test_numpy_actor_gives_model_predicts_deterministic_action(algo):
-    import gymnasium as gym
-    import lg_env  # noqa: F401
-    from freepistonstart.sb3_actor import NumpyActor
-    env = gym.make(sa.TRAIN_ID)
-    model = zoo.algorithm_class(algo)("MlpPolicy", env, seed=1, device="cpu",
-                                      policy_kwargs={"net_arch": [64, 64]})
-    actor = NumpyActor(model, "x")
-    rng = np.random.default_rng(2)
-    for obs in rng.uniform(-3.0, 3.0, (200, 6)).astype(np.float32):   # past the bounds too
-        expected, _ = model.predict(obs, deterministic=True)
-        got = actor(obs, {})
-        assert got.shape == (1,) and got.dtype == np.float32
-        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5)
-
-
-def test_numpy_actor_refuses_what_it_cannot_copy():
-    import gymnasium as gym
-    import lg_env  # noqa: F401
-    from stable_baselines3 import SAC
-    from freepistonstart.sb3_actor import NumpyActor, UnsupportedModel
-    model = SAC("MlpPolicy", gym.make(sa.TRAIN_ID), use_sde=True, device="cpu")
-    with pytest.raises(UnsupportedModel, match="gSDE"):
-        NumpyActor(model)
-
-
 # --- aggregation ------------------------------------------------------------------------------
 
 
