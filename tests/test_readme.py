@@ -35,9 +35,11 @@ from lg_env.tools import leaderboard  # noqa: E402
 RESULTS = ROOT / "docs" / "results"
 README_PATH = ROOT / "README.md"
 README = README_PATH.read_text()
-# every results table written by evaluate.py --json next to its .md
+# every results table written by evaluate.py --json next to its .md (its record has "results";
+# the standard algorithms' record is checked by test_the_standard_algorithms_table_is_its_json)
 RESULT_TABLES = sorted(p.with_suffix(".json").name for p in RESULTS.glob("*.md")
-                       if p.with_suffix(".json").is_file())
+                       if p.with_suffix(".json").is_file()
+                       and '"results"' in p.with_suffix(".json").read_text())
 
 
 def table_rows(json_name: str) -> list[str]:
@@ -50,6 +52,13 @@ def test_the_markdown_table_is_its_json(json_name: str) -> None:
     md = (RESULTS / json_name).with_suffix(".md").read_text()
     missing = [row for row in table_rows(json_name) if row not in md]
     assert not missing, f"{json_name}: rows not in its .md: {missing[:3]}"
+
+
+def test_the_standard_algorithms_table_is_its_json() -> None:
+    from freepistonstart import standard_algorithms
+    record = json.loads((RESULTS / "standard_algorithms.json").read_text())
+    md = (RESULTS / "standard_algorithms.md").read_text()
+    assert md.strip() == standard_algorithms.markdown(record).strip()
 
 
 def test_the_leaderboard_is_evaluate_json() -> None:
