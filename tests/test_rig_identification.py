@@ -87,3 +87,34 @@ def test_the_data_sheet_is_kept_until_the_data_speak():
 def test_unknown_part_is_refused():
     with pytest.raises(ValueError, match="parts: unknown"):
         RigIdentifier(StrokeModel(load_plant_config()), 1e-3, parts=("mass",))
+
+
+def _gas_fit(true: StrokeModel, strokes: int = 4, current_noise_a: float = 2.0) -> RigIdentifier:
+    """The identifier with every part on, fed the exact plant's positions and its currents with
+    the rig's force noise (2 A x 24 N/A ~ 50 N, FORCE_NOISE_N: the drive's current is not the
+    pattern current x k_f around commutation)."""
+    rng = np.random.default_rng(0)
+    ident = RigIdentifier(StrokeModel(load_plant_config()), 1e-3)
+    for x, i in _simulate(true, 1e-3, strokes):
+        ident.add(x, i + current_noise_a * rng.standard_normal())
+    return ident
+
+
+def test_the_gas_fit_keeps_the_data_sheets_springs_unless_the_data_reject_them(monkeypatch):
+    """The gate (GAS_EVIDENCE): through the rig's force noise, on a plant with the data sheet's
+    springs the fit keeps its clearance and index exactly, where the ungated fit wanders off
+    them; on a plant whose clearance is 3 mm larger the data reject the data sheet and the fit
+    moves most of the way there."""
+    from freepistonstart.agents import rig_identification
+    nominal = load_plant_config()
+    same = StrokeModel(nominal)
+    ident = _gas_fit(same)
+    assert ident.estimate.fits >= 3
+    assert (ident.estimate.clearance, ident.estimate.index) == (same.clearance, same.k)
+    monkeypatch.setattr(rig_identification, "GAS_EVIDENCE", 0.0)
+    assert _gas_fit(same).estimate.clearance != same.clearance
+    monkeypatch.undo()
+    larger = StrokeModel(nominal)
+    larger.clearance = same.clearance + 3e-3
+    e = _gas_fit(larger).estimate
+    assert abs(e.clearance - larger.clearance) < 0.5 * abs(same.clearance - larger.clearance)
