@@ -10,6 +10,11 @@ that use them, so that a wheel carries them too:
 * ``freepiston-validate`` (:mod:`lg_env.paper.reproduction`): reproduce the seed paper's figures;
 * ``freepiston-oracle`` (:mod:`freepistonstart.oracle.cli`): the optimal start of one episode.
 
+Evaluating your own policy from Python: :func:`freepistonstart.benchmark.evaluate` (any policy
+kind, the leaderboard's episodes and scores; :func:`freepistonstart.benchmark.compare` pairs it
+with a shipped starter). Standard algorithms from their RL Zoo files:
+:mod:`freepistonstart.standard_algorithms`. Maintainer tools: :mod:`freepistonstart.maintainer`.
+
 Beside them: :mod:`freepistonstart.oracle` (lg_env's oracle started from energy shaping's
 episode, its shipped solutions regenerated, re-stamped and self-checked), the sweeps and the
 search (:mod:`freepistonstart.sweep`, :mod:`freepistonstart.tune`), the benchmarks
