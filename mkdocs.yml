@@ -106,4 +106,5 @@ nav:
       - reference/envs.md
       - reference/config.md
       - reference/optimal.md
+      - reference/evaluation.md
       - reference/agents.md
