@@ -374,6 +374,12 @@ def contenders_of(agent_names: list[str], learned: list, policies: list[Contende
             + policies)
 
 
+def partial_path(json_path: str | Path) -> Path:
+    """Where an interrupted run writes its finished cells: beside --json, ``NAME.partial.json``."""
+    path = Path(json_path)
+    return path.with_name(f"{path.stem}.partial{path.suffix or '.json'}")
+
+
 def main(argv: list[str] | None = None) -> int:
     wall0 = time.perf_counter()
     plots: list[Path] = []
@@ -432,9 +438,11 @@ def main(argv: list[str] | None = None) -> int:
         result = run.result(["evaluate.py", *(sys.argv[1:] if argv is None else argv)], agents)
         partial = (None if interrupted is None else
                    {"interrupted_by": signal_name(interrupted), "cells_finished": len(rows)})
-        write_json(args.json, result.record(partial))
+        # An interrupted run never replaces the --json file: that may hold a finished run.
+        json_path = args.json if partial is None else partial_path(args.json)
+        write_json(json_path, result.record(partial))
     if interrupted is not None:
-        wrote = f"; written to {args.json}, marked partial" if args.json else ""
+        wrote = f"; written to {partial_path(args.json)}, marked partial" if args.json else ""
         print(f"evaluate.py: interrupted by {signal_name(interrupted)}: {len(rows)} agent x "
               f"scenario cells finished{wrote}", file=sys.stderr)
         return exit_code(interrupted)

@@ -171,7 +171,10 @@ def test_resume_continues_from_the_checkpoint_reproducibly_not_bit_for_bit(tmp_p
 
 
 def test_evaluate_sigterm_writes_the_finished_cells_marked_partial(tmp_path):
+    """Beside --json, as r.partial.json: the --json file itself (here a finished run's) is
+    never replaced by an interrupted one."""
     out, err_log = tmp_path / "r.json", tmp_path / "stderr.txt"
+    out.write_text('{"a finished run": true}')
     with open(err_log, "w") as stderr:
         proc = subprocess.Popen([sys.executable, str(ROOT / "evaluate.py"), "--agents",
                                  "bang_bang_350n", "energy_shaping", "--scenarios", "nominal",
@@ -188,7 +191,9 @@ def test_evaluate_sigterm_writes_the_finished_cells_marked_partial(tmp_path):
     last = err.strip().splitlines()[-1]
     assert "interrupted by SIGTERM" in last and "marked partial" in last
     assert "Traceback" not in err
-    record = json.loads(out.read_text())
+    assert out.read_text() == '{"a finished run": true}'
+    assert str(tmp_path / "r.partial.json") in last
+    record = json.loads((tmp_path / "r.partial.json").read_text())
     assert record["partial"]["interrupted_by"] == "SIGTERM"
     cells = {(r["agent"], r["scenario"]) for r in record["results"]}
     assert ("optimal", "nominal") in cells and ("bang_bang_350n", "nominal") in cells
