@@ -50,6 +50,7 @@ from lg_env.plant.cylinder import cylinder_closed, gas_column, gas_volume, motio
 FORCE_NOISE_N = 50.0
 PRIOR_STD = {"mass": 0.2, "friction": 0.5, "cogging": 0.35}   # relative to the data sheet
 CHARGE_STD = 0.3                                                # beta, dimensionless
+MIN_CHARGE = 0.05                # beta's floor: a closed cylinder holds some of its charge
 CLEARANCE_STD_M, INDEX_STD = 2e-3, 0.06
 INDEX_RANGE = (1.20, 1.45)       # air in a small cylinder: heat loss .. near-adiabatic
 MIN_SPEED_M_S = 0.05
@@ -221,7 +222,8 @@ class RigIdentifier:
             acc[1] += g * r
             lam = (FORCE_NOISE_N / CHARGE_STD) ** 2
             prior = self.estimate.port_charge if self._port[cl] else 1.0
-            self.beta[cl] = (lam * prior + acc[1]) / (lam + acc[0])
+            # A trapped charge is positive: a coarse encoder's residual can say otherwise.
+            self.beta[cl] = max((lam * prior + acc[1]) / (lam + acc[0]), MIN_CHARGE)
 
     # --- the fit ----------------------------------------------------------------------------
     def _gas_columns(self, xs: np.ndarray, closures, c: float, k: float) -> np.ndarray:

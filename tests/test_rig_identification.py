@@ -118,3 +118,14 @@ def test_the_gas_fit_keeps_the_data_sheets_springs_unless_the_data_reject_them(m
     larger.clearance = same.clearance + 3e-3
     e = _gas_fit(larger).estimate
     assert abs(e.clearance - larger.clearance) < 0.5 * abs(same.clearance - larger.clearance)
+
+
+def test_a_coarse_encoder_never_gives_a_negative_charge():
+    """Behind a 50 um encoder a charge's per-sample update once went negative (a negative
+    pressure, a NaN plan, an episode ended by the env's ValueError): charges are floored at
+    MIN_CHARGE and the episode runs to its end."""
+    from freepistonstart import sensing_table
+    episodes = sensing_table.run_cell("energy_shaping", 50.0, 0, 0.0, [2224251158])
+    assert len(episodes) == 1 and episodes[0]["time_s"] > 0.0
+    _, starter = sensing_table._CELLS[("energy_shaping", 50.0, 0, 0.0)]
+    assert min(starter.identifier.beta) > 0.0
