@@ -278,6 +278,11 @@ class RigIdentifier:
                                             + ((k - nom.index) / INDEX_STD) ** 2))
             return cost, theta
 
+        def residuals(c: float, k: float) -> tuple[np.ndarray, float]:
+            """Each sample's |residual| at (c, k), and the kept samples' robust spread, N."""
+            resid = np.abs(a @ solve(c, k)[1] - rhs)
+            return resid, max(1.4826 * float(np.median(resid[keep > 0])), FORCE_NOISE_N / 5.0)
+
         # Twice: the second time without the samples the first fit cannot explain (a current
         # step or a commutation inside a sample's window: a few hundred newtons off).
         keep = np.ones(len(rows))
@@ -300,16 +305,13 @@ class RigIdentifier:
                     # The data sheet's springs unless the data reject them: a likelihood-ratio
                     # test with the residual's own spread (early on, one compression cannot
                     # tell a larger clearance from a smaller charge).
-                    spread_sq = max(float(np.median(np.abs(solve(c_best, k_best)[1] @ a.T
-                                                           - rhs)[keep > 0])) * 1.4826,
-                                    FORCE_NOISE_N / 5.0) ** 2
-                    if solve(nom.clearance, nom.index)[0] - cost_best < GAS_EVIDENCE * spread_sq:
+                    spread = residuals(c_best, k_best)[1]
+                    if solve(nom.clearance, nom.index)[0] - cost_best < GAS_EVIDENCE * spread ** 2:
                         c_best, k_best = nom.clearance, nom.index
             else:
                 c_best, k_best = nom.clearance, nom.index
             if attempt == 0:
-                resid = np.abs(a @ solve(c_best, k_best)[1] - rhs)
-                spread = max(1.4826 * float(np.median(resid)), FORCE_NOISE_N / 5.0)
+                resid, spread = residuals(c_best, k_best)
                 keep = (resid < 5.0 * spread).astype(np.float64)
         _, theta = solve(c_best, k_best)
         # A sanity box, as for the full observation's estimator: outside it the data are not
