@@ -19,6 +19,8 @@ from typing import Sequence
 import numpy as np
 from scipy import stats
 
+from lg_env.optimal.scores import iqm as trimmed_iqm
+
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 2000
 
@@ -28,7 +30,7 @@ def iqm(values: np.ndarray | Sequence[float]) -> float:
     x = np.asarray(values, dtype=float).ravel()
     if x.size == 0:
         raise ValueError("no values to aggregate")
-    return float(stats.trim_mean(x, 0.25))
+    return trimmed_iqm(x)
 
 
 def stratified_bootstrap_ci95(scores: np.ndarray | Sequence[Sequence[float]], seed: int = 0,
